@@ -1,0 +1,1 @@
+"""Pilots: the operators whose commands a shield filters."""

@@ -1,0 +1,30 @@
+"""Project exceptions, all under one base class.
+
+Invalid user input is also a :class:`ValueError` (or :class:`TypeError`) so that ordinary
+``except ValueError`` handling works; messages name the offending field.
+"""
+
+from __future__ import annotations
+
+
+class SafeTeleopError(Exception):
+    """Base class of every exception this project raises on purpose."""
+
+
+class ConfigError(SafeTeleopError, ValueError):
+    """A world, sensor, fault or parameter specification is invalid.
+
+    The message starts with the path of the bad field, e.g. ``boxes[3].half_extents: ...``.
+    """
+
+
+class ActionError(SafeTeleopError, ValueError):
+    """An action has the wrong shape or holds non-finite values."""
+
+
+class BackendError(SafeTeleopError, RuntimeError):
+    """A vehicle backend failed (link lost, vehicle not responding, log unreadable)."""
+
+
+class DependencyNotInstalled(SafeTeleopError, ImportError):
+    """An optional dependency is missing; the message says which extra installs it."""

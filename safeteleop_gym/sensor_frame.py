@@ -1,0 +1,142 @@
+"""The sensor data every backend produces and every shield consumes.
+
+Frames of reference: the world frame is z up, metres, yaw in radians (about z, counter-clockwise
+from +x). The body frame is x forward, y left, z up (FLU). A sonar direction ``d`` in the body
+frame points along ``R(roll, pitch, yaw) @ d`` in the world frame, with ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+
+class SonarStatus(IntEnum):
+    """What one sonar reading means."""
+
+    VALID = 0
+    """An echo: ``sonar_range`` holds the distance to the nearest surface in the cone."""
+    NO_ECHO = 1
+    """Nothing within ``max_range``: evidence that the cone is free up to ``max_range``."""
+    INVALID = 2
+    """No data (dropout, stale, not yet sampled): no evidence at all."""
+
+
+def _frozen_array(value, shape: tuple[int, ...] | None, name: str, dtype=np.float64) -> np.ndarray:
+    arr = np.array(value, dtype=dtype)
+    if shape is not None and arr.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class SensorLayout:
+    """Where the range sensors sit on the vehicle and what they can see.
+
+    Attributes
+    ----------
+    directions : ndarray, shape (n, 3)
+        Unit boresight of each sonar in the body frame (x forward, y left, z up).
+    positions : ndarray, shape (n, 3)
+        Mounting point of each sonar in the body frame, metres from the centre of mass.
+    fov : ndarray, shape (n,)
+        Full cone angle of each sonar, radians.
+    min_range, max_range : ndarray, shape (n,)
+        Range limits, metres. Nothing closer than ``min_range`` is reported; nothing within
+        ``max_range`` reads ``NO_ECHO``.
+    rate_hz : ndarray, shape (n,)
+        Update rate of each sonar, Hz. Between updates the last reading is repeated.
+    names : tuple of str
+        A label for each sonar (``"front"``, ``"down"``, ...).
+    has_altimeter : bool
+        Whether frames carry an altitude (otherwise ``altitude`` is NaN).
+    """
+
+    directions: np.ndarray
+    positions: np.ndarray
+    fov: np.ndarray
+    min_range: np.ndarray
+    max_range: np.ndarray
+    rate_hz: np.ndarray
+    names: tuple[str, ...] = field(default=())
+    has_altimeter: bool = True
+
+    def __post_init__(self) -> None:
+        d = np.asarray(self.directions, dtype=np.float64)
+        if d.ndim != 2 or d.shape[1] != 3:
+            raise ValueError(f"directions: expected shape (n, 3), got {d.shape}")
+        n = d.shape[0]
+        norms = np.linalg.norm(d, axis=1)
+        if not np.all(norms > 0):
+            raise ValueError("directions: every sonar direction must be a non-zero vector")
+        object.__setattr__(self, "directions", _frozen_array(d / norms[:, None], (n, 3), "directions"))
+        object.__setattr__(self, "positions", _frozen_array(self.positions, (n, 3), "positions"))
+        for name in ("fov", "min_range", "max_range", "rate_hz"):
+            object.__setattr__(self, name, _frozen_array(np.broadcast_to(getattr(self, name), (n,)), (n,), name))
+        if not np.all((self.fov > 0) & (self.fov < np.pi)):
+            raise ValueError("fov: every cone angle must be in (0, pi) radians")
+        if not np.all((self.min_range >= 0) & (self.max_range > self.min_range)):
+            raise ValueError("max_range: must exceed min_range >= 0 for every sonar")
+        if not np.all(self.rate_hz > 0):
+            raise ValueError("rate_hz: every sonar rate must be positive")
+        names = tuple(self.names) if self.names else tuple(f"sonar{i}" for i in range(n))
+        if len(names) != n:
+            raise ValueError(f"names: expected {n} names, got {len(names)}")
+        object.__setattr__(self, "names", names)
+
+    @property
+    def n(self) -> int:
+        """Number of sonars."""
+        return self.directions.shape[0]
+
+
+@dataclass(frozen=True, eq=False)
+class SensorFrame:
+    """One reading of every onboard sensor, as a shield sees it.
+
+    Attributes
+    ----------
+    t : float
+        Time of the frame, seconds since the episode started.
+    sonar_range : ndarray, shape (n,)
+        Range of each sonar, metres. Meaningful only where ``sonar_status`` is ``VALID``;
+        ``max_range`` for ``NO_ECHO``; NaN for ``INVALID``.
+    sonar_status : ndarray of int8, shape (n,)
+        A :class:`SonarStatus` per sonar.
+    altitude : float
+        Height above the ground below the vehicle, metres; NaN without an altimeter or reading.
+    attitude : ndarray, shape (3,)
+        Roll, pitch, yaw in radians (IMU estimate, world frame, z up).
+    velocity : ndarray, shape (3,)
+        Velocity estimate in the world frame, m/s; NaN where the backend has none.
+    layout : SensorLayout
+        The sonar geometry these readings come from.
+    """
+
+    t: float
+    sonar_range: np.ndarray
+    sonar_status: np.ndarray
+    altitude: float
+    attitude: np.ndarray
+    velocity: np.ndarray
+    layout: SensorLayout
+
+    def __post_init__(self) -> None:
+        n = self.layout.n
+        object.__setattr__(self, "t", float(self.t))
+        object.__setattr__(self, "altitude", float(self.altitude))
+        object.__setattr__(self, "sonar_range", _frozen_array(self.sonar_range, (n,), "sonar_range"))
+        status = _frozen_array(self.sonar_status, (n,), "sonar_status", dtype=np.int8)
+        if status.size and (status.min() < 0 or status.max() > 2):
+            raise ValueError("sonar_status: values must be SonarStatus members (0, 1, 2)")
+        object.__setattr__(self, "sonar_status", status)
+        object.__setattr__(self, "attitude", _frozen_array(self.attitude, (3,), "attitude"))
+        object.__setattr__(self, "velocity", _frozen_array(self.velocity, (3,), "velocity"))
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Boolean mask of sonars with an echo."""
+        return self.sonar_status == SonarStatus.VALID

@@ -1,0 +1,1 @@
+"""Safety shields: FastSLAM, the decision block, baselines and the wrapper."""
