@@ -1,0 +1,67 @@
+"""The ``safeteleop`` command.
+
+Each subcommand lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``;
+this file only wires them up, importing a module when its subcommand runs so that ``safeteleop
+--help`` stays fast and optional dependencies load only when used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "bench": ("safeteleop_gym.bench.cli", "benchmark shields under pilots across worlds"),
+    "train": ("agents.training.cli", "train a learned pilot with Stable-Baselines3"),
+    "reproduce": ("safeteleop_gym.reproduce.cli", "reproduce the paper's figures and Table I"),
+    "teleop": ("agents.teleop", "fly by keyboard or gamepad with the shield on"),
+    "sitl": ("safeteleop_gym.backends.sitl", "serve the simulator as a MAVLink vehicle"),
+    "demo": ("safeteleop_gym.demo", "fly one episode and print a summary"),
+}
+PERF_TARGETS: dict[str, tuple[str, str]] = {
+    "env": ("safeteleop_gym.perf.env", "real-time factor of the environment"),
+    "slam": ("safeteleop_gym.perf.slam", "FastSLAM update time and memory"),
+    "shield": ("safeteleop_gym.perf.shield", "decision block and shielded-env speed"),
+}
+
+
+def _add_lazy(subparsers, name: str, module: str, help_text: str) -> None:
+    parser = subparsers.add_parser(name, help=help_text, description=help_text)
+    parser.set_defaults(_module=module)
+    # Arguments are added only for the subcommand being run (see main), so a broken optional
+    # module cannot break the others.
+    parser.set_defaults(_parser=parser)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="safeteleop", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module, help_text) in SUBCOMMANDS.items():
+        _add_lazy(sub, name, module, help_text)
+    perf = sub.add_parser("perf", help="speed benchmarks", description="speed benchmarks")
+    perf_sub = perf.add_subparsers(dest="target", required=True, metavar="TARGET")
+    for name, (module, help_text) in PERF_TARGETS.items():
+        _add_lazy(perf_sub, name, module, help_text)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    # First pass: find the subcommand; second pass: parse its own arguments.
+    known, _ = parser.parse_known_args(argv)
+    try:
+        module = importlib.import_module(known._module)
+    except ModuleNotFoundError as e:
+        if e.name and known._module.startswith(e.name):
+            parser.error(f"'{known.command}' is not available in this version")
+        raise
+    module.add_arguments(known._parser)
+    args = parser.parse_args(argv)
+    return int(module.run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
