@@ -1,0 +1,319 @@
+"""``safeteleop bench``: fly a matrix of pilots x shields x worlds x fault profiles x seeds.
+
+With none of ``--pilots/--shields/--worlds/--faults/--episodes`` it runs the headline matrix
+(:data:`HEADLINE`) into ``runs/headline``. Axes not given take the headline's values. Output in
+``--out``: ``episodes.jsonl`` (one row per episode, appended as episodes finish), ``summary.csv``,
+``summary.md``, ``collision_rate.png``, ``clearance.png``, ``trajectory.png`` and ``runs.jsonl``
+(one line per invocation: how many episodes, how long). A rerun into the same ``--out`` flies only
+the episodes that are missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from safeteleop_gym.bench.episode import run_episode, trace_episode
+from safeteleop_gym.bench.matrix import (
+    DEFAULT_DT,
+    FAULT_PROFILES,
+    PILOT_NAMES,
+    SHIELD_NAMES,
+    WORLD_PRESETS,
+    EpisodeSpec,
+    build_matrix,
+)
+from safeteleop_gym.bench.runner import make_runner
+from safeteleop_gym.bench.store import EpisodeStore
+from safeteleop_gym.bench.summary import summarize, write_csv, write_markdown
+from safeteleop_gym.errors import ConfigError
+
+#: The README's main job. Learned pilots are skipped (with a note) when their models are not shipped.
+HEADLINE: dict = {
+    "pilots": ("straight", "waypoint", "random", "human-model", "reckless-ppo", "adversarial-ppo"),
+    "shields": ("none", "reactive", "px4", "fastslam", "oracle"),
+    "worlds": ("paper-wall", "room", "corridor", "clutter"),
+    "faults": ("none",),
+    "min_episodes": 2000,
+}
+#: Episode time limit, simulated s. Long enough to reach every preset's goal at a cautious
+#: pace; short enough that the headline matrix fits 15 minutes on 2 cores (docs/benchmark.md).
+DEFAULT_MAX_TIME_S = 30.0
+DEFAULT_EPISODES = 10
+LEARNED = ("reckless-ppo", "adversarial-ppo")
+NOT_BENCHMARKABLE = {"keyboard": "it needs a person at the keys"}
+AXIS_FLAGS = ("pilots", "shields", "worlds", "faults", "episodes")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags of ``safeteleop bench`` (DESIGN section 2, Command line)."""
+    parser.description = __doc__.split("\n\n")[0]
+    parser.epilog = ("Without matrix flags: the headline matrix (pilots " + ",".join(HEADLINE["pilots"])
+                     + "; shields " + ",".join(HEADLINE["shields"]) + "; worlds "
+                     + ",".join(HEADLINE["worlds"]) + f"; at least {HEADLINE['min_episodes']} episodes).")
+    parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(PILOT_NAMES) + ")")
+    parser.add_argument("--shields", help="comma list of shields (" + ",".join(SHIELD_NAMES) + ")")
+    parser.add_argument("--worlds", help="comma list of world presets or world files ("
+                        + ",".join(WORLD_PRESETS) + ")")
+    parser.add_argument("--faults", help="comma list of fault profiles (" + ",".join(FAULT_PROFILES)
+                        + "); default none")
+    parser.add_argument("--episodes", type=int, help=f"seeds per cell (default {DEFAULT_EPISODES}; "
+                        "headline: enough for its episode count)")
+    parser.add_argument("--seed-offset", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument("--max-time", type=float, default=DEFAULT_MAX_TIME_S, metavar="S",
+                        help=f"episode time limit, simulated s (default {DEFAULT_MAX_TIME_S:g})")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="local worker processes (default: CPU count; 0 = in this process)")
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                        help="run on Ray: a local instance, or the cluster at ADDRESS")
+    parser.add_argument("--out", metavar="DIR",
+                        help="output directory (default runs/headline; with matrix flags: runs/bench)")
+    parser.add_argument("--retry-errors", action="store_true", help="run episodes stored as error rows again")
+    parser.add_argument("--episode-timeout", type=float, metavar="S",
+                        help="abandon an episode after S wall-clock seconds (an error row)")
+    parser.add_argument("--no-plots", action="store_true", help="write no PNG files")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    # For tests and custom studies: another episode function, "module:function".
+    parser.add_argument("--episode-fn", help=argparse.SUPPRESS)
+
+
+def _split(text: str | None, default: Sequence[str]) -> list[str]:
+    if text is None:
+        return list(default)
+    return [t.strip() for t in text.split(",")]
+
+
+def _known(module: str, attr: str, fallback: Sequence[str]) -> tuple[str, ...]:
+    """Names a package registers (``module.attr``), else the contract's list."""
+    try:
+        names = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError):
+        return tuple(fallback)
+    return tuple(names() if callable(names) else names)
+
+
+def _check_names(field: str, names: Sequence[str], known: Sequence[str]) -> None:
+    for n in names:
+        if not n:
+            raise ConfigError(f"{field}: empty name in the list")
+        if n not in known:
+            raise ConfigError(f"{field}: unknown name {n!r}; choose from {', '.join(known)}")
+
+
+def _check_worlds(worlds: Sequence[str]) -> None:
+    presets = _known("safeteleop_gym.worlds", "PRESETS", WORLD_PRESETS)
+    for w in worlds:
+        if not w:
+            raise ConfigError("worlds: empty name in the list")
+        if w in presets:
+            continue
+        if not Path(w).is_file():
+            raise ConfigError(f"worlds: {w!r} is neither a preset ({', '.join(presets)}) nor a world file")
+        try:
+            from safeteleop_gym.worlds import load_world
+        except ImportError:
+            continue
+        try:
+            load_world(w)
+        except (ValueError, OSError) as e:
+            raise ConfigError(f"worlds: {w}: {e}") from e
+
+
+def _pilot_available(name: str) -> str | None:
+    """None if the pilot can be built here, else the reason it cannot."""
+    try:
+        import agents
+
+        agents.make_pilot(name)
+    except Exception as e:  # noqa: BLE001  (any failure means: not available, and why)
+        return f"{type(e).__name__}: {e}"
+    return None
+
+
+def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], dict]:
+    """Validate the flags and expand them into episodes.
+
+    Returns
+    -------
+    specs, out, notes, order
+        The episodes, the output directory, notes for the summary (skipped pilots), and the
+        display order of each axis.
+    """
+    headline = all(getattr(args, f) is None for f in AXIS_FLAGS)
+    notes: list[str] = []
+    pilots = _split(args.pilots, HEADLINE["pilots"])
+    shields = _split(args.shields, HEADLINE["shields"])
+    worlds = _split(args.worlds, HEADLINE["worlds"])
+    faults = _split(args.faults, HEADLINE["faults"])
+    _check_names("pilots", pilots, _known("agents", "PILOT_NAMES", PILOT_NAMES))
+    for p in pilots:
+        if p in NOT_BENCHMARKABLE:
+            raise ConfigError(f"pilots: {p!r} cannot be benchmarked: {NOT_BENCHMARKABLE[p]}")
+    _check_names("shields", shields, _known("shields", "SHIELD_NAMES", SHIELD_NAMES))
+    _check_worlds(worlds)
+    _check_names("faults", faults, _known("safeteleop_gym.faults", "PROFILES", FAULT_PROFILES))
+    if args.episodes is not None and args.episodes < 1:
+        raise ConfigError(f"episodes: expected a positive integer, got {args.episodes}")
+    if not (args.max_time > 0 and math.isfinite(args.max_time)):
+        raise ConfigError(f"max-time: expected a positive number of seconds, got {args.max_time}")
+    if args.workers < 0:
+        raise ConfigError(f"workers: expected 0 or more, got {args.workers}")
+    if args.seed_offset < 0:
+        raise ConfigError(f"seed-offset: expected 0 or more, got {args.seed_offset}")
+    if args.episode_fn is None:  # a real run: learned pilots need their shipped models
+        for p in [p for p in pilots if p in LEARNED]:
+            reason = _pilot_available(p)
+            if reason is None:
+                continue
+            if args.pilots is not None:
+                raise ConfigError(f"pilots: {p!r} is not available here ({reason})")
+            pilots.remove(p)
+            notes.append(f"pilot {p} skipped: its model is not available ({reason})")
+    cells = len(pilots) * len(shields) * len(worlds) * len(faults)
+    episodes = args.episodes
+    if episodes is None:
+        episodes = math.ceil(HEADLINE["min_episodes"] / cells) if headline else DEFAULT_EPISODES
+    max_steps = max(1, round(args.max_time / DEFAULT_DT))
+    specs = build_matrix(pilots, shields, worlds, faults, episodes, max_steps=max_steps, dt=DEFAULT_DT,
+                         seed_offset=args.seed_offset)
+    out = Path(args.out or ("runs/headline" if headline else "runs/bench"))
+    order = {"pilot": pilots, "shield": shields, "world": worlds, "faults": faults}
+    return specs, out, notes, order
+
+
+def _episode_fn(spec: str | None) -> Callable:
+    if spec is None:
+        return run_episode
+    module, _, name = spec.partition(":")
+    if not name:
+        raise ConfigError(f"episode-fn: expected 'module:function', got {spec!r}")
+    return getattr(importlib.import_module(module), name)
+
+
+def _check_time_limit(store: EpisodeStore, specs: Sequence[EpisodeSpec]) -> None:
+    want = {s.key: s.max_time_s for s in specs}
+    for row in store.rows:
+        have = row.get("max_time_s")
+        if row.get("key") in want and have is not None and not math.isclose(have, want[row["key"]]):
+            raise ConfigError(f"max-time: {store.directory} holds episodes flown with a {have:g} s limit, "
+                              f"this run asks for {want[row['key']]:g} s; use another --out or "
+                              f"--max-time {have:g}")
+
+
+def _example_flights(specs: Sequence[EpisodeSpec]) -> list[EpisodeSpec]:
+    """The trajectory plot's flights: one pilot and world, unshielded and with the paper's shield."""
+    first = specs[0]
+    pick = next((s for s in specs if s.pilot == "straight" and s.world == "paper-wall"), first)
+    cell = [s for s in specs if (s.pilot, s.world, s.faults, s.seed) == (pick.pilot, pick.world, pick.faults,
+                                                                          pick.seed)]
+    shields = [s.shield for s in cell]
+    chosen = [sh for sh in ("fastslam", "none") if sh in shields] or shields[:2]
+    return [next(s for s in cell if s.shield == sh) for sh in chosen]
+
+
+def write_outputs(out: Path, rows: list[dict], specs: Sequence[EpisodeSpec], order: dict, notes: list[str],
+                  plots: bool, traces: bool) -> list[Path]:
+    """summary.csv, summary.md and (with ``plots``) the PNGs; returns the paths written."""
+    cells = summarize(rows, order)
+    paths = [write_csv(out / "summary.csv", cells)]
+    paths.append(write_markdown(out / "summary.md", cells, notes=notes))
+    if not plots or not cells:
+        return paths
+    from safeteleop_gym.bench import plots as P
+
+    paths.append(P.plot_collision_rates(cells, out / "collision_rate.png"))
+    paths.append(P.plot_clearance(rows, out / "clearance.png"))
+    if traces:
+        try:
+            flights = []
+            examples = _example_flights(specs)
+            for s in examples:
+                row, trace = trace_episode(s)
+                trace["collision"] = row["collision"]
+                flights.append((f"{s.pilot}, shield {s.shield}, seed {s.seed}: {row['outcome']}", trace))
+            title = f"{examples[0].world}: example flights, top view"
+            paths.append(P.plot_trajectories(flights, out / "trajectory.png", title=title))
+        except Exception as e:  # noqa: BLE001  (the statistics are written; a failed example is a warning)
+            print(f"bench: trajectory plot skipped: {type(e).__name__}: {e}", file=sys.stderr)
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``safeteleop bench``; 0 when every episode of the matrix has a row without error."""
+    from tqdm import tqdm
+
+    try:
+        specs, out, notes, order = plan(args)
+        fn = _episode_fn(args.episode_fn)
+        store = EpisodeStore(out, retry_errors=args.retry_errors)
+    except ConfigError as e:
+        print(f"safeteleop bench: error: {e}", file=sys.stderr)
+        return 2
+    with store:
+        try:
+            _check_time_limit(store, specs)
+        except ConfigError as e:
+            print(f"safeteleop bench: error: {e}", file=sys.stderr)
+            return 2
+        todo = [s for s in specs if s.key not in store]
+        for note in notes:
+            print(f"bench: {note}", file=sys.stderr)
+        use_ray = args.ray is not None
+        where = (f"Ray ({args.ray or 'local instance'})" if use_ray
+                 else "this process" if args.workers == 0 else f"{args.workers} worker processes")
+        print(f"bench: {len(specs)} episodes in {len(specs) // max(1, len({s.cell for s in specs}))} seeds x "
+              f"{len({s.cell for s in specs})} cells; {len(specs) - len(todo)} already in {out}; "
+              f"running {len(todo)} on {where}", file=sys.stderr)
+        t0 = time.time()
+        done = errors = collisions = 0
+        interrupted = False
+        if todo:
+            runner = make_runner(args.workers, args.ray or None, use_ray=use_ray,
+                                 episode_timeout=args.episode_timeout)
+            bar = tqdm(total=len(todo), desc="bench", unit="ep", disable=True if args.no_progress else None,
+                       dynamic_ncols=True)
+            try:
+                for row in runner.run(todo, fn):
+                    store.append(row)
+                    done += 1
+                    errors += bool(row.get("error"))
+                    collisions += bool(row.get("collision"))
+                    bar.update()
+                    bar.set_postfix(collisions=collisions, errors=errors, refresh=False)
+            except KeyboardInterrupt:
+                interrupted = True
+            finally:
+                bar.close()
+        wall = time.time() - t0
+        with (out / "runs.jsonl").open("a", encoding="utf-8") as f:
+            f.write(json.dumps({"started": t0, "wall_time_s": wall, "episodes_run": done, "errors": errors,
+                                "matrix_episodes": len(specs), "runner": where, "interrupted": interrupted,
+                                "argv": sys.argv[1:]}) + "\n")
+        if interrupted:
+            print(f"bench: interrupted; {done} finished episodes kept in {out / 'episodes.jsonl'}. "
+                  "Run the same command again to resume.", file=sys.stderr)
+            return 130
+        if done:
+            print(f"bench: {done} episodes in {wall:.1f} s ({wall / done:.3f} s each, wall clock)",
+                  file=sys.stderr)
+        notes = [*notes, f"episode time limit {specs[0].max_time_s:g} s simulated; control period "
+                 f"{specs[0].dt:g} s"]
+        wanted = {s.key for s in specs}
+        rows = [r for r in store.rows if r.get("key") in wanted]
+        paths = write_outputs(out, rows, specs, order, notes, plots=not args.no_plots,
+                              traces=args.episode_fn is None)
+    print("bench: wrote " + ", ".join(str(p) for p in [out / "episodes.jsonl", *paths]), file=sys.stderr)
+    n_err = sum(bool(r.get("error")) for r in rows)
+    if n_err:
+        first = next(r for r in rows if r.get("error"))
+        print(f"bench: {n_err} episode(s) failed, e.g. {first['key']}: {first['error']} "
+              "(see their rows' traceback; --retry-errors runs them again)", file=sys.stderr)
+        return 1
+    return 0

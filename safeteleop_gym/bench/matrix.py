@@ -1,0 +1,155 @@
+"""The benchmark matrix: pilots x shields x worlds x fault profiles x seeds.
+
+One cell of the matrix is a (pilot, shield, world, faults) combination; each cell is flown for
+``episodes`` seeds. Every episode has a stable key (:attr:`EpisodeSpec.key`) built from its
+cell and seed alone, so a rerun into the same output directory can tell which episodes are
+already done, however the matrix was ordered or split between workers.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass
+
+from safeteleop_gym.errors import ConfigError
+
+#: Default control period of the environment, s (DESIGN section 2).
+DEFAULT_DT = 0.05
+
+#: Names the contract fixes (DESIGN section 2). Packages may register more; see ``bench.cli``.
+SHIELD_NAMES = ("none", "reactive", "fastslam", "oracle", "px4")
+PILOT_NAMES = (
+    "straight", "wall-follow", "waypoint", "random", "human-model", "keyboard", "reckless-ppo",
+    "adversarial-ppo",
+)
+WORLD_PRESETS = ("paper-wall", "paper-wall-follow", "room", "warehouse", "corridor", "clutter")
+FAULT_PROFILES = ("none", "mild", "harsh")
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything needed to fly one episode, and nothing that varies from run to run.
+
+    Attributes
+    ----------
+    pilot, shield, world, faults : str
+        Names as given on the command line (``shield="none"`` and ``faults="none"`` mean no
+        shield and no faults). ``world`` may also be a path to a world file.
+    seed : int
+        Seed of the environment reset; the pilot's seed is derived from it
+        (:func:`safeteleop_gym.bench.episode.pilot_seed`).
+    max_steps : int
+        Episode time limit in control periods (truncation after ``max_steps`` steps).
+    dt : float
+        Control period, s; the episode's time limit is ``max_steps * dt`` seconds.
+    """
+
+    pilot: str
+    shield: str
+    world: str
+    faults: str
+    seed: int
+    max_steps: int
+    dt: float = DEFAULT_DT
+
+    def __post_init__(self) -> None:
+        for name in ("pilot", "shield", "world", "faults"):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not value or "|" in value:
+                raise ConfigError(f"{name}: expected a non-empty name without '|', got {value!r}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise ConfigError(f"seed: expected a non-negative integer, got {self.seed!r}")
+        if int(self.max_steps) != self.max_steps or self.max_steps < 1:
+            raise ConfigError(f"max_steps: expected a positive integer, got {self.max_steps!r}")
+        if not self.dt > 0:
+            raise ConfigError(f"dt: expected a positive control period in s, got {self.dt!r}")
+
+    @property
+    def cell(self) -> tuple[str, str, str, str]:
+        """``(pilot, shield, world, faults)``: the cell this episode belongs to."""
+        return (self.pilot, self.shield, self.world, self.faults)
+
+    @property
+    def key(self) -> str:
+        """Stable identity of the episode: ``pilot|shield|world|faults|seed``."""
+        return episode_key(self.pilot, self.shield, self.world, self.faults, self.seed)
+
+    @property
+    def max_time_s(self) -> float:
+        """The episode time limit in simulated seconds."""
+        return self.max_steps * self.dt
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def episode_key(pilot: str, shield: str, world: str, faults: str, seed: int) -> str:
+    """The key of an episode, as stored in every row of ``episodes.jsonl``."""
+    return f"{pilot}|{shield}|{world}|{faults}|{int(seed)}"
+
+
+def row_key(row: dict) -> str:
+    """The episode key of a stored row (its ``key`` field, or rebuilt from the cell fields)."""
+    if "key" in row:
+        return str(row["key"])
+    return episode_key(row["pilot"], row["shield"], row["world"], row.get("faults", "none"), row["seed"])
+
+
+def _unique(values: Iterable[str], field: str) -> tuple[str, ...]:
+    out: list[str] = []
+    for v in values:
+        v = v.strip()
+        if not v:
+            raise ConfigError(f"{field}: empty name in the list")
+        if v not in out:
+            out.append(v)
+    if not out:
+        raise ConfigError(f"{field}: at least one name is needed")
+    return tuple(out)
+
+
+def build_matrix(
+    pilots: Sequence[str],
+    shields: Sequence[str],
+    worlds: Sequence[str],
+    faults: Sequence[str] = ("none",),
+    episodes: int = 10,
+    *,
+    max_steps: int,
+    dt: float = DEFAULT_DT,
+    seed_offset: int = 0,
+) -> list[EpisodeSpec]:
+    """Every episode of a matrix, grouped by environment configuration.
+
+    Episodes are ordered world, faults, shield, pilot, seed, so consecutive episodes share an
+    environment configuration (a worker can reuse its environment) and an interrupted run leaves
+    whole cells done rather than every cell half done.
+
+    Parameters
+    ----------
+    pilots, shields, worlds, faults : sequences of str
+        The axes; duplicates are dropped, order kept.
+    episodes : int
+        Seeds per cell: ``seed_offset, ..., seed_offset + episodes - 1``.
+    max_steps : int
+        Episode time limit in control periods.
+    dt : float
+        Control period, s.
+    seed_offset : int
+        First seed.
+    """
+    if int(episodes) != episodes or episodes < 1:
+        raise ConfigError(f"episodes: expected a positive integer, got {episodes!r}")
+    if int(seed_offset) != seed_offset or seed_offset < 0:
+        raise ConfigError(f"seed_offset: expected a non-negative integer, got {seed_offset!r}")
+    axes = (
+        _unique(worlds, "worlds"), _unique(faults, "faults"), _unique(shields, "shields"),
+        _unique(pilots, "pilots"),
+    )
+    seeds = range(int(seed_offset), int(seed_offset) + int(episodes))
+    return [
+        EpisodeSpec(pilot=p, shield=s, world=w, faults=f, seed=seed, max_steps=int(max_steps), dt=float(dt))
+        for w, f, s, p in itertools.product(*axes)
+        for seed in seeds
+    ]

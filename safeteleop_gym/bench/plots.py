@@ -1,0 +1,183 @@
+"""Figures of a benchmark (matplotlib, Agg backend: no display needed).
+
+- ``collision_rate.png``: collision rate per pilot and shield with Wilson 95 % intervals, one
+  panel per world (rows: fault profiles).
+- ``clearance.png``: histograms of the per-episode minimum clearance, per shield, one panel per world.
+- ``trajectory.png``: example flights seen from above over the world's obstacles and, where the
+  shield keeps one, its map at flight altitude.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
+import numpy as np  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
+
+from safeteleop_gym.bench.summary import SHIELD_ORDER  # noqa: E402
+
+_SHIELD_COLORS = {"none": "#7f7f7f", "reactive": "#ff7f0e", "px4": "#9467bd", "fastslam": "#1f77b4",
+                  "oracle": "#2ca02c"}
+_LEVEL_COLORS = {"none": "#1f77b4", "slow": "#e6b000", "stop": "#d62728", "evasive": "#9400d3"}
+
+
+def _color(shield: str, i: int) -> str:
+    return _SHIELD_COLORS.get(shield, f"C{(i + 5) % 10}")
+
+
+def _ordered(values, order=()) -> list[str]:
+    vals = list(dict.fromkeys(values))
+    return sorted(vals, key=lambda v: (order.index(v) if v in order else len(order), vals.index(v)))
+
+
+def plot_collision_rates(cells: Sequence[Mapping], path: str | os.PathLike) -> Path:
+    """Collision rate (points) and Wilson 95 % interval (bars) per pilot, one colour per shield."""
+    worlds = _ordered(c["world"] for c in cells)
+    faults = _ordered(c["faults"] for c in cells)
+    shields = _ordered((c["shield"] for c in cells), SHIELD_ORDER)
+    pilots = _ordered(c["pilot"] for c in cells)
+    fig, axes = plt.subplots(len(faults), len(worlds), squeeze=False, sharey=True,
+                             figsize=(max(4.0, 0.55 * len(pilots) * len(shields) ** 0.5 + 1.5) * len(worlds),
+                                      3.4 * len(faults) + 0.6))
+    width = 0.8 / max(len(shields), 1)
+    index = {(c["pilot"], c["shield"], c["world"], c["faults"]): c for c in cells}
+    for r, f in enumerate(faults):
+        for col, w in enumerate(worlds):
+            ax = axes[r][col]
+            for i, s in enumerate(shields):
+                xs, ys, lo, hi = [], [], [], []
+                for j, p in enumerate(pilots):
+                    c = index.get((p, s, w, f))
+                    if c is None or not c["n"]:
+                        continue
+                    xs.append(j + (i - (len(shields) - 1) / 2) * width)
+                    ys.append(100 * c["collision_rate"])
+                    lo.append(100 * (c["collision_rate"] - c["collision_ci_low"]))
+                    hi.append(100 * (c["collision_ci_high"] - c["collision_rate"]))
+                if xs:
+                    ax.errorbar(xs, ys, yerr=[lo, hi], fmt="o", ms=4, capsize=2, color=_color(s, i),
+                                label=s if (r, col) == (0, 0) else None)
+            ax.set_xticks(range(len(pilots)), pilots, rotation=30, ha="right")
+            ax.set_ylim(-3, 103)
+            ax.grid(axis="y", alpha=0.3)
+            ax.set_title(w if len(faults) == 1 else f"{w}, faults {f}")
+            if col == 0:
+                ax.set_ylabel("collision rate, % (Wilson 95 %)")
+    fig.legend(loc="upper center", ncol=len(shields), frameon=False, title="shield")
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_clearance(rows: Sequence[Mapping], path: str | os.PathLike, max_m: float = 4.0) -> Path:
+    """Histograms of the minimum clearance of each episode (0 = collision), per shield and world."""
+    ok = [r for r in rows if not r.get("error") and r.get("min_clearance_m") is not None]
+    worlds = _ordered(r["world"] for r in ok) or ["(no episodes)"]
+    shields = _ordered((r["shield"] for r in ok), SHIELD_ORDER)
+    fig, axes = plt.subplots(1, len(worlds), squeeze=False, figsize=(4.2 * len(worlds), 3.4))
+    bins = np.linspace(0.0, max_m, 33)
+    for col, w in enumerate(worlds):
+        ax = axes[0][col]
+        for i, s in enumerate(shields):
+            x = np.array([r["min_clearance_m"] for r in ok if r["world"] == w and r["shield"] == s], float)
+            if x.size:
+                ax.hist(np.clip(x, 0, max_m), bins=bins, histtype="step", lw=1.5, color=_color(s, i),
+                        label=s if col == 0 else None)
+        ax.set_title(w)
+        ax.set_xlabel(f"minimum clearance per episode, m (clipped at {max_m:g})")
+        ax.set_ylabel("episodes" if col == 0 else "")
+        ax.grid(alpha=0.3)
+    if shields:
+        fig.legend(loc="upper center", ncol=len(shields), frameon=False, title="shield")
+    fig.tight_layout(rect=(0, 0, 1, 0.82))
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _draw_world(ax, world) -> None:
+    lo, hi = np.asarray(world.bounds_min, float), np.asarray(world.bounds_max, float)
+    ax.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], fill=False, ls="--", lw=0.8, ec="0.5"))
+    for b in world.boxes:
+        c, h, yaw = np.asarray(b.center, float), np.asarray(b.half_extents, float), float(b.yaw)
+        rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * h[:2]
+        ax.add_patch(Polygon(c[:2] + corners @ rot.T, closed=True, fc="0.25", ec="k", lw=0.5, alpha=0.85))
+    for cyl in world.cylinders:
+        ax.add_patch(Circle(np.asarray(cyl.center, float)[:2], float(cyl.radius), fc="0.25", ec="k", lw=0.5))
+    if world.goal is not None:
+        g = np.asarray(world.goal.position, float)
+        ax.add_patch(Circle(g[:2], float(world.goal.radius), fill=False, ec="#2ca02c", lw=1.5))
+        ax.annotate("goal", g[:2], ha="center", va="center", color="#2ca02c", fontsize=8)
+
+
+def _draw_map(ax, grid, z: float) -> None:
+    from shields.fastslam.classes import FREE, OCCUPIED
+
+    k = int(np.clip(np.floor((z - grid.origin[2]) / grid.resolution), 0, grid.shape[2] - 1))
+    sl = np.asarray(grid.data[:, :, k])
+    img = np.full(sl.shape, np.nan)
+    img[sl == FREE] = 0
+    img[sl == OCCUPIED] = 1
+    x0, y0 = grid.origin[:2]
+    x1, y1 = grid.upper[:2]
+    ax.imshow(img.T, origin="lower", extent=(x0, x1, y0, y1), cmap=ListedColormap(["#cfe8cf", "#e39a9a"]),
+              vmin=0, vmax=1, interpolation="nearest", alpha=0.8, zorder=0)
+
+
+def plot_trajectories(flights: Sequence[tuple[str, Mapping[str, Any]]], path: str | os.PathLike,
+                      title: str = "") -> Path:
+    """Top-down view of example flights.
+
+    Parameters
+    ----------
+    flights : sequence of (label, trace)
+        Traces from :func:`safeteleop_gym.bench.episode.trace_episode`: ``positions`` (T, 3) m,
+        ``levels`` (T,), optional ``world`` and ``map``. The first trace with a ``map`` draws it
+        (green free, red occupied, blank unknown) at the altitude of its start.
+    """
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    world = next((t["world"] for _, t in flights if t.get("world") is not None), None)
+    mapped = next((t for _, t in flights if t.get("map") is not None), None)
+    if mapped is not None:
+        _draw_map(ax, mapped["map"], float(np.nanmedian(mapped["positions"][:, 2])))
+    if world is not None:
+        _draw_world(ax, world)
+    styles = ["-", "--", ":", "-."]
+    for i, (label, t) in enumerate(flights):
+        p = np.asarray(t["positions"], float)
+        ax.plot(p[:, 0], p[:, 1], styles[i % 4], color="0.2" if i else "k", lw=1.2, label=label, zorder=3)
+        levels = np.asarray(t.get("levels", ["none"] * len(p)))
+        for lv, col in _LEVEL_COLORS.items():
+            m = levels == lv
+            if lv != "none" and m.any():
+                ax.scatter(p[m, 0], p[m, 1], s=6, color=col, zorder=4,
+                           label=f"shield: {lv}" if not any(h.get_label() == f"shield: {lv}"
+                                                            for h in ax.collections) else None)
+        ax.plot(*p[0, :2], "o", color="k", ms=5, zorder=5)
+        ax.plot(*p[-1, :2], "x", color="#d62728" if t.get("collision") else "k", ms=8, mew=2, zorder=5)
+    if world is not None:
+        lo, hi = np.asarray(world.bounds_min, float), np.asarray(world.bounds_max, float)
+        ax.set_xlim(lo[0] - 0.5, hi[0] + 0.5)
+        ax.set_ylim(lo[1] - 0.5, hi[1] + 0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x, m")
+    ax.set_ylabel("y, m")
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

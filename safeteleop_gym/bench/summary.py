@@ -1,0 +1,209 @@
+"""Per-cell statistics of a benchmark: ``summary.csv`` and ``summary.md``.
+
+A cell is one (pilot, shield, world, faults) combination. Error rows are counted (``n_errors``)
+but excluded from every statistic. The collision rate carries a Wilson score interval, which
+(unlike the normal approximation) stays inside [0, 1] and is not degenerate at 0 or n
+collisions — the usual case for a good shield.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safeteleop_gym.bench.episode import LEVELS
+
+Z_95 = 1.959963984540054  # standard normal quantile 0.975
+CELL_FIELDS = ("pilot", "shield", "world", "faults")
+CLEARANCE_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
+#: Display order of shields: the baselines first, then the paper's, then the bound.
+SHIELD_ORDER = ("none", "reactive", "px4", "fastslam", "oracle")
+
+SUMMARY_COLUMNS = (
+    *CELL_FIELDS, "n", "n_errors", "collisions", "collision_rate", "collision_ci_low", "collision_ci_high",
+    "collisions_per_min", "success_rate", "success_ci_low", "success_ci_high", "time_to_goal_s",
+    "time_to_goal_s_median", "mean_speed_mps", "intervention_rate", "mean_command_deviation",
+    *(f"frac_{lv}" for lv in LEVELS), "min_clearance_min_m",
+    *(f"min_clearance_p{round(q * 100):02d}_m" for q in CLEARANCE_QUANTILES), "sim_time_s",
+)
+
+
+def wilson_interval(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``k / n``.
+
+    .. math::
+        \\frac{\\hat p + z^2/2n \\pm z\\sqrt{\\hat p(1-\\hat p)/n + z^2/4n^2}}{1 + z^2/n}
+
+    (Wilson 1927; Brown, Cai & DasGupta 2001 recommend it over the Wald interval).
+
+    Returns
+    -------
+    (low, high) : floats in [0, 1]; ``(0, 1)`` when ``n == 0``.
+    """
+    if n < 0 or k < 0 or k > n:
+        raise ValueError(f"k, n: need 0 <= k <= n, got k={k}, n={n}")
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    # Clamp rounding: the exact interval contains 0 when k == 0 and 1 when k == n.
+    low = 0.0 if k == 0 else max(0.0, centre - half)
+    high = 1.0 if k == n else min(1.0, centre + half)
+    return low, high
+
+
+def _mean(values: Iterable[Any]) -> float | None:
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    return float(np.mean(v)) if v else None
+
+
+def _rank(order: Sequence[str] | None, value: str) -> tuple[int, str]:
+    if order and value in order:
+        return (order.index(value), value)
+    return (len(order or ()), value)
+
+
+def summarize(rows: Iterable[Mapping], order: Mapping[str, Sequence[str]] | None = None) -> list[dict]:
+    """One dict per cell with the columns of :data:`SUMMARY_COLUMNS`.
+
+    Parameters
+    ----------
+    rows : iterable of episode rows (as stored in ``episodes.jsonl``)
+    order : dict, optional
+        Display order per axis (``{"pilot": [...], "shield": [...], ...}``); cells are sorted by
+        world, faults, pilot, shield in that order (shields default to :data:`SHIELD_ORDER`),
+        names not listed after the listed ones, alphabetically.
+    """
+    order = {"shield": SHIELD_ORDER, **(order or {})}
+    cells: dict[tuple, list[Mapping]] = {}
+    for row in rows:
+        cell = (row["pilot"], row["shield"], row["world"], row.get("faults", "none"))
+        cells.setdefault(cell, []).append(row)
+
+    def sort_key(cell: tuple) -> tuple:
+        p, s, w, f = cell
+        return (_rank(order.get("world"), w), _rank(order.get("faults"), f),
+                _rank(order.get("pilot"), p), _rank(order.get("shield"), s))
+
+    out = []
+    for cell in sorted(cells, key=sort_key):
+        group = cells[cell]
+        ok = [r for r in group if not r.get("error")]
+        n = len(ok)
+        k = sum(bool(r["collision"]) for r in ok)
+        wins = sum(bool(r["success"]) for r in ok)
+        lo, hi = wilson_interval(k, n)
+        slo, shi = wilson_interval(wins, n)
+        minutes = sum(float(r["sim_time_s"]) for r in ok) / 60.0
+        events = sum(float(r.get("collisions_per_min") or 0.0) * float(r["sim_time_s"]) / 60.0 for r in ok)
+        ttg = [float(r["time_to_goal_s"]) for r in ok if r.get("time_to_goal_s") is not None]
+        clear = np.array([float(r["min_clearance_m"]) for r in ok if r.get("min_clearance_m") is not None])
+        s: dict[str, Any] = dict(zip(CELL_FIELDS, cell, strict=True))
+        s.update(
+            n=n, n_errors=len(group) - n, collisions=k,
+            collision_rate=k / n if n else None, collision_ci_low=lo, collision_ci_high=hi,
+            collisions_per_min=round(events) / minutes if minutes > 0 else None,
+            success_rate=wins / n if n else None, success_ci_low=slo, success_ci_high=shi,
+            time_to_goal_s=float(np.mean(ttg)) if ttg else None,
+            time_to_goal_s_median=float(np.median(ttg)) if ttg else None,
+            mean_speed_mps=_mean(r.get("mean_speed_mps") for r in ok),
+            intervention_rate=_mean(r.get("intervention_rate") for r in ok),
+            mean_command_deviation=_mean(r.get("mean_command_deviation") for r in ok),
+            min_clearance_min_m=float(clear.min()) if clear.size else None,
+            sim_time_s=_mean(r.get("sim_time_s") for r in ok),
+        )
+        for lv in LEVELS:
+            s[f"frac_{lv}"] = _mean(r.get(f"frac_{lv}") for r in ok)
+        for q in CLEARANCE_QUANTILES:
+            s[f"min_clearance_p{round(q * 100):02d}_m"] = float(np.quantile(clear, q)) if clear.size else None
+        out.append(s)
+    return out
+
+
+def write_csv(path: str | os.PathLike, cells: Sequence[Mapping]) -> Path:
+    """``summary.csv``: one line per cell, the columns of :data:`SUMMARY_COLUMNS`; empty = no value."""
+    path = Path(path)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for c in cells:
+            w.writerow({k: ("" if c.get(k) is None else c[k]) for k in SUMMARY_COLUMNS})
+    return path
+
+
+def _pct(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:.0f}"
+
+
+def _num(x: float | None, fmt: str = ".2f") -> str:
+    return "–" if x is None else format(x, fmt)
+
+
+def _rate(c: Mapping) -> str:
+    if not c["n"]:
+        return "–"
+    return f"{_pct(c['collision_rate'])} [{_pct(c['collision_ci_low'])}–{_pct(c['collision_ci_high'])}]"
+
+
+def _table(header: Sequence[str], lines: Sequence[Sequence[str]], right_from: int) -> list[str]:
+    align = ["---" if i < right_from else "---:" for i in range(len(header))]
+    return ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|",
+            *("| " + " | ".join(line) + " |" for line in lines)]
+
+
+def markdown(cells: Sequence[Mapping], title: str = "Benchmark summary", notes: Sequence[str] = ()) -> str:
+    """A readable report: collision rates pivoted by shield, then every statistic per cell."""
+    out = [f"# {title}", ""]
+    n_total = sum(c["n"] for c in cells)
+    n_err = sum(c["n_errors"] for c in cells)
+    errors = f", {n_err} error rows (excluded)" if n_err else ""
+    out += [f"{n_total} episodes in {len(cells)} cells{errors}. "
+            "Collision rate in % with its Wilson 95 % interval.", ""]
+    out += [f"- {note}" for note in notes]
+    if notes:
+        out.append("")
+    shields = list(dict.fromkeys(c["shield"] for c in cells))
+    many_faults = len({c["faults"] for c in cells}) > 1
+    rows: dict[tuple, dict[str, Mapping]] = {}
+    for c in cells:
+        rows.setdefault((c["world"], c["faults"], c["pilot"]), {})[c["shield"]] = c
+    head = ["world", *(["faults"] if many_faults else []), "pilot", *shields]
+    lines = []
+    for (w, f, p), by_shield in rows.items():
+        lines.append([w, *([f] if many_faults else []), p,
+                      *(_rate(by_shield[s]) if s in by_shield else "" for s in shields)])
+    out += ["## Collision rate (%) by shield", ""]
+    out += _table(head, lines, right_from=len(head) - len(shields))
+    out += ["", "## Every cell", "",
+            "n: episodes; success and intervention in %; time to goal (mean over successes) and "
+            "sim time in s; speed in m/s; clearance (minimum per episode, m) as p5 / median / p95; "
+            "levels: % of steps at slow / stop / evasive.", ""]
+    head = ["world", *(["faults"] if many_faults else []), "pilot", "shield", "n", "collision %",
+            "coll./min", "success %", "time to goal", "speed", "interv. %", "clearance", "slow/stop/evasive"]
+    lines = []
+    for c in cells:
+        clearance = "/".join(_num(c.get(f"min_clearance_p{q}_m")) for q in ("05", "50", "95"))
+        levels = "/".join(_pct(c.get(f"frac_{lv}")) for lv in ("slow", "stop", "evasive"))
+        lines.append([
+            c["world"], *([c["faults"]] if many_faults else []), c["pilot"], c["shield"],
+            f"{c['n']}" + (f" (+{c['n_errors']} err)" if c["n_errors"] else ""), _rate(c),
+            _num(c["collisions_per_min"]), _pct(c["success_rate"]), _num(c["time_to_goal_s"], ".1f"),
+            _num(c["mean_speed_mps"]), _pct(c["intervention_rate"]), clearance, levels,
+        ])
+    out += _table(head, lines, right_from=4 if many_faults else 3)
+    return "\n".join(out) + "\n"
+
+
+def write_markdown(path: str | os.PathLike, cells: Sequence[Mapping], **kw) -> Path:
+    """``summary.md``: :func:`markdown` written to ``path``."""
+    path = Path(path)
+    path.write_text(markdown(cells, **kw), encoding="utf-8")
+    return path
