@@ -103,3 +103,9 @@ def test_fake_shield_lowers_collisions_and_rows_are_complete():
     rate = {sh: np.mean([r["collision"] for r in rows if r["shield"] == sh]) for sh in ("none", "fastslam")}
     assert rate["none"] == 1.0 and rate["fastslam"] < 0.5
     assert all(r["error"] is None for r in rows)
+
+
+def fake_paced_episode(spec: EpisodeSpec) -> dict:
+    """The fake at a pace a kill can interrupt (20 ms per episode)."""
+    time.sleep(0.02)
+    return fake_episode(spec)
