@@ -136,9 +136,9 @@ class Quadrotor:
         except (TypeError, ValueError):
             msg = f"command: expected 4 numbers (vx, vy, vz, yaw_rate), got {command!r}"
             raise ActionError(msg) from None
-        # cmd @ cmd is finite for any sane command; only when it is not, look closer (it may overflow).
-        if not math.isfinite(cmd @ cmd) and not np.isfinite(cmd).all():
-            raise ActionError(f"command: must be finite, got {cmd.tolist()}")
+        c0, c1, c2, c3 = cmd.tolist()
+        if not (math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2) and math.isfinite(c3)):
+            raise ActionError(f"command: must be finite, got {[c0, c1, c2, c3]}")
         if not (isinstance(dt, (float, int)) and math.isfinite(dt) and dt > 0):
             dt = _finite_scalar(dt, "dt")
             if not dt > 0:
