@@ -77,8 +77,9 @@ class QuadrotorParams:
         Centre of mass to rotor axis, m. The Iris SDF puts the rotors at (+-0.13, +-0.20..0.22) m,
         0.239-0.255 m from the centre; modelled as a symmetric X of 0.25 m.
     hull_radius : float
-        Radius of the collision sphere the simulator uses for the hull, m. 0.3 m covers the frame
-        and the rotor hubs; the Iris prop tips (0.128 m radius, Iris SDF) reach about 0.38 m.
+        Radius of the collision sphere the simulator uses for the hull, m. 0.38 m: the Iris prop
+        tips (0.128 m radius, Iris SDF) reach about 0.38 m from the centre, so a prop strike counts
+        as a collision.
     motor_constant : float
         Thrust per rotor ``f = motor_constant * omega**2``, N/(rad/s)^2. Iris SDF ``motorConstant``.
     moment_constant : float
@@ -135,7 +136,7 @@ class QuadrotorParams:
     mass: float = 1.5
     inertia: tuple[float, float, float] = (0.029125, 0.029125, 0.055225)
     arm_length: float = 0.25
-    hull_radius: float = 0.3
+    hull_radius: float = 0.38
     motor_constant: float = 5.84e-6
     moment_constant: float = 0.06
     min_rotor_speed: float = 100.0
