@@ -150,6 +150,18 @@ def goal_vector(obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray | None:
     return vec
 
 
+def height(obs: np.ndarray, info: Mapping[str, Any]) -> float | None:
+    """Height, m: ``info["position"][2]`` where known, else the observed altitude (0 means none)."""
+    position = info_vector(info, "position")
+    if position is not None:
+        return float(position[2])
+    obs = np.asarray(obs, dtype=np.float64).reshape(-1)
+    if obs.size < _TAIL or (obs.size - _TAIL) % 2:
+        return None
+    z = float(obs[-_TAIL])
+    return z if np.isfinite(z) and z > 0 else None
+
+
 def velocity(obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
     """Vehicle velocity, world frame, m/s: ground truth where known, else the observation's, else 0."""
     v = info_vector(info, "velocity")

@@ -24,6 +24,7 @@ from agents.base import (
     SmoothNoise,
     check_positive,
     goal_vector,
+    height,
     velocity_to_action,
 )
 from safeteleop_gym.errors import ConfigError
@@ -123,8 +124,8 @@ class WallFollowPilot(BasePilot):
     from the face of a wall that runs along x from -2 m to 42 m at y = 9 m. At 5 m/s the approach
     covers that in under 2 s, so 4 s leave a shield time to bring the vehicle to rest at the wall
     (the paper's first near collision; an unshielded pilot's crash). 4 s along the wall at 5 m/s
-    cover at most 20 m, well inside the wall's length. 1.5 s of separation back off 6-7 m from a
-    stop ~1.3 m from the wall (the paper's stopping distance), out of the 5 m sonar range, so only
+    cover at most 20 m, well inside the wall's length. 1.5 s of separation (and the vehicle's
+    momentum when it turns back) take it 6-7 m from the wall, out of the 5 m sonar range, so only
     the map remembers the wall; the re-approach then pushes into it until the episode ends: the
     paper's second near collision, where memory lets the shield stop earlier.
 
@@ -246,6 +247,12 @@ class RandomPilot(BasePilot):
     The action is the process clipped to ``[-1, 1]``; an episode starts from the stationary
     distribution (mid-manoeuvre, not from rest).
 
+    Random vertical commands integrate to a random walk in height, so left alone the pilot would
+    mostly test the floor. With ``altitude_gain`` > 0 the vertical channel also pulls toward the
+    height the episode started at, ``vz += altitude_gain (z_0 - z) / max_vertical_speed``
+    (``z`` from ``info["position"]``, else the observed altitude), so the wandering stays mostly
+    horizontal, among the obstacles.
+
     Parameters
     ----------
     time_constant : float
@@ -256,8 +263,13 @@ class RandomPilot(BasePilot):
         spend its episodes on the floor or leaving the volume through the top.
     mu : float or 4 numbers
         Mean command; default 0.
+    altitude_gain : float
+        Gain of the pull toward the starting height, 1/s; default 1 (a 1 s time constant); 0 turns
+        it off.
     dt : float
         Control period, s (the environment's ``dt``).
+    max_vertical_speed : float
+        The environment's vertical scale, m/s.
     seed : int or None
         Seed of the generator the noise is drawn from.
     """
@@ -269,10 +281,15 @@ class RandomPilot(BasePilot):
         time_constant: float = 2.0,
         sigma: float | Sequence[float] = (0.6, 0.6, 0.2, 0.3),
         mu: float | Sequence[float] = 0.0,
+        altitude_gain: float = 1.0,
         dt: float = DEFAULT_DT,
+        max_vertical_speed: float = DEFAULT_MAX_VERTICAL_SPEED,
         seed: int | None = None,
     ) -> None:
-        check_positive("random", time_constant=time_constant, dt=dt)
+        check_positive("random", time_constant=time_constant, dt=dt, max_vertical_speed=max_vertical_speed)
+        if not (isinstance(altitude_gain, (int, float, np.floating)) and 0 <= altitude_gain < np.inf):
+            raise ConfigError(f"random.altitude_gain: must be a finite number >= 0, got {altitude_gain!r}")
+        self._altitude_gain = float(altitude_gain) / float(max_vertical_speed)
         self._mu = self._channels("random.mu", mu)
         self._noise = SmoothNoise(self._channels("random.sigma", sigma, nonneg=True), time_constant, dt)
         super().__init__(seed)
@@ -290,6 +307,14 @@ class RandomPilot(BasePilot):
 
     def _reset_state(self) -> None:
         self._noise.reset()
+        self._z0: float | None = None
 
     def _act(self, obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
-        return self._mu + self._noise.sample(self.rng)
+        a = self._mu + self._noise.sample(self.rng)
+        if self._altitude_gain:
+            z = height(obs, info)
+            if z is not None:
+                if self._z0 is None:
+                    self._z0 = z
+                a[2] += self._altitude_gain * (self._z0 - z)
+        return a

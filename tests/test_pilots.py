@@ -317,3 +317,16 @@ def test_human_model_steering_noise_is_bounded_and_smooth():
     heading = np.arctan2(a[:, 1], a[:, 0])
     assert 0.08 < heading.std() < 0.25  # ~0.15 rad, the documented default
     assert np.max(np.abs(np.diff(heading))) < 0.1  # a stick moves smoothly
+
+
+def test_random_holds_its_starting_height():
+    def spread(gain: float) -> float:
+        p = RandomPilot(altitude_gain=gain, seed=2)
+        z, zs = 1.5, []
+        for _ in range(4000):
+            z += p.act(np.zeros(26), {"position": np.array([0.0, 0.0, z])})[2] * 2.0 * 0.05
+            zs.append(z)
+        return float(np.sqrt(np.mean((np.array(zs) - 1.5) ** 2)))
+
+    held, free = spread(1.0), spread(0.0)
+    assert held < 0.6 and free > 3 * held
