@@ -186,12 +186,16 @@ _pilots: dict[str, Any] = {}
 
 
 def env_kwargs(spec: EpisodeSpec) -> dict[str, Any]:
-    """The ``gym.make`` keyword arguments of an episode (task ``goal``, the spec's time limit)."""
+    """The ``gym.make`` keyword arguments of an episode (task ``goal``, the spec's time limit).
+
+    The env truncates itself at ``time_limit`` simulated seconds; :func:`fly` also stops after
+    ``max_steps`` steps, whichever env it is given.
+    """
     kw: dict[str, Any] = {
         "world": spec.world,
         "task": "goal",
         "shield": None if spec.shield == "none" else spec.shield,
-        "max_episode_steps": spec.max_steps,
+        "time_limit": spec.max_time_s,
     }
     if spec.faults != "none":
         kw["faults"] = spec.faults
@@ -372,7 +376,7 @@ def trace_episode(spec: EpisodeSpec) -> tuple[dict[str, Any], dict[str, Any]]:
         trace: dict[str, Any] = {}
         row = fly(env, make_pilot(spec.pilot), spec, trace)
         trace["positions"] = np.array(trace["positions"], dtype=np.float64).reshape(-1, 3)
-        trace["world"] = _find_attr(env, ("world",))
+        trace["world"] = getattr(env.unwrapped, "world", None)
         trace["map"] = shield_map(env)
         return row, trace
     finally:
