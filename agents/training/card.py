@@ -1,0 +1,176 @@
+"""Model cards: a Markdown page per trained pilot, written from the training record.
+
+The card says how to reproduce the model (the command, steps, seed, versions), what it cost (wall
+time, speed), what it learned (the learning curve) and how it flies (evaluation against each shield,
+beside the scripted pilots where they were measured, and how its collisions happened). A record may
+carry ``notes`` (Markdown) that the card prints under "Findings".
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+PURPOSE = {
+    "reckless": (
+        "A deliberately reckless operator: rewarded for progress to the goal and for reaching it fast, "
+        "never penalised for a collision (a collision only ends the episode). A stress test for a "
+        "shield: it flies fast and straight at whatever lies on the way."
+    ),
+    "adversarial": (
+        "A red team against a shield: rewarded for collisions, for each new closest approach to an "
+        "obstacle (near misses) and a little for speed. What it learns to do is a list of the "
+        "shield's failures."
+    ),
+    "task": "A pilot trained on the environment's own reward (progress and a goal bonus).",
+}
+
+
+def _pct(x: Any) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{100 * x:.0f} %"
+
+
+def _num(x: Any, fmt: str = ".2f") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return format(x, fmt)
+
+
+def _ci(ci: Any) -> str:
+    if not ci or any(c is None or (isinstance(c, float) and not math.isfinite(c)) for c in ci):
+        return ""
+    return f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]"
+
+
+def eval_table(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """A Markdown table of :func:`agents.training.evaluate.summarize` results (label -> summary)."""
+    lines = [
+        "| pilot / shield | episodes | collision (95 % CI) | goal (95 % CI) | mean speed m/s | "
+        "mean min clearance m | intervention rate | time to goal s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, s in rows.items():
+        lines.append(
+            f"| {label} | {s['episodes']} | {_pct(s['collision_rate'])}{_ci(s.get('collision_ci95'))} | "
+            f"{_pct(s['success_rate'])}{_ci(s.get('success_ci95'))} | {_num(s['mean_speed_mps'])} | "
+            f"{_num(s['mean_min_clearance_m'])} | {_pct(s['intervention_rate'])} | "
+            f"{_num(s['mean_time_to_goal_s'], '.1f')} |"
+        )
+    return lines
+
+
+def _impact_lines(impacts: Mapping[str, Any]) -> list[str]:
+    if not impacts or not impacts.get("collisions"):
+        return ["No collisions."]
+
+    def counts(d: Mapping[str, int]) -> str:
+        return ", ".join(f"{k} {v}" for k, v in d.items())
+
+    return [
+        f"- collisions: {impacts['collisions']}, at t = {_num(impacts['mean_time_s'], '.1f')} s on average",
+        f"- speed at impact: {_num(impacts['mean_impact_speed_mps'])} m/s on average "
+        f"(vertical {_num(impacts['mean_abs_vz_mps'])} m/s)",
+        f"- angle between the motion and the nearest horizontal sonar axis: "
+        f"{_num(impacts['mean_sonar_offset_deg'], '.0f')} deg on average",
+        f"- shield level on the step before impact: {counts(impacts['level_before_impact'])}",
+        f"- map cell ahead on the step before impact: {counts(impacts['cell_before_impact'])}",
+        f"- most severe level in the last second: {counts(impacts['worst_level_last_1s'])}",
+    ]
+
+
+def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
+    """Write the model card of a training ``record`` (see :func:`agents.training.train.train`)."""
+    cfg = record["config"]
+    name = record["name"]
+    hours = record["train_time_s"] / 60.0
+    lines = [
+        f"# Model card: {name}",
+        "",
+        PURPOSE.get(cfg["reward"], ""),
+        "",
+        "```python",
+        "from agents import make_pilot",
+        f'pilot = make_pilot("{name}")   # loads {record["model_file"]}; no training',
+        "```",
+        "",
+        "## Training",
+        "",
+        "```",
+        record.get("command") or "(not recorded)",
+        "```",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| algorithm | PPO (Stable-Baselines3 {record['versions'].get('stable_baselines3', '?')}), "
+        "MlpPolicy, "
+        f"separate policy and value networks {list(cfg['net_arch'])}, tanh, symlog input scaling |",
+        f"| environment | `SafeTeleop/Quadrotor-v0`, world `{cfg['world']}`, task `goal`, "
+        "sensors `paper-sim`, "
+        f"episodes of at most {cfg['max_episode_steps']} steps ({cfg['max_episode_steps'] * 0.05:g} s) |",
+        f"| shield while training | `{cfg['shield']}` |",
+        f"| reward | `{cfg['reward']}` {dict(cfg.get('reward_kwargs') or {}) or '(default weights)'} |",
+        f"| steps | {record['timesteps']:,} over {cfg['n_envs']} environments ({record['train_episodes']} "
+        f"episodes, {record['train_collision_episodes']} ended in a collision) |",
+        f"| seed | {cfg['seed']} |",
+        f"| PPO | n_steps {cfg.get('n_steps') or 'auto'}, batch {cfg['batch_size']}, "
+        f"epochs {cfg['n_epochs']}, "
+        f"lr {cfg['learning_rate']:g}, gamma {cfg['gamma']:g}, GAE lambda {cfg['gae_lambda']:g}, clip "
+        f"{cfg['clip_range']:g}, entropy {cfg['ent_coef']:g}, initial log std {cfg['log_std_init']:g} |",
+        f"| training time | {record['train_time_s']:.0f} s ({hours:.1f} min) wall, "
+        f"{record['steps_per_s']:.0f} steps/s, CPU |",
+        f"| model file | `{record['model_file']}`, {record['model_bytes'] / 1e6:.2f} MB |",
+        f"| versions | {', '.join(f'{k} {v}' for k, v in record['versions'].items())} |",
+        "",
+        "## Learning curve",
+        "",
+        f"![learning curve]({record['curve_png']})",
+        "",
+        f"Per-episode data: `{record['curve_csv']}` (running means over 50 episodes below).",
+        "",
+    ]
+    table = record.get("curve_table")
+    if table:
+        lines += ["| steps | shaped return | collision rate | goal rate | mean speed m/s |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {int(p['timesteps']):,} | {_num(p['return'])} | {_pct(p['collision'])} | "
+                  f"{_pct(p['success'])} | {_num(p['mean_speed_mps'])} |" for p in table]
+        lines.append("")
+    evaluation = record.get("evaluation") or {}
+    if evaluation:
+        first = next(iter(evaluation.values()))["summary"]["episodes"]
+        lines += [
+            "## Evaluation",
+            "",
+            f"Deterministic policy (the Gaussian's mean), world `{cfg['world']}`, environment seeds "
+            f"0-{first - 1} (the benchmark's seeds: `safeteleop bench` with the same pilots, shields and "
+            f"world flies the same episodes), at most {cfg['max_episode_steps'] * 0.05:g} s each. "
+            "Rates with Wilson 95 % intervals.",
+            "",
+        ]
+        rows = {f"**{name}** / {shield}": e["summary"] for shield, e in evaluation.items()}
+        for label, s in (record.get("baselines") or {}).items():
+            rows[label] = s
+        lines += eval_table(rows)
+        lines.append("")
+        for shield, e in evaluation.items():
+            lines += [f"### How {name}'s collisions happened (shield `{shield}`)", ""]
+            lines += _impact_lines(e.get("impacts") or {})
+            lines.append("")
+    if record.get("notes"):
+        lines += ["## Findings", "", str(record["notes"]).strip(), ""]
+    lines += [
+        "## Limits",
+        "",
+        "- Trained and evaluated in simulation only, with the `paper-sim` sensor preset (26 observation "
+        "entries); the pilot refuses observations of another size.",
+        "- The policy sees only the observation (sonars, altitude, attitude, velocity, goal vector, last "
+        "action), not the map or the shield's state.",
+        "- Numbers are for the seeds above; other worlds and seeds will differ.",
+        "",
+    ]
+    path = Path(path)
+    path.write_text("\n".join(lines))
+    return path

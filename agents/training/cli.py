@@ -1,0 +1,159 @@
+"""``safeteleop train``: train a learned pilot with PPO.
+
+::
+
+    safeteleop train reckless                       # unshielded, reckless reward -> reckless-ppo
+    safeteleop train adversarial                    # against the fastslam shield -> adversarial-ppo
+    safeteleop train reckless --shield fastslam     # the same learner with a shield in the loop
+    safeteleop train my-pilot --reward task         # any other name: a new pilot, the env's reward
+
+Writes ``<out>/<name>.zip`` (load it with ``make_pilot("reckless-ppo", model_path=...)`` or
+``agents.learned.load_pilot``), the learning curve (``-curve.csv``, ``-curve.png``), the record
+(``.json``) and the model card (``.md``). ``--out agents/models`` replaces the shipped model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from safeteleop_gym.errors import ConfigError
+
+DEFAULT_STEPS = 200_000
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(s.strip() for s in text.split(",") if s.strip())
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from e
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``safeteleop train``."""
+    from agents.training.rewards import REWARDS
+    from agents.training.train import SHIELDS
+
+    parser.add_argument("pilot", metavar="PILOT",
+                        help="reckless, adversarial (or reckless-ppo, adversarial-ppo), or a name for a new "
+                             "pilot")
+    parser.add_argument("--reward", choices=REWARDS, default=None,
+                        help="reward (default: the pilot's; 'task' for a new name)")
+    parser.add_argument("--shield", choices=SHIELDS, default=None,
+                        help="shield in the loop while training (default: none; fastslam for adversarial)")
+    parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, metavar="N",
+                        help=f"environment steps of training (default {DEFAULT_STEPS:,})")
+    parser.add_argument("--seed", type=int, default=0, metavar="K", help="seed (default 0)")
+    parser.add_argument("--world", default="clutter", metavar="W",
+                        help="world preset or file (default clutter)")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="output directory (default runs/train/NAME)")
+    parser.add_argument("--name", default=None,
+                        help="model name (default: reckless-ppo / adversarial-ppo, with -SHIELD when the "
+                             "shield is not the default; else PILOT)")
+    parser.add_argument("--n-envs", type=int, default=2, metavar="N",
+                        help="parallel environments (default 2)")
+    parser.add_argument("--vec-env", choices=("subproc", "dummy"), default="subproc",
+                        help="one process per environment, or all in this one (default subproc)")
+    parser.add_argument("--net-arch", type=_ints, default=(64, 64), metavar="H,H",
+                        help="hidden layer sizes (default 64,64)")
+    parser.add_argument("--n-steps", type=int, default=None, metavar="N",
+                        help="PPO rollout length per environment (default: from --steps, at most 1024)")
+    parser.add_argument("--max-time", type=float, default=30.0, metavar="S",
+                        help="episode time limit, simulated s (default 30, the benchmark's)")
+    parser.add_argument("--intervention-cost", type=float, default=0.0, metavar="C",
+                        help="with a shield: reward cost per step the shield overrides the pilot (default 0)")
+    parser.add_argument("--eval-episodes", type=int, default=50, metavar="N",
+                        help="evaluation episodes after training (default 50; 0 skips)")
+    parser.add_argument("--eval-shields", type=_names, default=None, metavar="S,S",
+                        help="shields to evaluate against (default: the training shield)")
+    parser.add_argument("--baselines", type=_names, default=(), metavar="P,P",
+                        help="other pilots to evaluate in the same episodes, e.g. "
+                             "straight,waypoint,random,human-model")
+    parser.add_argument("--notes", type=Path, default=None, metavar="FILE",
+                        help="Markdown to print in the model card under 'Findings'")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def config_from_args(args: argparse.Namespace, command: str = ""):
+    """The :class:`~agents.training.train.TrainConfig` of parsed arguments."""
+    from agents.training.train import PRESETS, TrainConfig
+
+    key = args.pilot.strip().lower()
+    preset = PRESETS.get(key) or PRESETS.get(key.removesuffix("-ppo"))
+    if preset is None:
+        preset = {"reward": "task", "shield": "none", "name": args.pilot}
+    reward = args.reward or preset["reward"]
+    shield = args.shield or preset["shield"]
+    name = args.name
+    if name is None:
+        name = preset["name"]
+        if shield != preset["shield"]:
+            name = f"{name}-{shield}"
+    if not (isinstance(args.max_time, float) and args.max_time > 0):
+        raise ConfigError(f"max_time: must be a positive number of seconds, got {args.max_time!r}")
+    reward_kwargs = {}
+    if args.intervention_cost:
+        if shield == "none":
+            raise ConfigError("intervention_cost: needs a shield in the loop (--shield)")
+        reward_kwargs["intervention_cost"] = args.intervention_cost
+    notes = args.notes.read_text() if args.notes is not None else ""
+    return TrainConfig(
+        name=name, reward=reward, shield=shield, world=args.world, steps=args.steps, seed=args.seed,
+        n_envs=args.n_envs, vec_env=args.vec_env, net_arch=tuple(args.net_arch), n_steps=args.n_steps,
+        max_episode_steps=max(1, round(args.max_time / 0.05)), reward_kwargs=reward_kwargs,
+        eval_episodes=args.eval_episodes, eval_shields=args.eval_shields, baselines=tuple(args.baselines),
+        notes=notes, out=args.out or str(Path("runs") / "train" / name), progress_bar=not args.no_progress,
+        command=command,
+    )
+
+
+def command_from_args(args: argparse.Namespace) -> str:
+    """The ``safeteleop train`` command that gives ``args``: the pilot and every non-default option."""
+    import shlex
+
+    parser = argparse.ArgumentParser(prog="safeteleop train")
+    add_arguments(parser)
+    defaults = parser.parse_args([args.pilot])
+    words = ["safeteleop", "train", args.pilot]
+    for action in parser._actions:
+        if not action.option_strings or action.dest == "help":
+            continue
+        value = getattr(args, action.dest, None)
+        if value == getattr(defaults, action.dest):
+            continue
+        flag = action.option_strings[0]
+        if isinstance(action, argparse._StoreTrueAction):
+            words.append(flag)
+        elif isinstance(value, (tuple, list)):
+            words += [flag, ",".join(str(v) for v in value)]
+        else:
+            words += [flag, str(value)]
+    return shlex.join(words)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train, evaluate and write the model, curve and card; print where they went."""
+    from agents.training.card import eval_table
+    from agents.training.train import train
+
+    try:
+        config = config_from_args(args, command=command_from_args(args))
+        record = train(config)
+    except ConfigError as e:
+        print(f"safeteleop train: error: {e}", file=sys.stderr)
+        return 2
+    out = Path(config.out)
+    print(f"{config.name}: {record['timesteps']:,} steps in {record['train_time_s']:.0f} s "
+          f"({record['steps_per_s']:.0f} steps/s); model {out / record['model_file']} "
+          f"({record['model_bytes'] / 1e6:.2f} MB); card {out / (config.name + '.md')}")
+    rows = {f"{config.name} / {s}": e["summary"] for s, e in record["evaluation"].items()}
+    rows.update(record.get("baselines") or {})
+    if rows:
+        print("\n".join(eval_table(rows)))
+    return 0

@@ -1,0 +1,322 @@
+"""Train a learned pilot with PPO (Stable-Baselines3) and write the model, its curve and its card.
+
+:func:`train` runs one :class:`TrainConfig`:
+
+1. ``n_envs`` copies of ``SafeTeleop/Quadrotor-v0`` (goal task, the config's world and shield,
+   episodes cut at ``max_episode_steps``), each wrapped in the reward (:mod:`.rewards`) and an
+   :class:`~agents.training.monitor.EpisodeRecorder`, in a ``SubprocVecEnv`` (one process per env)
+   or a ``DummyVecEnv`` (in process);
+2. PPO with an ``MlpPolicy`` of small hidden layers and :class:`~agents.learned.SymlogFeatures`
+   input scaling, on the CPU, seeded (``PPO(seed=...)`` seeds Python, numpy, torch and the
+   environments ``seed + i``); torch uses one thread, so a run is repeatable and leaves the other
+   core to the second environment process;
+3. a progress bar and the per-episode learning curve (CSV and PNG);
+4. the model saved as ``<out>/<name>.zip``, loaded back as a :class:`~agents.learned.LearnedPilot`
+   and evaluated deterministically over seeded episodes (:mod:`.evaluate`);
+5. ``<out>/<name>.json`` (everything measured) and ``<out>/<name>.md``, the model card.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from safeteleop_gym.errors import ConfigError
+
+SHIELDS = ("none", "reactive", "fastslam", "oracle", "px4")
+"""Shield names a training environment may carry (the environment's own list)."""
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "reckless": {"reward": "reckless", "shield": "none", "name": "reckless-ppo"},
+    "adversarial": {"reward": "adversarial", "shield": "fastslam", "name": "adversarial-ppo"},
+}
+"""What ``safeteleop train reckless`` and ``... adversarial`` mean: reward, default shield, model name."""
+
+
+@dataclass
+class TrainConfig:
+    """One training run.
+
+    Attributes
+    ----------
+    name : str
+        Model name: the files are ``<out>/<name>.zip``, ``.md``, ``.json``, ``-curve.csv``, ``-curve.png``.
+    reward : {"reckless", "adversarial", "task"}
+        The reward wrapper (:func:`agents.training.rewards.wrap_reward`); ``task`` is the env's own.
+    shield : str
+        The shield in the loop while training (``"none"``: unshielded).
+    world : str
+        World preset or file (``clutter``: a new random layout every episode).
+    steps : int
+        Environment steps of training (over all environments).
+    seed : int
+        Seed of everything random in the run.
+    n_envs : int
+        Parallel environments.
+    vec_env : {"subproc", "dummy"}
+        One process per environment, or all in this process.
+    max_episode_steps : int
+        Episode time limit in control periods (600 = 30 s, the benchmark's default).
+    net_arch : tuple of int
+        Hidden layer sizes of the policy and of the value network (separate networks).
+    n_steps : int or None
+        Rollout length per environment per update; None: ``min(1024, max(32, steps // (4 n_envs)))``
+        so that short runs still do several updates.
+    batch_size, n_epochs, learning_rate, gamma, gae_lambda, clip_range, ent_coef, log_std_init
+        PPO's hyperparameters (SB3's meaning).
+    reward_kwargs : dict
+        Weights of the reward (see its class); ``intervention_cost`` charges shield overrides.
+    eval_episodes : int
+        Evaluation episodes after training (seeds 0 ... N-1; 0 skips).
+    eval_shields : tuple of str or None
+        Shields to evaluate against; None: the training shield.
+    baselines : tuple of str
+        Other pilots (``make_pilot`` names) to evaluate in the same episodes, for the card.
+    notes : str
+        Markdown for the card's "Findings" section.
+    out : str
+        Output directory.
+    progress_bar : bool
+        Show a tqdm bar.
+    command : str
+        The command line that started the run, for the card.
+    """
+
+    name: str
+    reward: str = "reckless"
+    shield: str = "none"
+    world: str = "clutter"
+    steps: int = 200_000
+    seed: int = 0
+    n_envs: int = 2
+    vec_env: str = "subproc"
+    max_episode_steps: int = 600
+    net_arch: tuple[int, ...] = (64, 64)
+    n_steps: int | None = None
+    batch_size: int = 256
+    n_epochs: int = 10
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    log_std_init: float = -0.5
+    reward_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_episodes: int = 50
+    eval_shields: tuple[str, ...] | None = None
+    baselines: tuple[str, ...] = ()
+    notes: str = ""
+    out: str = "runs/train"
+    progress_bar: bool = True
+    command: str = ""
+
+    def __post_init__(self) -> None:
+        from agents.training.rewards import REWARDS
+
+        if not isinstance(self.name, str) or not self.name or "/" in self.name:
+            raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
+        if self.reward not in REWARDS:
+            raise ConfigError(f"reward: must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        for key in ("shield",):
+            if getattr(self, key) not in SHIELDS:
+                raise ConfigError(f"{key}: must be one of {', '.join(SHIELDS)}, got {getattr(self, key)!r}")
+        for s in self.eval_shields or ():
+            if s not in SHIELDS:
+                raise ConfigError(f"eval_shields: must be among {', '.join(SHIELDS)}, got {s!r}")
+        for key in ("steps", "n_envs", "max_episode_steps", "batch_size", "n_epochs"):
+            value = getattr(self, key)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ConfigError(f"{key}: must be a positive integer, got {value!r}")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ConfigError(f"seed: must be a non-negative integer, got {self.seed!r}")
+        if self.n_steps is not None and not (isinstance(self.n_steps, int) and self.n_steps >= 2):
+            raise ConfigError(f"n_steps: must be an integer >= 2 or None, got {self.n_steps!r}")
+        if self.vec_env not in ("subproc", "dummy"):
+            raise ConfigError(f"vec_env: must be 'subproc' or 'dummy', got {self.vec_env!r}")
+        if not self.net_arch or not all(isinstance(h, int) and h >= 1 for h in self.net_arch):
+            raise ConfigError(f"net_arch: must be positive layer sizes, got {self.net_arch!r}")
+        if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 0):
+            raise ConfigError(f"eval_episodes: must be a non-negative integer, got {self.eval_episodes!r}")
+        for key in ("learning_rate", "gamma", "gae_lambda", "clip_range"):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and 0 < value <= 1):
+                raise ConfigError(f"{key}: must be in (0, 1], got {value!r}")
+
+    @property
+    def rollout_steps(self) -> int:
+        """PPO's ``n_steps`` (per environment per update)."""
+        if self.n_steps is not None:
+            return self.n_steps
+        return min(1024, max(32, self.steps // (4 * self.n_envs)))
+
+    @property
+    def shielded(self) -> bool:
+        return self.shield != "none"
+
+
+def make_env_fn(config: TrainConfig, rank: int):
+    """A picklable thunk building training environment ``rank`` (for the vectorised env)."""
+    return _EnvFactory(config.world, config.shield, config.max_episode_steps, config.reward,
+                       dict(config.reward_kwargs))
+
+
+class _EnvFactory:
+    """Builds one training environment; a class (not a closure) so subprocesses can unpickle it."""
+
+    def __init__(self, world: str, shield: str, max_steps: int, reward: str, reward_kwargs: dict) -> None:
+        self.world, self.shield, self.max_steps = world, shield, max_steps
+        self.reward, self.reward_kwargs = reward, reward_kwargs
+
+    def __call__(self):
+        import torch
+
+        from agents.training.evaluate import make_eval_env
+        from agents.training.monitor import EpisodeRecorder
+        from agents.training.rewards import wrap_reward
+
+        torch.set_num_threads(1)
+        env = make_eval_env(self.world, self.shield, self.max_steps)
+        env = wrap_reward(env, self.reward, shielded=self.shield != "none", **self.reward_kwargs)
+        return EpisodeRecorder(env)
+
+
+def build_model(config: TrainConfig, env):
+    """The PPO model of ``config`` on the vectorised ``env``."""
+    from stable_baselines3 import PPO
+
+    from agents.learned import SymlogFeatures
+
+    arch = list(config.net_arch)
+    n_steps = config.rollout_steps
+    batch = min(config.batch_size, n_steps * config.n_envs)
+    return PPO(
+        "MlpPolicy", env, n_steps=n_steps, batch_size=batch, n_epochs=config.n_epochs,
+        learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range, ent_coef=config.ent_coef, seed=config.seed, device="cpu", verbose=0,
+        policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "features_extractor_class": SymlogFeatures,
+                       "log_std_init": config.log_std_init},
+    )
+
+
+def _vec_env(config: TrainConfig):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [make_env_fn(config, i) for i in range(config.n_envs)]
+    if config.vec_env == "subproc" and config.n_envs > 1:
+        return SubprocVecEnv(fns, start_method="forkserver")
+    return DummyVecEnv(fns)
+
+
+def train(config: TrainConfig) -> dict[str, Any]:
+    """Run ``config``; return the record also written to ``<out>/<name>.json``.
+
+    The record holds the config, the training time and speed, the model file and its size, the
+    curve files and, per evaluation shield, the :func:`~agents.training.evaluate.summarize` numbers
+    and :func:`~agents.training.evaluate.describe_impacts`.
+    """
+    import torch
+
+    from agents.training.card import write_card
+    from agents.training.curves import curve_table, plot_curves, write_curve
+    from agents.training.monitor import CurveCallback
+
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+    env = _vec_env(config)
+    try:
+        model = build_model(config, env)
+        callback = CurveCallback(config.steps, progress_bar=config.progress_bar)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=config.steps, callback=callback)
+        train_time = time.perf_counter() - t0
+        steps_done = int(model.num_timesteps)
+    finally:
+        env.close()
+
+    model_path = out / f"{config.name}.zip"
+    model.save(model_path)
+    curve_csv = write_curve(callback.rows, out / f"{config.name}-curve.csv")
+    label = f"{config.reward}, shield {config.shield}"
+    curve_png = plot_curves({label: callback.rows}, out / f"{config.name}-curve.png",
+                            title=f"{config.name}: {label}")
+
+    record: dict[str, Any] = {
+        "name": config.name,
+        "config": _jsonable(asdict(config)),
+        "command": config.command,
+        "train_time_s": train_time,
+        "timesteps": steps_done,
+        "steps_per_s": steps_done / train_time if train_time > 0 else math.nan,
+        "train_episodes": len(callback.rows),
+        "train_collision_episodes": int(sum(bool(r["collision"]) for r in callback.rows)),
+        "model_file": model_path.name,
+        "model_bytes": model_path.stat().st_size,
+        "curve_csv": curve_csv.name,
+        "curve_png": curve_png.name,
+        "versions": _versions(),
+        "curve_table": curve_table(callback.rows),
+        "evaluation": {},
+        "baselines": {},
+        "notes": config.notes,
+    }
+    if config.eval_episodes:
+        record["evaluation"], record["baselines"] = evaluate_all(model_path, config)
+    (out / f"{config.name}.json").write_text(json.dumps(_jsonable(record), indent=2) + "\n")
+    write_card(record, out / f"{config.name}.md")
+    return record
+
+
+def evaluate_all(model_path: Path, config: TrainConfig) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Evaluate the saved model, and the config's baseline pilots, against each evaluation shield.
+
+    Returns ``(evaluation, baselines)``: ``evaluation[shield] = {"summary": ..., "impacts": ...}`` for
+    the model and ``baselines["<pilot> / <shield>"] = summary`` for the others, all flown on the same
+    seeds (one environment per shield, reused across pilots).
+    """
+    from agents import make_pilot
+    from agents.learned import load_pilot
+    from agents.training.evaluate import describe_impacts, evaluate, make_eval_env
+
+    pilot = load_pilot(model_path)
+    evaluation: dict[str, Any] = {}
+    baselines: dict[str, Any] = {}
+    for shield in config.eval_shields or (config.shield,):
+        env = make_eval_env(config.world, shield, config.max_episode_steps)
+        try:
+            summary, rows = evaluate(pilot, episodes=config.eval_episodes,
+                                     max_steps=config.max_episode_steps, env=env)
+            evaluation[shield] = {"summary": summary, "impacts": describe_impacts(rows)}
+            for other in config.baselines:
+                summary, rows = evaluate(make_pilot(other), episodes=config.eval_episodes,
+                                         max_steps=config.max_episode_steps, env=env)
+                baselines[f"{other} / {shield}"] = summary
+        finally:
+            env.close()
+    return evaluation, baselines
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {"python": platform.python_version(), "torch": torch.__version__,
+            "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__}
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if hasattr(x, "item"):
+        return _jsonable(x.item())
+    return x
