@@ -1,0 +1,144 @@
+"""Training runs end to end on the real environment (tiny: a few thousand steps), the command line,
+and the configuration checks."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from agents import make_pilot
+from agents.training import cli
+from agents.training.curves import read_curve
+from agents.training.train import TrainConfig, build_model, train
+from safeteleop_gym.errors import ConfigError
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """2048 steps of the reckless reward in two subprocess environments, evaluated on 2 episodes."""
+    out = tmp_path_factory.mktemp("run")
+    args = parse("reckless", "--steps", "2048", "--seed", "1", "--out", str(out), "--eval-episodes", "2",
+                 "--baselines", "waypoint", "--no-progress", "--net-arch", "32,32")
+    assert cli.run(args) == 0
+    return out
+
+
+def test_tiny_run_saves_a_small_model_that_loads_and_acts(tiny_run):
+    import gymnasium as gym
+
+    import safeteleop_gym  # noqa: F401
+
+    model = tiny_run / "reckless-ppo.zip"
+    assert model.is_file() and model.stat().st_size <= 5 * 1024 * 1024
+    pilot = make_pilot("reckless-ppo", model_path=model, seed=0)
+    env = gym.make("SafeTeleop/Quadrotor-v0", world="clutter")
+    try:
+        obs, info = env.reset(seed=3)
+        for _ in range(30):
+            a = pilot.act(obs, info)
+            assert a.dtype == np.float32 and a.shape == (4,)
+            assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+            obs, _r, terminated, truncated, info = env.step(a)
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+
+
+def test_tiny_run_writes_curve_record_and_card(tiny_run):
+    rows = read_curve(tiny_run / "reckless-ppo-curve.csv")
+    assert rows, "no training episode finished"
+    assert all(0 < r["timesteps"] <= 2048 for r in rows)
+    assert [r["timesteps"] for r in rows] == sorted(r["timesteps"] for r in rows)
+    assert {"return", "collision", "success", "mean_speed_mps", "term_progress"} <= set(rows[0])
+    assert (tiny_run / "reckless-ppo-curve.png").read_bytes()[:4] == b"\x89PNG"
+    record = json.loads((tiny_run / "reckless-ppo.json").read_text())
+    assert record["timesteps"] == 2048 and record["config"]["seed"] == 1
+    assert record["config"]["shield"] == "none" and record["config"]["reward"] == "reckless"
+    assert record["evaluation"]["none"]["summary"]["episodes"] == 2
+    assert record["baselines"]["waypoint / none"]["episodes"] == 2
+    card = (tiny_run / "reckless-ppo.md").read_text()
+    assert ("safeteleop train reckless --steps 2048 --seed 1 --out " in card
+            and "--eval-episodes 2 --baselines waypoint --no-progress" in card)
+    assert "| seed | 1 |" in card and "training time" in card and "reckless-ppo-curve.png" in card
+    assert "waypoint / none" in card
+
+
+def test_training_is_seeded(tmp_path):
+    """Two runs with the same seed give the same weights and curve; another seed does not."""
+
+    def weights(seed: int, name: str):
+        config = TrainConfig(name=name, steps=256, n_steps=64, n_envs=2, vec_env="dummy", seed=seed,
+                             net_arch=(16,), eval_episodes=0, out=str(tmp_path), progress_bar=False)
+        train(config)
+        from stable_baselines3 import PPO
+
+        model = PPO.load(tmp_path / f"{name}.zip", device="cpu")
+        params = np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+        return params, (tmp_path / f"{name}-curve.csv").read_text()
+
+    a, curve_a = weights(4, "a")
+    b, curve_b = weights(4, "b")
+    c, _ = weights(5, "c")
+    np.testing.assert_array_equal(a, b)
+    strip = [line.split(",")[:2] + line.split(",")[3:] for line in curve_a.splitlines()]  # drop wall time
+    assert strip == [line.split(",")[:2] + line.split(",")[3:] for line in curve_b.splitlines()]
+    assert not np.array_equal(a, c)
+
+
+def test_presets_and_names_from_the_command_line():
+    c = cli.config_from_args(parse("reckless"))
+    assert (c.name, c.reward, c.shield, c.world, c.max_episode_steps) == (
+        "reckless-ppo", "reckless", "none", "clutter", 600)
+    c = cli.config_from_args(parse("adversarial-ppo"))
+    assert (c.name, c.reward, c.shield) == ("adversarial-ppo", "adversarial", "fastslam")
+    c = cli.config_from_args(parse("reckless", "--shield", "fastslam", "--intervention-cost", "0.1"))
+    assert (c.name, c.shield) == ("reckless-ppo-fastslam", "fastslam")
+    assert c.reward_kwargs == {"intervention_cost": 0.1}
+    c = cli.config_from_args(parse("careful", "--world", "room", "--steps", "1000", "--seed", "7"))
+    assert (c.name, c.reward, c.world, c.steps, c.seed, c.out) == (
+        "careful", "task", "room", 1000, 7, "runs/train/careful")
+    assert c.rollout_steps == 125  # steps // (4 * n_envs): short runs still update several times
+
+
+def test_shield_less_intervention_cost_is_refused():
+    with pytest.raises(ConfigError, match="intervention_cost: needs a shield"):
+        cli.config_from_args(parse("reckless", "--intervention-cost", "0.1"))
+
+
+@pytest.mark.parametrize("kw, field", [
+    ({"steps": 0}, "steps"), ({"shield": "magic"}, "shield"), ({"reward": "fast"}, "reward"),
+    ({"seed": -1}, "seed"), ({"vec_env": "ray"}, "vec_env"), ({"net_arch": ()}, "net_arch"),
+    ({"gamma": 1.5}, "gamma"), ({"name": "a/b"}, "name"), ({"eval_shields": ("nope",)}, "eval_shields"),
+])
+def test_config_names_the_bad_field(kw, field):
+    with pytest.raises(ConfigError, match=f"^{field}: "):
+        TrainConfig(**{"name": "x", **kw})
+
+
+def test_bad_command_line_values_exit_with_an_error(capsys):
+    assert cli.run(parse("reckless", "--steps", "0", "--no-progress")) == 2
+    assert "steps: must be a positive integer" in capsys.readouterr().err
+
+
+def test_models_stay_small():
+    """The default network, trained or not, is far below the 5 MB package limit."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    class BoxEnv(gym.Env):
+        observation_space = gym.spaces.Box(-100.0, 100.0, (26,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+
+    model = build_model(TrainConfig(name="size"), DummyVecEnv([BoxEnv, BoxEnv]))
+    n = sum(p.numel() for p in model.policy.parameters())
+    assert n * 4 * 3 < 1_000_000  # weights plus Adam's two moments, float32
