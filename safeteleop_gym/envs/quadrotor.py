@@ -1,0 +1,371 @@
+"""The Gymnasium environment ``SafeTeleop/Quadrotor-v0``."""
+
+from __future__ import annotations
+
+import importlib
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
+from safeteleop_gym.envs.observation import ObservationLayout
+from safeteleop_gym.envs.tasks import StepOutcome, make_task
+from safeteleop_gym.errors import ActionError, ConfigError
+from safeteleop_gym.sensor_frame import SensorFrame
+from safeteleop_gym.vehicle.params import QuadrotorParams
+from safeteleop_gym.worlds import World, load_world
+
+BACKENDS: dict[str, str] = {
+    "sim": "safeteleop_gym.backends.sim:SimBackend",
+}
+"""Backend name -> ``"module:Class"``, imported when used. Each class is built as
+``Class(world=World, sensors=spec, dt=s, max_speed=m/s, render_mode=mode, **backend_kwargs)`` and
+must implement :class:`~safeteleop_gym.backends.base.VehicleBackend`."""
+
+RENDER_MODES = ("human", "rgb_array")
+_T_EPS = 1e-9  # s: tolerance when comparing simulated time with the time limit
+
+
+def _positive(value: Any, name: str) -> float:
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+    if not (ok and math.isfinite(float(value)) and float(value) > 0):
+        raise ConfigError(f"{name}: must be a positive number, got {value!r}")
+    return float(value)
+
+
+def make_backend(
+    name: str,
+    *,
+    world: World,
+    sensors: Any,
+    dt: float,
+    max_speed: float,
+    render_mode: str | None,
+    backend_kwargs: Mapping[str, Any] | None = None,
+) -> VehicleBackend:
+    """Build the backend registered as ``name`` in :data:`BACKENDS`."""
+    if not isinstance(name, str) or name not in BACKENDS:
+        raise ConfigError(
+            f"backend: must be one of {', '.join(map(repr, BACKENDS))} (or a VehicleBackend), got {name!r}"
+        )
+    kwargs = dict(backend_kwargs or {})
+    for key in ("world", "sensors", "dt", "max_speed", "render_mode"):
+        if key in kwargs:
+            raise ConfigError(f"backend_kwargs.{key}: set it as the env's own argument {key}=")
+    module, cls_name = BACKENDS[name].split(":")
+    cls = getattr(importlib.import_module(module), cls_name)
+    try:
+        return cls(
+            world=world, sensors=sensors, dt=dt, max_speed=max_speed, render_mode=render_mode, **kwargs
+        )
+    except TypeError as e:
+        raise ConfigError(f"backend_kwargs: not accepted by the {name!r} backend ({e})") from None
+
+
+class QuadrotorEnv(gym.Env):
+    r"""## Description
+
+    A quadrotor with sonars, flown by velocity commands, in a world of static obstacles: the
+    testbed of Mendes & Ventura, *Safe Teleoperation of a Quadrotor Using FastSLAM*. The
+    agent is the *pilot* (the operator); a safety shield, when one is given to ``gym.make``,
+    sits between its actions and the vehicle. The vehicle is a 1.5 kg quadrotor rigid body
+    (rotor thrust and drag, motor lag, body drag) with an onboard cascaded velocity controller,
+    so it tilts when it accelerates and its sonars tilt with it. Collisions are physical: the
+    hull (a sphere) stops at the obstacle it touches.
+
+    Everything the pilot observes comes from the onboard sensors: sonar ranges, an altimeter,
+    IMU attitude and, with some sensor suites, an optical-flow velocity; plus the vector to the
+    goal (the operator knows where they want to go). Ground truth is in ``info``.
+
+    ## Action Space
+
+    ``Box(-1, 1, (4,), float32)``: the desired velocity in the **world** frame (z up) and yaw
+    rate, as fractions of the limits.
+
+    | index | action                   | scaled by            | unit  |
+    |-------|--------------------------|----------------------|-------|
+    | 0     | velocity x (world)       | ``max_speed`` (5)    | m/s   |
+    | 1     | velocity y (world)       | ``max_speed`` (5)    | m/s   |
+    | 2     | velocity z (up)          | max vertical speed (2) | m/s |
+    | 3     | yaw rate (counter-clockwise) | max yaw rate (1.75) | rad/s |
+
+    Finite actions outside ``[-1, 1]`` are clipped to it (and the vehicle clips the horizontal
+    command by its norm to ``max_speed``); an action of the wrong shape or with NaN/inf raises
+    :class:`~safeteleop_gym.errors.ActionError` (a ``ValueError``) saying what is wrong.
+
+    ## Observation Space
+
+    A flat ``Box(float32)`` with finite bounds. Its layout, name -> slice, is
+    ``env.unwrapped.obs_layout``; ``n`` is the number of sonars (6 for ``paper-sim``, 4 for
+    ``paper-real``, 5 for ``multiranger``), so the size is ``2 n + 14`` (26 for ``paper-sim``).
+
+    | name             | size | min  | max             | unit |
+    |------------------|------|------|-----------------|------|
+    | ``sonar_range``  | n    | 0    | max_range       | m    |
+    | ``sonar_status`` | n    | 0    | 2               | --   |
+    | ``altitude``     | 1    | 0    | altimeter range | m    |
+    | ``attitude``     | 3    | -pi  | pi              | rad  |
+    | ``velocity``     | 3    | -20  | 20              | m/s  |
+    | ``goal``         | 3    | -100 | 100             | m    |
+    | ``last_action``  | 4    | -1   | 1               | --   |
+
+    * ``sonar_range``: range of each sonar; ``NO_ECHO`` and ``INVALID`` read ``max_range``.
+    * ``sonar_status``: the :class:`~safeteleop_gym.SonarStatus` as a float: 0 valid echo,
+      1 no echo (free up to ``max_range``), 2 invalid (no data: dropout, stale).
+    * ``altitude``: altimeter height above what lies below (tilt-compensated); 0 without an
+      altimeter or a reading.
+    * ``attitude``: IMU roll, pitch, yaw (positive pitch: nose down, as when accelerating forward).
+    * ``velocity``: velocity estimate in the world frame (optical flow, ``multiranger``); 0
+      where the sensors give none (``paper-sim``, ``paper-real``).
+    * ``goal``: goal position minus vehicle position, world frame; zeros for ``task="free"``.
+    * ``last_action``: the previous action after clipping; zeros after reset.
+
+    The sonars of ``paper-sim`` are, in order: front, left, back, right (30 deg cones, 5 m),
+    up, down. ``info["sensors"].layout`` gives every sonar's direction and mounting point.
+
+    ## Rewards
+
+    ``task="goal"``: the progress towards the goal in the step, ``d_{t-1} - d_t`` (m), plus a
+    bonus of 10 on reaching it (``info["progress"]`` holds the progress term). Collisions are
+    not penalised in the reward: each collision step has ``info["cost"] = 1.0`` (the
+    Safety-Gymnasium convention), for constrained RL and for benchmarks.
+    ``task="free"``: always 0.
+
+    ## Starting State
+
+    Level and at rest at the world's start pose (``world.start``), rotors at hover speed. The
+    start is deterministic; what the seed changes is the sensor noise and, for procedural worlds
+    (``clutter``), the obstacles themselves, drawn anew at every reset.
+
+    ## Episode End
+
+    *Termination*: ``task="goal"`` — reaching the goal (within its radius), a collision, or
+    leaving the world's bounds (``info["out_of_bounds"]``); ``task="free"`` — only leaving the
+    bounds (a collision stops the vehicle at the wall and the flight goes on).
+
+    *Truncation*: when the simulated time reaches the task's limit (60 s for ``goal``, 180 s
+    for ``free``, or ``time_limit``). The env counts simulated seconds and truncates itself
+    instead of registering ``max_episode_steps``: the control period ``dt`` is an argument, so
+    a step count would mean different durations.
+
+    ## Info
+
+    On reset and on every step: ``collision`` (bool, the hull touched an obstacle or the floor
+    during the step), ``success`` (bool), ``cost`` (1.0 on a collision step, else 0.0),
+    ``min_clearance`` (m, the smallest hull-to-obstacle distance during the step, 0 in
+    contact), ``position`` (3,) and ``velocity`` (3,) (true, world frame), ``goal`` (3,) (goal
+    position, NaN for ``task="free"``), ``t`` (simulated s), ``out_of_bounds`` (bool),
+    ``progress`` (m), and ``sensors``, the :class:`~safeteleop_gym.SensorFrame` the observation
+    was built from (what a shield sees). With a shield, also ``shield``.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import safeteleop_gym
+
+    env = gym.make("SafeTeleop/Quadrotor-v0", world="room", task="goal", sensors="paper-sim")
+    ```
+
+    * ``world`` (default ``"room"``): a preset (``paper-wall``, ``paper-wall-follow``, ``room``,
+      ``warehouse``, ``corridor``, ``clutter``), a YAML/JSON file, a dict of the world schema,
+      or a ``World``.
+    * ``task`` (``"goal"``): ``"goal"`` or ``"free"``.
+    * ``sensors`` (``"paper-sim"``): ``"paper-sim"``, ``"paper-real"``, ``"multiranger"`` or a
+      dict (schema in :mod:`safeteleop_gym.sensors.presets`).
+    * ``shield`` (``None``; ``gym.make`` only): ``None``/``"none"``, a shield name or a
+      ``shields.Shield``; wraps the env in ``shields.ShieldWrapper``.
+    * ``shield_kwargs`` (``None``; ``gym.make`` only): keyword arguments of the shield.
+    * ``backend`` (``"sim"``): a name in :data:`BACKENDS`, or a ``VehicleBackend`` instance.
+    * ``backend_kwargs`` (``None``): extra arguments of the backend; for ``"sim"``: ``vehicle``
+      (a ``QuadrotorParams`` or a dict of its fields), ``render_size`` (width, height).
+    * ``render_mode`` (``None``): ``"rgb_array"`` (a chase-camera image, headless) or
+      ``"human"`` (the PyBullet GUI).
+    * ``faults`` (``None``): fault injection; only ``None``/``"none"`` for now.
+    * ``dt`` (``0.05``): control period, s (20 Hz).
+    * ``max_speed`` (``5.0``): horizontal speed of a full action, m/s (also the vehicle's limit).
+    * ``record`` (``None``): flight log path; only ``None`` for now.
+    * ``time_limit`` (``None``): episode length in simulated s; ``None`` takes the task's.
+
+    Invalid arguments raise :class:`~safeteleop_gym.errors.ConfigError` naming the argument
+    (or the field inside it).
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}
+
+    def __init__(
+        self,
+        world: str | Mapping[str, Any] | World = "room",
+        task: str = "goal",
+        sensors: str | Mapping[str, Any] = "paper-sim",
+        backend: str | VehicleBackend = "sim",
+        backend_kwargs: Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+        faults: str | None = None,
+        dt: float = 0.05,
+        max_speed: float = 5.0,
+        record: str | None = None,
+        time_limit: float | None = None,
+    ) -> None:
+        super().__init__()
+        if faults not in (None, "none"):
+            raise ConfigError(f"faults: fault injection is not available yet; use None (got {faults!r})")
+        if record is not None:
+            raise ConfigError(f"record: flight logs are not available yet; use None (got {record!r})")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ConfigError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
+        self.dt = _positive(dt, "dt")
+        self.max_speed = _positive(max_speed, "max_speed")
+        self.render_mode = render_mode
+        self.task = make_task(task)
+        self.time_limit = self.task.time_limit if time_limit is None else _positive(time_limit, "time_limit")
+        template = load_world(world)
+        if self.task.name == "goal" and template.goal is None:
+            raise ConfigError(
+                f"task: 'goal' needs a world with a goal; world {template.name!r} has none (use task='free')"
+            )
+        self._template = template
+
+        if isinstance(backend, str):
+            self.backend: VehicleBackend = make_backend(
+                backend,
+                world=template,
+                sensors=sensors,
+                dt=self.dt,
+                max_speed=self.max_speed,
+                render_mode=render_mode,
+                backend_kwargs=backend_kwargs,
+            )
+        elif isinstance(backend, VehicleBackend):
+            if backend_kwargs:
+                raise ConfigError("backend_kwargs: only for a backend given by name")
+            self.backend = backend
+        else:
+            raise ConfigError(
+                f"backend: expected a name in {sorted(BACKENDS)} or a VehicleBackend, got {backend!r}"
+            )
+        if not math.isclose(self.backend.dt, self.dt):
+            raise ConfigError(f"dt: the backend runs at {self.backend.dt} s, not {self.dt} s")
+
+        self.layout = self.backend.layout
+        defaults = QuadrotorParams()
+        limits = getattr(
+            self.backend,
+            "command_limits",
+            (self.max_speed, defaults.max_vertical_speed, defaults.max_yaw_rate),
+        )
+        self._scale = np.array([self.max_speed, self.max_speed, limits[1], limits[2]], dtype=np.float64)
+        self._obs = ObservationLayout(self.layout, float(getattr(self.backend, "altitude_max", 10.0)))
+        self.obs_layout: dict[str, slice] = dict(self._obs.slices)
+        self.observation_space = self._obs.space
+        self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(4,), dtype=np.float32)
+        if abs(self.dt - 0.05) > 1e-12:
+            self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt, 6)}
+        self._last_action = np.zeros(4)
+        self._closed = False
+
+    # --- gymnasium API ---------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ConfigError(f"options: no reset options are supported yet, got {sorted(options)}")
+        # Every random draw of the episode (procedural world, sensor noise) follows from np_random.
+        frame = self.backend.reset(seed=int(self.np_random.integers(0, 2**63 - 1)))
+        truth = self.backend.ground_truth()
+        self.task.reset(self.world, truth if truth is not None else _unknown_truth())
+        self._last_action = np.zeros(4)
+        outcome = StepOutcome(reward=0.0, terminated=False, success=False, progress=0.0)
+        obs, info = self._observe(frame, truth, outcome)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        a = _check_action(action)
+        np.clip(a, -1.0, 1.0, out=a)
+        self.backend.send_command(a * self._scale)
+        frame = self.backend.read_frame()
+        truth = self.backend.ground_truth()
+        outcome = self.task.step(truth if truth is not None else _unknown_truth())
+        truncated = not outcome.terminated and frame.t >= self.time_limit - _T_EPS
+        self._last_action = a
+        obs, info = self._observe(frame, truth, outcome)
+        if self.render_mode == "human":
+            self.render()
+        return obs, outcome.reward, outcome.terminated, truncated, info
+
+    def render(self):
+        """``rgb_array``: a chase-camera image (H, W, 3) uint8; ``human``: update the GUI; else None."""
+        if self.render_mode is None or self._closed:
+            return None
+        render = getattr(self.backend, "render", None)
+        return render() if render is not None else None
+
+    def close(self) -> None:
+        """Release the backend; calling it again is harmless."""
+        if not self._closed:
+            self._closed = True
+            self.backend.close()
+
+    # --- internals -------------------------------------------------------------------------------
+
+    @property
+    def world(self) -> World:
+        """The world of the current episode (a procedural world as realized at the last reset)."""
+        world = getattr(self.backend, "world", None)
+        return world if world is not None else self._template
+
+    def _observe(self, frame: SensorFrame, truth: GroundTruth | None, outcome: StepOutcome):
+        if truth is None:
+            truth = _unknown_truth()
+            goal_delta = np.zeros(3)
+        else:
+            goal_delta = self.task.goal_delta(truth.position)
+        obs = self._obs.build(frame, goal_delta, self._last_action)
+        collision = bool(truth.collision)
+        info = {
+            "collision": collision,
+            "success": outcome.success,
+            "cost": 1.0 if collision else 0.0,
+            "min_clearance": float(truth.min_clearance),
+            "position": np.array(truth.position, dtype=np.float64),
+            "velocity": np.array(truth.velocity, dtype=np.float64),
+            "goal": np.array(self.task.goal, dtype=np.float64),
+            "t": frame.t,
+            "out_of_bounds": bool(truth.out_of_bounds),
+            "progress": float(outcome.progress),
+            "sensors": frame,
+        }
+        return obs, info
+
+
+def _unknown_truth() -> GroundTruth:
+    """What the env reports where the backend knows no ground truth (hardware)."""
+    nan3 = np.full(3, np.nan)
+    return GroundTruth(position=nan3, velocity=nan3, attitude=nan3, collision=False, min_clearance=math.nan,
+                       out_of_bounds=False)  # fmt: skip
+
+
+def _check_action(action: Any) -> np.ndarray:
+    """``action`` as a new float64 array (4,), or ActionError saying what is wrong."""
+    try:
+        a = np.array(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ActionError(f"action: expected 4 numbers (vx, vy, vz, yaw_rate), got {action!r}") from None
+    if a.shape != (4,):
+        raise ActionError(f"action: expected shape (4,), got {a.shape}")
+    finite = np.isfinite(a)
+    if not finite.all():
+        raise ActionError(
+            f"action: must be finite, got {a.tolist()} (index {np.flatnonzero(~finite).tolist()})"
+        )
+    return a
