@@ -235,3 +235,39 @@ def test_replay_backend_arguments(tmp_path):
         b.send_command(np.array([np.inf, 0, 0, 0]))
     b.close()
     b.close()
+
+
+def test_a_recorded_fastslam_episode_replays_with_every_decision_equal(tmp_path):
+    """The must-show: a shield run offline on the recorded frames makes exactly its live decisions."""
+    shields = pytest.importorskip("shields", reason="needs the shields package (issue 4)")
+    if not hasattr(shields, "ShieldWrapper"):
+        pytest.skip("needs shields.ShieldWrapper (issue 4)")
+    from safeteleop_gym.envs.quadrotor import QuadrotorEnv
+
+    path = tmp_path / "fastslam.jsonl.gz"
+    rng = np.random.default_rng(5)
+    shielded = shields.ShieldWrapper(QuadrotorEnv(world="paper-wall", task="free"), shield="fastslam")
+    live = FlightRecorder(shielded, path)
+    live.reset(seed=3)
+    live_decisions = []
+    for k in range(200):
+        # Full ahead with some sideways and yaw wobble, so active perception and overrides both occur.
+        action = np.array([1.0, 0.3 * math.sin(k / 9), 0.0, 0.5 * rng.uniform(-1, 1)], dtype=np.float32)
+        live_decisions.append(live.step(action)[-1]["shield"])
+    live.close()
+    ep = read_flight_log(path).episodes[0]
+    assert {"slow", "stop"} <= set(ep.levels) and any(d["active_perception"] for d in live_decisions)
+
+    backend = ReplayBackend(path)
+    live_backend_params = QuadrotorEnv(world="paper-wall", task="free").backend
+    assert backend.params == live_backend_params.params  # the shield's vehicle model comes along
+    assert backend.command_limits == live_backend_params.command_limits
+    live_backend_params.close()
+    replay_env = QuadrotorEnv(world="paper-wall", task="free", backend=backend)
+    env = shields.ShieldWrapper(replay_env, shield="fastslam")
+    env.reset(seed=ep.seed)
+    replayed = [env.step(a)[-1]["shield"] for a in ep.pilot_actions]
+    env.close()
+    assert len(replayed) == 200
+    assert [k for k in range(200) if not decisions_equal(replayed[k], live_decisions[k])] == []
+    assert [k for k in range(200) if not decisions_equal(replayed[k], ep.shield[k])] == []

@@ -17,8 +17,10 @@ The first line is the **header**::
 
 ``LAYOUT`` holds the :class:`~safeteleop_gym.SensorLayout` fields (``directions`` and
 ``positions`` as lists of 3-lists in the body frame, ``fov`` rad, ``min_range``, ``max_range`` m,
-``rate_hz``, ``names``, ``has_altimeter``); ``meta`` is free-form (world, sensors, backend, shield
-and its parameters, anything the recorder was given).
+``rate_hz``, ``names``, ``has_altimeter``); ``meta`` is free-form (world, backend, shield,
+anything the recorder was given); :class:`FlightRecorder` also stores the backend's
+``command_limits`` and vehicle parameters (``vehicle``), from which shields derive their
+thresholds, so that a replay gets the same.
 
 Then one **reset** line per episode and one **step** line per control period::
 
@@ -45,6 +47,7 @@ pilot actions re-takes every decision (:mod:`safeteleop_gym.backends.replay`).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import gzip
 import io
@@ -478,7 +481,15 @@ class FlightRecorder(gym.Wrapper):
         shield = getattr(env, "shield", None)
         if shield is not None:
             info["shield"] = getattr(shield, "name", type(shield).__name__)
-        info["backend"] = type(getattr(base, "backend", None)).__name__
+        backend = getattr(base, "backend", None)
+        info["backend"] = type(backend).__name__
+        # What the shield derives its thresholds from, so a replay can be given the same.
+        limits = getattr(backend, "command_limits", None)
+        if limits is not None:
+            info["command_limits"] = [float(x) for x in limits]
+        params = getattr(backend, "params", None)
+        if dataclasses.is_dataclass(params):
+            info["vehicle"] = {f.name: getattr(params, f.name) for f in dataclasses.fields(params) if f.init}
         info.update(meta or {})
         self.writer = FlightLogWriter(path, layout, float(getattr(base, "dt", 0.05)), info)
         self._seed: int | None = None

@@ -175,6 +175,9 @@ class MavlinkBackend:
         The vehicle's system id; default: the first autopilot heard.
     connection : optional
         An open pymavlink connection to use instead of opening ``url``.
+    world, max_speed, render_mode
+        Accepted from the environment and ignored: the vehicle is where it is, and its speed limits
+        are the autopilot's (the environment scales actions by its own ``max_speed``).
     """
 
     def __init__(
@@ -201,6 +204,9 @@ class MavlinkBackend:
         source_component: int = MAV_COMP_ID_MISSIONPLANNER,
         baud: int = 57600,
         connection: Any = None,
+        world: Any = None,
+        max_speed: float | None = None,
+        render_mode: str | None = None,
     ) -> None:
         self.layout = resolve_layout(layout, sensors)
         self.dt = _positive("dt", dt)
@@ -258,6 +264,8 @@ class MavlinkBackend:
         self._feedback_t = -math.inf
         self._feedback_ever = False
         self._acks: dict[int, int] = {}
+        self.status_texts: deque[tuple[float, int, str]] = deque(maxlen=100)
+        """The vehicle's newest STATUSTEXT messages: ``(monotonic time, MAV_SEVERITY, text)``."""
         # Commands, guarded by _lock.
         self._command = np.zeros(4)
         self._command_t = -math.inf
@@ -347,7 +355,9 @@ class MavlinkBackend:
                 self._acks[int(msg.command)] = int(msg.result)
                 self._ack.notify_all()
             elif mtype == "STATUSTEXT":
-                log.info("vehicle: %s", str(msg.text).rstrip("\x00"))
+                text = str(msg.text).rstrip("\x00")
+                self.status_texts.append((now, int(msg.severity), text))
+                log.info("vehicle: %s", text)
 
     def _sonar_index(self, sensor_id: int, orientation: int, quaternion) -> int:
         """The layout sonar a DISTANCE_SENSOR feeds (cached per (id, orientation)), or -1."""

@@ -68,6 +68,19 @@ class ReplayBackend:
             raise ConfigError(f"dt: the flight log was recorded at dt={self.log.dt} s, not {dt} s")
         self.layout = self.log.layout
         self.dt = self.log.dt
+        meta = self.log.meta
+        if "command_limits" in meta:
+            self.command_limits = tuple(float(x) for x in meta["command_limits"])
+            """The live backend's ``(max_speed, max_vertical_speed, max_yaw_rate)``, where it had them."""
+        if "vehicle" in meta:
+            from safeteleop_gym.vehicle import QuadrotorParams
+
+            try:
+                vehicle = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["vehicle"].items()}
+                self.params = QuadrotorParams(**vehicle)
+                """The live vehicle's parameters (shields derive braking thresholds from them)."""
+            except (TypeError, ValueError) as e:
+                raise ConfigError(f"backend_kwargs.path: unusable vehicle parameters in the log ({e})") from e
         self._fixed = episode
         self._next_episode = 0
         self.episode_index = -1

@@ -14,7 +14,8 @@ control period it
   its boresight as a ``MAV_SENSOR_ORIENTATION`` (``CUSTOM`` with a quaternion where no standard
   one fits), centimetres, ``signal_quality`` 100, or 1 with ``UINT16_MAX`` for an ``INVALID``
   reading;
-- and at 1 Hz a ``HEARTBEAT`` (a quadrotor with ``MAV_AUTOPILOT_GENERIC``, armed, active).
+- and at 1 Hz a ``HEARTBEAT`` (a quadrotor with ``MAV_AUTOPILOT_GENERIC``, armed, active); on the
+  first period of each contact with an obstacle a ``STATUSTEXT`` "sitl: collision" (CRITICAL).
 
 It behaves like an autopilot in offboard mode: without a set-point for ``setpoint_timeout``
 (0.5 s, PX4's ``COM_OF_LOSS_T`` default is 1 s) it holds (zero velocity). It answers
@@ -61,6 +62,7 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_DISTANCE_SENSOR_ULTRASOUND = 1
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_UNSUPPORTED = 3
+MAV_SEVERITY_CRITICAL = 2
 # Type-mask bits that must be clear for the velocity fields to be used.
 _VELOCITY_BITS = 8 | 16 | 32
 _YAW_RATE_IGNORE = 2048
@@ -128,6 +130,7 @@ class SitlVehicle:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.steps = 0
+        self._in_contact = False
         self.collisions = 0
         self.min_clearance = math.inf
         self.gcs_heard = False
@@ -238,10 +241,15 @@ class SitlVehicle:
         self.frame = self.backend.read_frame()
         self.truth = self.backend.ground_truth()
         self.steps += 1
+        onset = False
         if self.truth is not None:
+            onset = self.truth.collision and not self._in_contact
+            self._in_contact = bool(self.truth.collision)
             self.collisions += int(self.truth.collision)
             self.min_clearance = min(self.min_clearance, float(self.truth.min_clearance))
         try:
+            if onset:  # as an autopilot's crash detector would: one message per contact
+                self.conn.mav.statustext_send(MAV_SEVERITY_CRITICAL, b"sitl: collision")
             self._send_telemetry(now, following)
         except OSError as e:  # nobody listening yet (ICMP port unreachable): keep flying
             log.debug("sitl send error: %s", e)
