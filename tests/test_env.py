@@ -343,3 +343,19 @@ def test_registration_and_exports():
     assert gym.registry[ENV_ID].max_episode_steps is None  # the env truncates in simulated seconds
     world = safeteleop_gym.load_world("room")
     assert isinstance(world, safeteleop_gym.World)
+
+
+def test_shield_is_applied_by_a_lazy_wrapper(make):
+    try:
+        from shields import ShieldWrapper
+    except ImportError:
+        pytest.skip("shields.ShieldWrapper is not available in this checkout")
+    env = make(world="room", shield="reactive")
+    wrapper, found = env, False
+    while isinstance(wrapper, gym.Wrapper):
+        found |= isinstance(wrapper, ShieldWrapper)
+        wrapper = wrapper.env
+    assert found and type(env.unwrapped).__name__ == "QuadrotorEnv"
+    env.reset(seed=0)
+    *_, info = env.step(np.zeros(4, np.float32))
+    assert "shield" in info

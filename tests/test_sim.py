@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import pytest
 from safeteleop_gym import SonarStatus
 from safeteleop_gym.backends.base import VehicleBackend
 from safeteleop_gym.backends.sim import SimBackend
-from safeteleop_gym.errors import ActionError, ConfigError
+from safeteleop_gym.errors import ActionError, BackendError, ConfigError
 from safeteleop_gym.worlds import load_world
 
 
@@ -223,3 +224,10 @@ def test_close_twice_is_harmless():
     b.close()
     with pytest.raises(RuntimeError, match="closed"):
         b.reset()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the DISPLAY check is for Linux")
+def test_human_mode_without_a_display_raises_instead_of_exiting(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(BackendError, match="no display"):
+        SimBackend("room", render_mode="human")

@@ -22,6 +22,8 @@ Queries:
 from __future__ import annotations
 
 import math
+import os
+import sys
 
 import numpy as np
 import pybullet as p
@@ -61,6 +63,9 @@ class PyBulletWorld:
         self.hull_radius = float(hull_radius)
         self.gui = gui
         self.visual = visual or gui
+        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+            # PyBullet's GUI calls exit() when it cannot reach an X server: refuse before that.
+            raise BackendError("render_mode='human': no display (DISPLAY is unset); use 'rgb_array' headless")
         mode = p.GUI if gui else p.DIRECT
         cid = p.connect(mode)
         if cid < 0:
