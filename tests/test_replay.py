@@ -271,3 +271,36 @@ def test_a_recorded_fastslam_episode_replays_with_every_decision_equal(tmp_path)
     assert len(replayed) == 200
     assert [k for k in range(200) if not decisions_equal(replayed[k], live_decisions[k])] == []
     assert [k for k in range(200) if not decisions_equal(replayed[k], ep.shield[k])] == []
+
+
+def test_link_monitor_truncates_when_the_log_runs_out(tmp_path):
+    from safeteleop_gym.backends.hooks import LinkMonitor
+    from safeteleop_gym.envs.quadrotor import QuadrotorEnv
+
+    path, _ = fly_recorded(tmp_path, steps=5)
+    env = LinkMonitor(QuadrotorEnv(world="paper-wall", task="free", backend=ReplayBackend(path)))
+    assert env.reset(seed=11)[1]["link_lost"] is False
+    flags = [env.step(np.zeros(4, dtype=np.float32))[3:] for _ in range(6)]
+    env.close()
+    assert [t for t, _ in flags] == [False] * 5 + [True]
+    assert [i["link_lost"] for _, i in flags] == [False] * 5 + [True]
+
+
+def test_replay_by_name_through_gym_make(tmp_path):
+    from safeteleop_gym.backends.replay import replay_episode
+    from safeteleop_gym.envs import quadrotor
+
+    if "replay" not in quadrotor.BACKENDS:
+        pytest.skip("the env's backend registry has no 'replay' entry yet")
+    shields = pytest.importorskip("shields")
+    if not hasattr(shields, "ShieldWrapper"):
+        pytest.skip("needs shields.ShieldWrapper (issue 4)")
+    path = tmp_path / "by-name.jsonl"
+    live = gym.make("SafeTeleop/Quadrotor-v0", world="paper-wall", task="free", shield="reactive")
+    env = FlightRecorder(live, path)
+    env.reset(seed=2)
+    for _ in range(40):
+        env.step(np.array([1.0, 0.0, 0.0, 0.2], dtype=np.float32))
+    env.close()
+    out = replay_episode(path, shield="reactive", world="paper-wall", task="free")
+    assert out["steps"] == 40 and out["mismatches"] == []
