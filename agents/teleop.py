@@ -27,6 +27,8 @@ from safeteleop_gym.errors import ConfigError
 PANEL_HEIGHT = 360
 """Height of each view in the window, pixels."""
 STATUS_HEIGHT = 44
+MAX_SKIPPED_DRAWS = 5
+"""When the loop runs behind real time, redraw at least every this many control periods."""
 LEVEL_COLOURS = {
     "none": (90, 200, 90), "slow": (230, 200, 60), "stop": (240, 140, 40), "evasive": (230, 60, 60),
 }
@@ -51,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pybullet-gui", action="store_true",
                         help="open PyBullet's own 3D window instead of the camera panel")
     parser.add_argument("--no-camera", action="store_true", help="do not render the simulator's camera")
+    parser.add_argument("--camera-every", type=int, default=2, metavar="N",
+                        help="render the camera every N control periods (default: 2; a frame takes ~40 ms)")
 
 
 def _shield_wrapper(env) -> Any | None:
@@ -60,6 +64,14 @@ def _shield_wrapper(env) -> Any | None:
             return env
         env = getattr(env, "env", None)
     return None
+
+
+def _shield_view(shield: Any | None) -> np.ndarray | None:
+    """The shield's live map view: ``ShieldWrapper.live_view()`` (any render mode), else ``render()``."""
+    if shield is None:
+        return None
+    live = getattr(shield, "live_view", None)
+    return _as_image(live(size=PANEL_HEIGHT) if callable(live) else shield.render())
 
 
 def _as_image(frame: Any) -> np.ndarray | None:
@@ -153,6 +165,8 @@ def run(args: argparse.Namespace) -> int:
     """Fly until Escape, a closed window, or ``--max-steps``; print a summary; return 0."""
     if args.max_steps is not None and args.max_steps < 1:
         raise ConfigError(f"--max-steps: must be a positive integer, got {args.max_steps}")
+    if args.camera_every < 1:
+        raise ConfigError(f"--camera-every: must be a positive integer, got {args.camera_every}")
     pygame = import_pygame()
     views = _Views(pygame)
     pilot = KeyboardPilot(speed=args.speed, window=False, pump_events=False)
@@ -163,8 +177,9 @@ def run(args: argparse.Namespace) -> int:
     shield = _shield_wrapper(env)
     dt = float(getattr(env.unwrapped, "dt", 0.05))
 
-    steps = episodes = collisions = overrides = 0
+    steps = episodes = collisions = overrides = last_draw = 0
     sim_time = 0.0
+    camera = None
     try:
         obs, info = env.reset(seed=args.seed)
         pilot.reset()
@@ -180,10 +195,15 @@ def run(args: argparse.Namespace) -> int:
             collisions += bool(info.get("collision"))
             overrides += bool((info.get("shield") or {}).get("overridden"))
 
-            camera = _as_image(env.unwrapped.render()) if camera_mode == "rgb_array" else None
-            shield_map = _as_image(shield.render()) if shield is not None else None
-            text, level = _status(float(info.get("t", sim_time)), info, _speed(info, obs))
-            views.draw(camera, shield_map, text, level)
+            # Drawing costs tens of ms; when the loop runs late, draw only every few periods so the
+            # vehicle keeps its control rate (the commands matter more than the pictures).
+            late = args.realtime and time.perf_counter() > next_tick + dt
+            if not late or steps - last_draw >= MAX_SKIPPED_DRAWS:
+                if camera_mode == "rgb_array" and (steps - 1) % args.camera_every == 0:
+                    camera = _as_image(env.unwrapped.render())
+                text, level = _status(float(info.get("t", sim_time)), info, _speed(info, obs))
+                views.draw(camera, _shield_view(shield), text, level)
+                last_draw = steps
 
             if terminated or truncated:
                 reason = "collision" if info.get("collision") else (
@@ -212,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
             moved = f", displacement ({delta[0]:+.2f}, {delta[1]:+.2f}, {delta[2]:+.2f}) m"
     rate = overrides / steps if steps else 0.0
     print(f"teleop: {steps} steps, {sim_time:.2f} s, {episodes} episode(s), {collisions} collision step(s), "
-          f"shield overrode {100 * rate:.0f} % of commands{moved}")
+          f"shield {args.shield} overrode {100 * rate:.0f} % of commands{moved}")
     return 0
 
 
