@@ -4,7 +4,9 @@ One ``SafeTeleop/Quadrotor-v0`` (through ``gymnasium.make``, wrappers and all) f
 commands at 20 Hz: each command is drawn uniformly from the action box and held for ``--hold``
 seconds, the way a pilot holds a stick; episodes that end (collision, bounds, time limit) are
 reset and the resets are timed too. The real-time factor is simulated seconds per wall-clock
-second. A warm-up (numba compilation, first world build) runs before the clock starts.
+second. A warm-up (numba compilation, first world build) runs before the clock starts. The
+process CPU time is printed beside the wall time: on a shared machine the gap is time spent
+waiting for a core.
 
 Target (issue 2): at least 200x in ``room`` with ``paper-sim`` sensors on a 2-core machine,
 about 250 us per step all in; ``docs/performance.md`` records the figure.
@@ -26,6 +28,9 @@ TARGET_RTF = 200.0
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default="room", help="world preset or file (default room)")
     parser.add_argument("--sensors", default="paper-sim", help="sensor preset (default paper-sim)")
+    parser.add_argument(
+        "--rays", type=int, default=None, help="rays per sonar cone (1, 7, 13, 19; default: the preset's)"
+    )
     parser.add_argument("--task", default="goal", choices=("goal", "free"), help="task (default goal)")
     parser.add_argument("--steps", type=int, default=20000, help="timed steps (default 20000)")
     parser.add_argument("--warmup", type=int, default=400, help="untimed steps first (default 400)")
@@ -56,7 +61,7 @@ def fly(env, steps: int, hold_steps: int, rng: np.random.Generator) -> tuple[int
 
 def measure(
     world: str = "room",
-    sensors: str = "paper-sim",
+    sensors: str | dict = "paper-sim",
     task: str = "goal",
     steps: int = 20000,
     warmup: int = 400,
@@ -78,13 +83,13 @@ def measure(
         fly(env, warmup, hold_steps, rng)
         env.reset()
         profiler = cProfile.Profile() if profile else None
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if profiler is not None:
             profiler.enable()
         episodes, sim_time = fly(env, steps, hold_steps, rng)
         if profiler is not None:
             profiler.disable()
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         env.close()
     out = {
@@ -96,6 +101,7 @@ def measure(
         "episodes": episodes,
         "sim_s": sim_time,
         "wall_s": wall,
+        "cpu_s": cpu,
         "us_per_step": 1e6 * wall / steps,
         "rtf": sim_time / wall,
     }
@@ -110,9 +116,10 @@ def run(args: argparse.Namespace) -> int:
     if args.steps <= 0 or args.warmup < 0 or args.hold < 0 or args.dt <= 0:
         print("perf env: --steps and --dt must be positive, --warmup and --hold non-negative")
         return 2
+    sensors = args.sensors if args.rays is None else {"preset": args.sensors, "defaults": {"rays": args.rays}}
     r = measure(
         world=args.world,
-        sensors=args.sensors,
+        sensors=sensors,
         task=args.task,
         steps=args.steps,
         warmup=args.warmup,
@@ -121,10 +128,12 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         profile=args.profile,
     )
-    print(f"world {r['world']}, sensors {r['sensors']}, task {r['task']}, dt {r['dt']} s", end=", ")
+    rays = "" if args.rays is None else f" ({args.rays} rays per cone)"
+    print(f"world {r['world']}, sensors {args.sensors}{rays}, task {r['task']}, dt {r['dt']} s", end=", ")
     print(f"random commands held {args.hold} s")
     print(f"{r['steps']} steps ({r['episodes']} episodes ended and reset) in {r['wall_s']:.2f} s wall")
-    print(f"{r['us_per_step']:.0f} us per step, all in")
+    cpu_us = 1e6 * r["cpu_s"] / r["steps"]
+    print(f"{r['us_per_step']:.0f} us per step, all in ({cpu_us:.0f} us of process CPU time)")
     verdict = "meets" if r["rtf"] >= TARGET_RTF else "misses"
     print(f"real-time factor: {r['rtf']:.0f}x (simulated s per wall s; target {TARGET_RTF:.0f}x: {verdict})")
     if "profile" in r:
