@@ -210,8 +210,8 @@ class SimBackend:
         if self.altimeter is not None:
             self.altimeter.reset()
         clearance, _ = self._query(self.vehicle.position, QUERY_DISTANCE)
-        self._clearance = clearance
-        self._truth = self._ground_truth(clearance <= CONTACT_TOLERANCE, clearance)
+        self._clearance = max(clearance, 0.0)
+        self._truth = self._ground_truth(clearance <= CONTACT_TOLERANCE, self._clearance)
         self._frame = self._sense(0.0)
         return self._frame
 
