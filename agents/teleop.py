@@ -24,7 +24,7 @@ import numpy as np
 from agents.keyboard import KeyboardPilot, import_pygame
 from safeteleop_gym.errors import ConfigError
 
-PANEL_HEIGHT = 360
+PANEL_HEIGHT = 400
 """Height of each view in the window, pixels."""
 STATUS_HEIGHT = 44
 MAX_SKIPPED_DRAWS = 5
@@ -71,7 +71,7 @@ def _shield_view(shield: Any | None) -> np.ndarray | None:
     if shield is None:
         return None
     live = getattr(shield, "live_view", None)
-    return _as_image(live(size=PANEL_HEIGHT) if callable(live) else shield.render())
+    return _as_image(live() if callable(live) else shield.render())
 
 
 def _as_image(frame: Any) -> np.ndarray | None:
