@@ -1,4 +1,4 @@
-"""The ``safeteleop`` command.
+"""safeteleop: benchmark shields, train pilots, reproduce the paper and fly shielded quadrotors.
 
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``;
 this file only wires them up, importing a module when its subcommand runs so that ``safeteleop
@@ -24,42 +24,42 @@ PERF_TARGETS: dict[str, tuple[str, str]] = {
     "env": ("safeteleop_gym.perf.env", "real-time factor of the environment"),
     "slam": ("safeteleop_gym.perf.slam", "FastSLAM update time and memory"),
     "shield": ("safeteleop_gym.perf.shield", "decision block and shielded-env speed"),
+    "soak": ("safeteleop_gym.perf.soak", "one simulated hour of shielded flight: memory and step time"),
 }
 
 
-def _add_lazy(subparsers, name: str, module: str, help_text: str) -> None:
+def _add_lazy(subparsers, name: str, module: str, help_text: str) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(name, help=help_text, description=help_text)
     parser.set_defaults(_module=module)
-    # Arguments are added only for the subcommand being run (see main), so a broken optional
-    # module cannot break the others.
-    parser.set_defaults(_parser=parser)
+    return parser
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str]) -> argparse.ArgumentParser:
+    """The parser, with the arguments of the one subcommand named in ``argv`` loaded.
+
+    Only that subcommand's module is imported, so ``safeteleop --help`` stays fast and a missing
+    optional dependency breaks only the subcommand that needs it.
+    """
     parser = argparse.ArgumentParser(prog="safeteleop", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    words = [a for a in argv if not a.startswith("-")]
     for name, (module, help_text) in SUBCOMMANDS.items():
-        _add_lazy(sub, name, module, help_text)
+        sub_parser = _add_lazy(sub, name, module, help_text)
+        if words[:1] == [name]:
+            importlib.import_module(module).add_arguments(sub_parser)
     perf = sub.add_parser("perf", help="speed benchmarks", description="speed benchmarks")
     perf_sub = perf.add_subparsers(dest="target", required=True, metavar="TARGET")
     for name, (module, help_text) in PERF_TARGETS.items():
-        _add_lazy(perf_sub, name, module, help_text)
+        sub_parser = _add_lazy(perf_sub, name, module, help_text)
+        if words[:2] == ["perf", name]:
+            importlib.import_module(module).add_arguments(sub_parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser()
-    # First pass: find the subcommand; second pass: parse its own arguments.
-    known, _ = parser.parse_known_args(argv)
-    try:
-        module = importlib.import_module(known._module)
-    except ModuleNotFoundError as e:
-        if e.name and known._module.startswith(e.name):
-            parser.error(f"'{known.command}' is not available in this version")
-        raise
-    module.add_arguments(known._parser)
-    args = parser.parse_args(argv)
+    args = build_parser(argv).parse_args(argv)
+    module = importlib.import_module(args._module)
     return int(module.run(args) or 0)
 
 
