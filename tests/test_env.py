@@ -359,3 +359,23 @@ def test_shield_is_applied_by_a_lazy_wrapper(make):
     env.reset(seed=0)
     *_, info = env.step(np.zeros(4, np.float32))
     assert "shield" in info
+
+
+def _subproc_env():
+    # The "module:" prefix imports safeteleop_gym (and so registers the id) in a fresh process.
+    return gym.make("safeteleop_gym:SafeTeleop/Quadrotor-v0", world="room", task="free")
+
+
+def test_stable_baselines3_subproc_vec_env_runs_two_envs():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    # fork keeps the test fast; with SB3's default forkserver the same "module:" id works (slower:
+    # each worker imports torch afresh).
+    envs = SubprocVecEnv([_subproc_env, _subproc_env], start_method="fork")
+    try:
+        obs = envs.reset()
+        for _ in range(3):
+            obs, _, _, infos = envs.step(np.zeros((2, 4), np.float32))
+        assert obs.shape == (2, 26) and len(infos) == 2
+    finally:
+        envs.close()

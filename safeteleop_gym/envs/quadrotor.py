@@ -194,6 +194,10 @@ class QuadrotorEnv(gym.Env):
     Invalid arguments raise :class:`~safeteleop_gym.errors.ConfigError` naming the argument
     (or the field inside it).
 
+    In worker processes that start fresh (``spawn``/``forkserver``, e.g. Stable-Baselines3's
+    ``SubprocVecEnv``), make the env as ``"safeteleop_gym:SafeTeleop/Quadrotor-v0"``: the prefix
+    imports the package, which registers the id. ``gymnasium.make_vec`` needs nothing special.
+
     ## Version History
 
     * v0: initial version.
