@@ -304,6 +304,11 @@ def fly(env, pilot, spec: EpisodeSpec, trace: dict | None = None) -> dict[str, A
     if trace is not None:
         trace.setdefault("positions", []).append(np.asarray(info.get("position", np.full(3, np.nan)), float))
         trace.setdefault("levels", []).append("none")
+        # Where the shield's map frame sits in the world: a SLAM map starts at the pose it is given.
+        holder = _map_holder(env)
+        pose = getattr(holder, "pose", None)
+        if callable(pose):
+            trace["map_offset"] = trace["positions"][0] - np.asarray(pose(), dtype=np.float64)
     while True:
         action = pilot.act(obs, info)
         obs, _reward, terminated, truncated, info = env.step(action)
@@ -377,7 +382,11 @@ def trace_episode(spec: EpisodeSpec) -> tuple[dict[str, Any], dict[str, Any]]:
         row = fly(env, make_pilot(spec.pilot), spec, trace)
         trace["positions"] = np.array(trace["positions"], dtype=np.float64).reshape(-1, 3)
         trace["world"] = getattr(env.unwrapped, "world", None)
-        trace["map"] = shield_map(env)
+        grid = shield_map(env)
+        offset = trace.get("map_offset")
+        if grid is not None and offset is not None and np.all(np.isfinite(offset)):
+            grid = type(grid)(grid.data, grid.origin + offset, grid.resolution)  # map frame -> world
+        trace["map"] = grid
         return row, trace
     finally:
         _close(env)
@@ -395,17 +404,24 @@ def _find_attr(env, names: tuple[str, ...]):
     return None
 
 
-def shield_map(env):
-    """The shield's map as an :class:`~safeteleop_gym.OccupancyGrid` of classes, if it keeps one."""
-    from safeteleop_gym.occupancy_grid import OccupancyGrid
-
+def _map_holder(env):
+    """The object that keeps the shield's map (the shield or its SLAM filter), or None."""
     shield = _find_attr(env, ("shield", "_shield"))
     for holder in (shield, getattr(shield, "slam", None), getattr(shield, "fastslam", None)):
-        fn = getattr(holder, "map_classes", None)
-        if callable(fn):
-            try:
-                grid = fn()
-            except Exception:  # noqa: BLE001  (a plot without a map is still a plot)
-                return None
-            return grid if isinstance(grid, OccupancyGrid) else None
+        if callable(getattr(holder, "map_classes", None)):
+            return holder
     return None
+
+
+def shield_map(env):
+    """The shield's map (in its own frame) as an :class:`~safeteleop_gym.OccupancyGrid`, if any."""
+    from safeteleop_gym.occupancy_grid import OccupancyGrid
+
+    holder = _map_holder(env)
+    if holder is None:
+        return None
+    try:
+        grid = holder.map_classes()
+    except Exception:  # noqa: BLE001  (a plot without a map is still a plot)
+        return None
+    return grid if isinstance(grid, OccupancyGrid) else None
