@@ -32,6 +32,14 @@ def _frozen_array(value, shape: tuple[int, ...] | None, name: str, dtype=np.floa
     return arr
 
 
+_LAYOUT_ARRAYS = ("directions", "positions", "fov", "min_range", "max_range", "rate_hz")
+_FRAME_ARRAYS = ("sonar_range", "sonar_status", "attitude", "velocity")
+
+
+def _arrays_equal(a, b) -> bool:
+    return bool(np.array_equal(a, b, equal_nan=True))
+
+
 @dataclass(frozen=True, eq=False)
 class SensorLayout:
     """Where the range sensors sit on the vehicle and what they can see.
@@ -75,7 +83,8 @@ class SensorLayout:
         object.__setattr__(self, "directions", _frozen_array(d / norms[:, None], (n, 3), "directions"))
         object.__setattr__(self, "positions", _frozen_array(self.positions, (n, 3), "positions"))
         for name in ("fov", "min_range", "max_range", "rate_hz"):
-            object.__setattr__(self, name, _frozen_array(np.broadcast_to(getattr(self, name), (n,)), (n,), name))
+            values = np.broadcast_to(getattr(self, name), (n,))
+            object.__setattr__(self, name, _frozen_array(values, (n,), name))
         if not np.all((self.fov > 0) & (self.fov < np.pi)):
             raise ValueError("fov: every cone angle must be in (0, pi) radians")
         if not np.all((self.min_range >= 0) & (self.max_range > self.min_range)):
@@ -91,6 +100,17 @@ class SensorLayout:
     def n(self) -> int:
         """Number of sonars."""
         return self.directions.shape[0]
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SensorLayout):
+            return NotImplemented
+        return (
+            self.names == other.names
+            and self.has_altimeter == other.has_altimeter
+            and all(_arrays_equal(getattr(self, f), getattr(other, f)) for f in _LAYOUT_ARRAYS)
+        )
+
+    __hash__ = None  # mutable-free but array-valued: compare with ==, do not hash
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,6 +155,19 @@ class SensorFrame:
         object.__setattr__(self, "sonar_status", status)
         object.__setattr__(self, "attitude", _frozen_array(self.attitude, (3,), "attitude"))
         object.__setattr__(self, "velocity", _frozen_array(self.velocity, (3,), "velocity"))
+
+    def __eq__(self, other: object) -> bool:
+        # Value equality (NaN equal to NaN), so that identical episodes give equal infos.
+        if not isinstance(other, SensorFrame):
+            return NotImplemented
+        return (
+            _arrays_equal(self.t, other.t)
+            and _arrays_equal(self.altitude, other.altitude)
+            and all(_arrays_equal(getattr(self, f), getattr(other, f)) for f in _FRAME_ARRAYS)
+            and (self.layout is other.layout or self.layout == other.layout)
+        )
+
+    __hash__ = None
 
     @property
     def valid(self) -> np.ndarray:

@@ -48,14 +48,6 @@ def straight(env, action, steps):
 
 # --- API checkers --------------------------------------------------------------------------------
 
-FRAME_HAS_EQ = SensorFrame.__eq__ is not object.__eq__
-
-
-@pytest.mark.xfail(
-    not FRAME_HAS_EQ,
-    strict=True,
-    reason="gymnasium compares step infos with ==: SensorFrame needs a value __eq__",
-)
 def test_gymnasium_check_env_passes_without_warnings(make):
     from gymnasium.utils.env_checker import check_env
 

@@ -1,0 +1,61 @@
+"""SensorFrame and SensorLayout: validation and value equality."""
+
+import numpy as np
+import pytest
+
+from safeteleop_gym import SensorFrame, SensorLayout, SonarStatus
+
+
+def _layout(max_range=5.0) -> SensorLayout:
+    return SensorLayout(
+        directions=[[1, 0, 0], [0, 1, 0]], positions=np.zeros((2, 3)), fov=np.radians(30),
+        min_range=0.1, max_range=max_range, rate_hz=20.0,
+    )
+
+
+def _frame(layout, altitude=np.nan, r0=2.0) -> SensorFrame:
+    return SensorFrame(
+        t=0.5, sonar_range=[r0, np.nan], sonar_status=[SonarStatus.VALID, SonarStatus.INVALID],
+        altitude=altitude, attitude=[0, 0, 0.1], velocity=[np.nan] * 3, layout=layout,
+    )
+
+
+def test_frames_with_the_same_values_are_equal_even_with_nan():
+    assert _frame(_layout()) == _frame(_layout())
+
+
+def test_frames_differ_when_a_reading_or_the_layout_differs():
+    layout = _layout()
+    assert _frame(layout) != _frame(layout, r0=2.5)
+    assert _frame(layout) != _frame(layout, altitude=1.0)
+    assert _frame(layout) != _frame(_layout(max_range=3.0))
+
+
+def test_layout_normalises_directions_and_freezes_arrays():
+    layout = SensorLayout(
+        directions=[[2, 0, 0]], positions=[[0, 0, 0]], fov=0.5, min_range=0.1, max_range=4, rate_hz=10
+    )
+    assert np.allclose(layout.directions, [[1, 0, 0]])
+    with pytest.raises(ValueError):
+        layout.fov[0] = 1.0
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [("fov", 4.0, "fov"), ("max_range", 0.05, "max_range"), ("rate_hz", 0.0, "rate_hz")],
+)
+def test_layout_rejects_nonsense_naming_the_field(field, value, message):
+    kwargs = dict(
+        directions=[[1, 0, 0]], positions=[[0, 0, 0]], fov=0.5, min_range=0.1, max_range=4, rate_hz=10
+    )
+    kwargs[field] = value
+    with pytest.raises(ValueError, match=message):
+        SensorLayout(**kwargs)
+
+
+def test_frame_rejects_wrong_shapes_and_statuses():
+    layout = _layout()
+    with pytest.raises(ValueError, match="sonar_range"):
+        SensorFrame(0, [1.0], [0, 0], np.nan, [0, 0, 0], [0, 0, 0], layout)
+    with pytest.raises(ValueError, match="sonar_status"):
+        SensorFrame(0, [1.0, 1.0], [0, 7], np.nan, [0, 0, 0], [0, 0, 0], layout)
