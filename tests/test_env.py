@@ -17,7 +17,7 @@ from safeteleop_gym.errors import ActionError, ConfigError
 ENV_ID = "SafeTeleop/Quadrotor-v0"
 INFO_KEYS = {
     "collision", "success", "cost", "min_clearance", "position", "sensors", "velocity", "goal", "t",
-    "out_of_bounds", "progress",
+    "out_of_bounds", "progress", "link_lost",
 }  # fmt: skip
 
 
@@ -276,7 +276,6 @@ def test_out_of_range_actions_are_clipped(make):
     ("kwargs", "message"),
     [
         ({"faults": "sonar-dropout"}, r"^faults: fault injection is not available yet"),
-        ({"record": "log.jsonl"}, r"^record: flight logs are not available yet"),
         ({"backend": "mavlink-typo"}, r"^backend: must be one of 'sim'"),
         ({"backend_kwargs": {"turbo": True}}, r"^backend_kwargs: not accepted"),
         ({"backend_kwargs": {"dt": 0.1}}, r"^backend_kwargs\.dt: set it as the env's own argument"),
@@ -371,3 +370,18 @@ def test_stable_baselines3_subproc_vec_env_runs_two_envs():
         assert obs.shape == (2, 26) and len(infos) == 2
     finally:
         envs.close()
+
+
+def test_record_writes_every_step_with_the_shield_decisions(tmp_path):
+    from safeteleop_gym.backends.flight_log import read_flight_log
+
+    path = tmp_path / "flight.jsonl"
+    env = gym.make("SafeTeleop/Quadrotor-v0", world="paper-wall", task="free", shield="reactive", record=path)
+    env.reset(seed=3)
+    for _ in range(12):
+        env.step(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+    env.close()
+    (episode,) = read_flight_log(path).episodes
+    assert episode.seed == 3 and episode.steps == 12
+    assert len(episode.levels) == 12 and np.all(episode.pilot_actions[:, 0] == 1.0)
+    assert episode.truths[-1].position[0] > episode.truths[0].position[0]

@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 
+from safeteleop_gym.backends.hooks import wrap_recorder
 from safeteleop_gym.envs.quadrotor import QuadrotorEnv
 from safeteleop_gym.errors import ConfigError
 
 
 def make_env(
-    shield: Any = None, shield_kwargs: Mapping[str, Any] | None = None, **env_kwargs: Any
+    shield: Any = None,
+    shield_kwargs: Mapping[str, Any] | None = None,
+    record: str | Path | None = None,
+    **env_kwargs: Any,
 ) -> gym.Env:
     """Build a :class:`QuadrotorEnv` from ``env_kwargs`` and, if ``shield`` is given, wrap it.
 
@@ -24,9 +29,16 @@ def make_env(
         only then, so the environment does not depend on it).
     shield_kwargs : dict, optional
         Parameters of the shield.
+    record : path, optional
+        Write a flight log of every step there. The recorder is the outermost wrapper, so it sees
+        the shield's decisions as well as the sensor frames and ground truth.
     **env_kwargs
         The arguments of :class:`QuadrotorEnv`.
     """
+    return wrap_recorder(_make_shielded(shield, shield_kwargs, env_kwargs), record)
+
+
+def _make_shielded(shield: Any, shield_kwargs: Mapping[str, Any] | None, env_kwargs: dict) -> gym.Env:
     if shield is None or (isinstance(shield, str) and shield == "none"):
         if shield_kwargs:
             raise ConfigError("shield_kwargs: given without a shield (set shield=...)")

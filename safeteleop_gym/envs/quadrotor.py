@@ -12,6 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
+from safeteleop_gym.backends.hooks import HARDWARE_BACKENDS, check_link
 from safeteleop_gym.envs.observation import ObservationLayout
 from safeteleop_gym.envs.tasks import StepOutcome, make_task
 from safeteleop_gym.errors import ActionError, ConfigError
@@ -21,6 +22,7 @@ from safeteleop_gym.worlds import World, load_world
 
 BACKENDS: dict[str, str] = {
     "sim": "safeteleop_gym.backends.sim:SimBackend",
+    **HARDWARE_BACKENDS,
 }
 """Backend name -> ``"module:Class"``, imported when used. Each class is built as
 ``Class(world=World, sensors=spec, dt=s, max_speed=m/s, render_mode=mode, **backend_kwargs)`` and
@@ -188,7 +190,8 @@ class QuadrotorEnv(gym.Env):
     * ``faults`` (``None``): fault injection; only ``None``/``"none"`` for now.
     * ``dt`` (``0.05``): control period, s (20 Hz).
     * ``max_speed`` (``5.0``): horizontal speed of a full action, m/s (also the vehicle's limit).
-    * ``record`` (``None``): flight log path; only ``None`` for now.
+    * ``record`` (``None``, a ``gym.make`` argument): a path; every step is written to this flight log (see
+      :mod:`safeteleop_gym.backends.flight_log`), replayable with ``backend="replay"``.
     * ``time_limit`` (``None``): episode length in simulated s; ``None`` takes the task's.
 
     Invalid arguments raise :class:`~safeteleop_gym.errors.ConfigError` naming the argument
@@ -216,14 +219,11 @@ class QuadrotorEnv(gym.Env):
         faults: str | None = None,
         dt: float = 0.05,
         max_speed: float = 5.0,
-        record: str | None = None,
         time_limit: float | None = None,
     ) -> None:
         super().__init__()
         if faults not in (None, "none"):
             raise ConfigError(f"faults: fault injection is not available yet; use None (got {faults!r})")
-        if record is not None:
-            raise ConfigError(f"record: flight logs are not available yet; use None (got {record!r})")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ConfigError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
         self.dt = _positive(dt, "dt")
@@ -289,6 +289,7 @@ class QuadrotorEnv(gym.Env):
         self._last_action = np.zeros(4)
         outcome = StepOutcome(reward=0.0, terminated=False, success=False, progress=0.0)
         obs, info = self._observe(frame, truth, outcome)
+        info["link_lost"] = False
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -300,9 +301,12 @@ class QuadrotorEnv(gym.Env):
         frame = self.backend.read_frame()
         truth = self.backend.ground_truth()
         outcome = self.task.step(truth if truth is not None else _unknown_truth())
-        truncated = not outcome.terminated and frame.t >= self.time_limit - _T_EPS
+        # On link loss check_link has commanded a hold; the episode ends (DESIGN: info["link_lost"]).
+        link_lost = check_link(self.backend)
+        truncated = not outcome.terminated and (link_lost or frame.t >= self.time_limit - _T_EPS)
         self._last_action = a
         obs, info = self._observe(frame, truth, outcome)
+        info["link_lost"] = link_lost
         if self.render_mode == "human":
             self.render()
         return obs, outcome.reward, outcome.terminated, truncated, info
