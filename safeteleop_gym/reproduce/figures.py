@@ -1,0 +1,198 @@
+"""The paper's figures from our runs: ``fig6.png`` ... ``fig12.png`` (matplotlib, Agg backend).
+
+Each function takes the result of one experiment and a path, draws the figure the paper draws
+(with the ground truth the paper could only describe added where we have it), and returns the path.
+Maps are xy cuts of the 1 m flight layer: Free white, Unknown grey, Occupied black (eq. 6).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
+from matplotlib.patches import Circle, Rectangle  # noqa: E402
+
+from safeteleop_gym.worlds import load_world  # noqa: E402
+
+_CMAP = ListedColormap(["#ffffff", "#b8b8b8", "#202020"])  # FREE -1, UNKNOWN 0, OCCUPIED 1
+_NORM = BoundaryNorm([-1.5, -0.5, 0.5, 1.5], 3)
+_DPI = 110
+
+
+def _save(fig, path: Path | str) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
+    return path
+
+
+def _shade_overrides(ax, t: np.ndarray, overridden: np.ndarray) -> None:
+    """Grey bands where the shield changed the pilot's command."""
+    edges = np.diff(np.r_[0, overridden.astype(int), 0])
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.05
+    for i, (a, b) in enumerate(zip(starts, stops, strict=True)):
+        label = "override" if i == 0 else None
+        ax.axvspan(t[a] - dt, t[b], color="tab:orange", alpha=0.12, lw=0, label=label)
+
+
+def _draw_map(ax, data: np.ndarray, origin, resolution: float) -> None:
+    nx, ny = data.shape
+    extent = (origin[0], origin[0] + nx * resolution, origin[1], origin[1] + ny * resolution)
+    ax.imshow(data.T, origin="lower", extent=extent, cmap=_CMAP, norm=_NORM, interpolation="nearest")
+
+
+def _draw_world(ax, world, z: float, color: str = "tab:red") -> None:
+    """Outline the obstacles that cross height ``z`` (boxes without yaw, cylinders)."""
+    world = load_world(world)
+    for b in world.boxes:
+        if abs(z - b.center[2]) <= b.half_extents[2] and b.yaw == 0.0:
+            (cx, cy, _), (hx, hy, _) = b.center, b.half_extents
+            ax.add_patch(Rectangle((cx - hx, cy - hy), 2 * hx, 2 * hy, fill=False, ec=color, lw=1.2))
+    for c in world.cylinders:
+        if abs(z - c.center[2]) <= c.height / 2:
+            ax.add_patch(Circle((c.center[0], c.center[1]), c.radius, fill=False, ec=color, lw=1.2))
+
+
+def _map_legend(ax) -> None:
+    for value, name in ((-1, "Free"), (0, "Unknown"), (1, "Occupied")):
+        ax.plot([], [], "s", color=_CMAP(_NORM(value)), mec="k", mew=0.5, label=name)
+
+
+def fig6(result, path) -> Path:
+    """Fig. 6: distance from the best particle to the first obstacle along the motion, vs time."""
+    s = result.series
+    t = s["t"]
+    d = np.where(np.isfinite(s["distance"]), s["distance"], np.nan)
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    _shade_overrides(ax, t, s["overridden"])
+    ax.plot(t, d, color="0.3", lw=1.0, label="shield: first non-free cell")
+    occ = s["cell"] == "O"
+    ax.plot(t[occ], d[occ], ".", color="tab:red", ms=3, label="... Occupied")
+    truth = result.wall_x - s["position"][:, 0]
+    ax.plot(t, truth, "--", color="tab:blue", lw=1.0, label="true distance to the wall")
+    stop = result.summary.get("stop_distance_m")
+    if stop is not None:
+        ax.plot(result.summary["time_stop_s"], stop, "o", color="tab:blue", label=f"at rest: {stop:.2f} m")
+    ax.axhline(1.3, color="tab:green", lw=0.8, ls=":", label="paper: stops at 1.3 m")
+    ax.set(xlabel="time (s)", ylabel="distance (m)", ylim=(0, 8),
+           title="Fig. 6: distance between the best particle and the first obstacle")  # fmt: skip
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+    return _save(fig, path)
+
+
+def fig7(result, path) -> Path:
+    """Fig. 7: estimated, true, commanded and applied velocity along the motion, vs time."""
+    s = result.series
+    t = s["t"]
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    _shade_overrides(ax, t, s["overridden"])
+    ax.plot(t, s["pilot"][:, 0], color="tab:green", lw=1.0, label="pilot command")
+    ax.plot(t, s["applied"][:, 0], color="tab:orange", lw=0.8, label="applied command")
+    ax.plot(t, s["velocity_estimate"][:, 0], color="0.2", lw=1.2, label="estimated (filter)")
+    ax.plot(t, s["velocity"][:, 0], "--", color="tab:blue", lw=1.0, label="true")
+    ax.set(xlabel="time (s)", ylabel="velocity along x (m/s)",
+           title="Fig. 7: velocity of the quadrotor (scenario 1)")  # fmt: skip
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+    return _save(fig, path)
+
+
+def fig8(result, path) -> Path:
+    """Fig. 8: XY cut of the best particle's map at the end of scenario 2, true wall marked."""
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    _draw_map(ax, result.map_xy, result.map_origin, result.resolution)
+    est = result.series["estimate"] + result.series["map_offset"]
+    lo, hi = float(est[:, 0].min()) - 5.0, float(est[:, 0].max()) + 7.0
+    x0, x1 = result.wall_x
+    ax.plot([x0, x1], [result.wall_y, result.wall_y], color="tab:red", lw=1.5, label="true wall face")
+    tip = 0.5 * (lo + hi)
+    ax.annotate("true wall", xy=(tip, result.wall_y), xytext=(tip, result.wall_y - 3.0), color="tab:red",
+                ha="center", fontsize=8, arrowprops={"arrowstyle": "->", "color": "tab:red"})  # fmt: skip
+    ax.plot(est[:, 0], est[:, 1], color="tab:blue", lw=0.8, label="best particle")
+    _map_legend(ax)
+    ax.set(xlim=(lo, hi), ylim=(result.wall_y - 14.0, result.wall_y + 3.0), aspect="equal", xlabel="x (m)",
+           ylabel="y (m)", title="Fig. 8: XY cut of the best particle's map (end of scenario 2)")  # fmt: skip
+    ax.legend(fontsize=7, loc="lower right", ncol=2)
+    return _save(fig, path)
+
+
+def fig9(result, path) -> Path:
+    """Fig. 9: the best particle's localisation vs the truth, with the true and mapped wall limits."""
+    s = result.series
+    est = s["estimate"] + s["map_offset"]
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    ax.plot(s["position"][:, 0], s["position"][:, 1], "--", color="tab:blue", lw=1.0, label="true")
+    ax.plot(est[:, 0], est[:, 1], color="0.2", lw=1.0, label="best particle")
+    ax.axhline(result.wall_y, color="tab:red", lw=1.2, label=f"true wall face (y = {result.wall_y:.2f} m)")
+    mapped = result.summary.get("map_wall_y")
+    if mapped is not None:
+        ax.axhline(mapped, color="0.4", ls=":", lw=1.2, label=f"mapped wall face (y = {mapped:.2f} m)")
+    ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal",
+           title="Fig. 9: localisation of the best particle (scenario 2)")  # fmt: skip
+    ax.legend(fontsize=7, loc="lower right")
+    return _save(fig, path)
+
+
+def _room_map(result, data, title: str, path, estimates=None) -> Path:
+    fig, ax = plt.subplots(figsize=(6.2, 4.4))
+    _draw_map(ax, data, result.map_origin, result.resolution)
+    _draw_world(ax, result.world, float(result.positions[0, 2]), color="tab:orange")
+    ax.plot(result.positions[:, 0], result.positions[:, 1], "o", color="tab:red", ms=4, label="true poses")
+    if estimates is not None:
+        ax.plot(estimates[:, 0], estimates[:, 1], "x-", color="tab:blue", ms=4, lw=0.8, label="best particle")
+    _map_legend(ax)
+    ax.set(xlim=(-2.5, 9.5), ylim=(-2.5, 7.0), aspect="equal", xlabel="x (m)", ylabel="y (m)", title=title)
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+    return _save(fig, path)
+
+
+def fig10(result, path) -> Path:
+    """Fig. 10: xy cut of the map made with the true poses (the readings' points in red)."""
+    return _room_map(result, result.truth_map, "Fig. 10: map with ground-truth localisation", path)
+
+
+def fig11(result, path) -> Path:
+    """Fig. 11: xy cut of the best particle's map at the end of the last run."""
+    title = f"Fig. 11: best particle's map (run {len(result.errors)})"
+    return _room_map(result, result.slam_map, title, path, estimates=result.estimates)
+
+
+def fig12(result, path) -> Path:
+    """Fig. 12: Euclidean error of the best particle at each position, over the runs."""
+    e = result.errors
+    k = np.arange(1, e.shape[1] + 1)
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for i, row in enumerate(e):
+        ax.plot(k, row, color="0.75", lw=0.8, label="each run" if i == 0 else None)
+    ax.plot(k, e[-1], "o-", color="tab:blue", ms=3, lw=1.0, label=f"run {len(e)}")
+    ax.plot(k, e.mean(axis=0), color="k", lw=2.0, label=f"mean of {len(e)} runs")
+    tight = result.summary.get("mean_error_per_position_sigma_dist_0_5_m")
+    if tight is not None:
+        ax.plot(k, tight, "--", color="tab:green", lw=1.2, label="mean, sigma_dist = 0.5 m (ablation)")
+    dr = np.linalg.norm(result.positions - result.positions[0], axis=1)
+    ax.plot(k, dr, ":", color="tab:red", lw=1.0, label="distance carried (no localisation)")
+    ax.set(xlabel="position", ylabel="error (m)", xticks=k,
+           title="Fig. 12: error of the best particle at each position")  # fmt: skip
+    ax.legend(fontsize=7, loc="upper left")
+    return _save(fig, path)
+
+
+def all_figures(results: dict, out: Path | str) -> list[Path]:
+    """Draw every figure whose experiment is in ``results`` (keys scenario1, scenario2, real_world)."""
+    out = Path(out)
+    made = []
+    if "scenario1" in results:
+        made += [fig6(results["scenario1"], out / "fig6.png"), fig7(results["scenario1"], out / "fig7.png")]
+    if "scenario2" in results:
+        made += [fig8(results["scenario2"], out / "fig8.png"), fig9(results["scenario2"], out / "fig9.png")]
+    if "real_world" in results:
+        r = results["real_world"]
+        made += [fig10(r, out / "fig10.png"), fig11(r, out / "fig11.png"), fig12(r, out / "fig12.png")]
+    return made
