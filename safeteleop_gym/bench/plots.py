@@ -38,68 +38,94 @@ def _ordered(values, order=()) -> list[str]:
     return sorted(vals, key=lambda v: (order.index(v) if v in order else len(order), vals.index(v)))
 
 
+def _grid(n: int) -> tuple[int, int]:
+    """Rows and columns for ``n`` panels: at most 2 columns, so each panel stays readable."""
+    cols = 1 if n == 1 else 2
+    return (n + cols - 1) // cols, cols
+
+
 def plot_collision_rates(cells: Sequence[Mapping], path: str | os.PathLike) -> Path:
-    """Collision rate (points) and Wilson 95 % interval (bars) per pilot, one colour per shield."""
+    """Collision rate (points) and Wilson 95 % interval (bars) per pilot, one colour per shield.
+
+    One panel per world (and fault profile, when there are several).
+    """
     worlds = _ordered(c["world"] for c in cells)
     faults = _ordered(c["faults"] for c in cells)
     shields = _ordered((c["shield"] for c in cells), SHIELD_ORDER)
     pilots = _ordered(c["pilot"] for c in cells)
-    fig, axes = plt.subplots(len(faults), len(worlds), squeeze=False, sharey=True,
-                             figsize=(max(4.0, 0.55 * len(pilots) * len(shields) ** 0.5 + 1.5) * len(worlds),
-                                      3.4 * len(faults) + 0.6))
-    width = 0.8 / max(len(shields), 1)
+    panels = [(w, f) for f in faults for w in worlds]
+    nrows, ncols = _grid(len(panels))
+    width = max(4.5, 0.35 * len(pilots) * len(shields) + 1.5)
+    fig, axes = plt.subplots(nrows, ncols, squeeze=False, sharey=True,
+                             figsize=(width * ncols, 3.3 * nrows + 0.7))
+    step = 0.8 / max(len(shields), 1)
     index = {(c["pilot"], c["shield"], c["world"], c["faults"]): c for c in cells}
-    for r, f in enumerate(faults):
-        for col, w in enumerate(worlds):
-            ax = axes[r][col]
-            for i, s in enumerate(shields):
-                xs, ys, lo, hi = [], [], [], []
-                for j, p in enumerate(pilots):
-                    c = index.get((p, s, w, f))
-                    if c is None or not c["n"]:
-                        continue
-                    xs.append(j + (i - (len(shields) - 1) / 2) * width)
-                    ys.append(100 * c["collision_rate"])
-                    lo.append(100 * (c["collision_rate"] - c["collision_ci_low"]))
-                    hi.append(100 * (c["collision_ci_high"] - c["collision_rate"]))
-                if xs:
-                    ax.errorbar(xs, ys, yerr=[lo, hi], fmt="o", ms=4, capsize=2, color=_color(s, i),
-                                label=s if (r, col) == (0, 0) else None)
-            ax.set_xticks(range(len(pilots)), pilots, rotation=30, ha="right")
-            ax.set_ylim(-3, 103)
-            ax.grid(axis="y", alpha=0.3)
-            ax.set_title(w if len(faults) == 1 else f"{w}, faults {f}")
-            if col == 0:
-                ax.set_ylabel("collision rate, % (Wilson 95 %)")
-    fig.legend(loc="upper center", ncol=len(shields), frameon=False, title="shield")
-    fig.tight_layout(rect=(0, 0, 1, 0.9))
+    for k, ax in enumerate(axes.flat):
+        if k >= len(panels):
+            ax.set_visible(False)
+            continue
+        w, f = panels[k]
+        for i, s in enumerate(shields):
+            xs, ys, lo, hi = [], [], [], []
+            for j, p in enumerate(pilots):
+                c = index.get((p, s, w, f))
+                if c is None or not c["n"]:
+                    continue
+                xs.append(j + (i - (len(shields) - 1) / 2) * step)
+                ys.append(100 * c["collision_rate"])
+                lo.append(100 * (c["collision_rate"] - c["collision_ci_low"]))
+                hi.append(100 * (c["collision_ci_high"] - c["collision_rate"]))
+            if xs:
+                ax.errorbar(xs, ys, yerr=[lo, hi], fmt="o", ms=4, capsize=2, color=_color(s, i),
+                            label=s if k == 0 else None)
+        ax.set_xticks(range(len(pilots)), pilots, rotation=20, ha="right")
+        ax.set_xlim(-0.6, len(pilots) - 0.4)
+        ax.set_ylim(-3, 103)
+        ax.grid(axis="y", alpha=0.3)
+        ax.set_title(w if len(faults) == 1 else f"{w}, faults {f}")
+        if k % ncols == 0:
+            ax.set_ylabel("collision rate, %")
+    fig.legend(loc="upper center", ncol=len(shields), frameon=False,
+               title="shield (points: rate; bars: Wilson 95 % interval)")
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.75 / (3.3 * nrows + 0.7)))
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def plot_clearance(rows: Sequence[Mapping], path: str | os.PathLike, max_m: float = 4.0) -> Path:
-    """Histograms of the minimum clearance of each episode (0 = collision), per shield and world."""
+def plot_clearance(rows: Sequence[Mapping], path: str | os.PathLike, max_m: float | None = None) -> Path:
+    """Histograms of the minimum clearance of each episode (0 = collision), per shield and world.
+
+    ``max_m``: upper end of the axis (larger values are counted in the last bin); by default just
+    above the 99th percentile.
+    """
     ok = [r for r in rows if not r.get("error") and r.get("min_clearance_m") is not None]
     worlds = _ordered(r["world"] for r in ok) or ["(no episodes)"]
     shields = _ordered((r["shield"] for r in ok), SHIELD_ORDER)
-    fig, axes = plt.subplots(1, len(worlds), squeeze=False, figsize=(4.2 * len(worlds), 3.4))
-    bins = np.linspace(0.0, max_m, 33)
-    for col, w in enumerate(worlds):
-        ax = axes[0][col]
+    if max_m is None:
+        values = np.array([r["min_clearance_m"] for r in ok], float)
+        max_m = max(1.0, np.ceil(2 * np.quantile(values, 0.99) + 0.5) / 2) if values.size else 1.0
+    nrows, ncols = _grid(len(worlds))
+    fig, axes = plt.subplots(nrows, ncols, squeeze=False, figsize=(5.5 * ncols, 3.1 * nrows + 0.7))
+    bins = np.linspace(0.0, max_m, 41)
+    for col, ax in enumerate(axes.flat):
+        if col >= len(worlds):
+            ax.set_visible(False)
+            continue
+        w = worlds[col]
         for i, s in enumerate(shields):
             x = np.array([r["min_clearance_m"] for r in ok if r["world"] == w and r["shield"] == s], float)
             if x.size:
-                ax.hist(np.clip(x, 0, max_m), bins=bins, histtype="step", lw=1.5, color=_color(s, i),
+                ax.hist(np.clip(x, 0, max_m - 1e-9), bins=bins, histtype="step", lw=1.5, color=_color(s, i),
                         label=s if col == 0 else None)
         ax.set_title(w)
-        ax.set_xlabel(f"minimum clearance per episode, m (clipped at {max_m:g})")
-        ax.set_ylabel("episodes" if col == 0 else "")
+        ax.set_xlabel(f"minimum clearance per episode, m (0: collision; last bin: {max_m:g} or more)")
+        ax.set_ylabel("episodes" if col % ncols == 0 else "")
         ax.grid(alpha=0.3)
     if shields:
         fig.legend(loc="upper center", ncol=len(shields), frameon=False, title="shield")
-    fig.tight_layout(rect=(0, 0, 1, 0.82))
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.75 / (3.1 * nrows + 0.7)))
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
