@@ -352,3 +352,19 @@ def test_bad_reset_raises(kwargs, field):
 def test_params_must_be_quadrotor_params():
     with pytest.raises(TypeError, match="params"):
         Quadrotor({"mass": 1.0})
+
+
+def test_height_holds_while_pressed_against_a_wall_at_full_tilt():
+    # A wall face at x = 1: every period the vehicle is pushed back out of it, as the simulator does.
+    quad = Quadrotor()
+    quad.reset(START)
+    wall_x = 1.0 - PARAMS.hull_radius
+    heights = []
+    for _ in range(round(10.0 / DT)):
+        quad.step((PARAMS.max_speed, 0.0, 0.0, 0.0), DT)
+        depth = quad.position[0] - wall_x
+        if depth > 0:
+            quad.resolve_contact((-1.0, 0.0, 0.0), depth)
+        heights.append(quad.position[2])
+    assert np.degrees(quad.tilt) > 25.0  # still pushing at (almost) full tilt
+    assert np.max(np.abs(np.array(heights) - START[2])) < 0.1

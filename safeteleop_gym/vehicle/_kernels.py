@@ -24,7 +24,8 @@ attitude by the exact quaternion exponential of the new body rate (then renormal
 lag by its exact first-order discretisation. The controller runs every ``P_DECIMATION``
 substeps and holds its rotor commands in between:
 
-1. velocity loop: ``a = K_v (v_cmd - v) + R D(R^T v_cmd) / m`` (drag feed-forward), vertical
+1. velocity loop: ``a = K_v (v_cmd - v) + R D(R^T v_cmd) / m`` (drag feed-forward; its vertical
+   part at the actual velocity ``v``) plus a vertical integrator ``K_i int (vz_cmd - vz) dt``, vertical
    part clipped to ``+-max_vertical_accel``, horizontal norm to
    ``tan(max_tilt) * min(g, g + a_z)`` (the tilt limit);
 2. thrust vector ``t = a + g e_z``: desired body z ``t/|t|``, body x in the vertical plane of the
@@ -54,7 +55,8 @@ S_ROTOR_CMD = 17  # rotor speed commands held between controller updates, rad/s 
 S_YAW_SP = 21  # yaw set-point, rad
 S_PHASE = 22  # substeps since the last controller update (integer-valued)
 S_ACC = 23  # linear acceleration over the last substep, world, m/s^2 (3)
-S_SIZE = 26
+S_VZ_INT = 26  # vertical velocity-loop integrator, m/s^2
+S_SIZE = 27
 
 # --- parameter layout ---------------------------------------------------------------------
 P_MASS = 0
@@ -84,7 +86,9 @@ P_MAX_RATE_RP = 29
 P_MAX_RATE_YAW = 30
 P_MAX_YAW_ERR = 31
 P_DECIMATION = 32
-P_SIZE = 33
+P_KI_Z = 33
+P_DT_CTRL = 34  # controller period, s
+P_SIZE = 35
 
 # Rotor sign patterns (see the module docstring).
 SX = np.array([-1.0, 1.0, 1.0, -1.0])
@@ -150,7 +154,23 @@ def _controller(s, cmd, p, R):
     dbx, dby, dbz = _drag_body(p, ubx, uby, ubz)
     ax = p[P_KV_XY] * (cmd[0] - vx) - (R[0, 0] * dbx + R[0, 1] * dby + R[0, 2] * dbz) / m
     ay = p[P_KV_XY] * (cmd[1] - vy) - (R[1, 0] * dbx + R[1, 1] * dby + R[1, 2] * dbz) / m
-    az = p[P_KV_Z] * (cmd[2] - vz) - (R[2, 0] * dbx + R[2, 1] * dby + R[2, 2] * dbz) / m
+    # The vertical integrator holds height where the feed-forward is wrong (pressed against a wall);
+    # it integrates only while the P term is unsaturated (conditional anti-windup), so steps of the
+    # vertical command do not overshoot.
+    e_z = cmd[2] - vz
+    i_z = s[S_VZ_INT]
+    if abs(p[P_KV_Z] * e_z) < 0.25 * p[P_MAX_AZ]:
+        i_z = _clip(i_z + p[P_KI_Z] * e_z * p[P_DT_CTRL], -p[P_MAX_AZ], p[P_MAX_AZ])
+        s[S_VZ_INT] = i_z
+    # The vertical feed-forward uses the drag of the velocity the vehicle has: pushed against a wall
+    # it moves at 0, not at the command, and the tilted drag it would have there must not count.
+    dvx, dvy, dvz = _drag_body(
+        p,
+        R[0, 0] * vx + R[1, 0] * vy + R[2, 0] * vz,
+        R[0, 1] * vx + R[1, 1] * vy + R[2, 1] * vz,
+        R[0, 2] * vx + R[1, 2] * vy + R[2, 2] * vz,
+    )
+    az = p[P_KV_Z] * e_z + i_z - (R[2, 0] * dvx + R[2, 1] * dvy + R[2, 2] * dvz) / m
     az = _clip(az, -p[P_MAX_AZ], p[P_MAX_AZ])
     ah_max = p[P_TAN_TILT] * min(g, g + az)  # tilt limit
     ah = math.sqrt(ax * ax + ay * ay)

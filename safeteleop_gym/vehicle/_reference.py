@@ -14,11 +14,13 @@ from safeteleop_gym.vehicle._kernels import (
     P_DECIMATION,
     P_DRAG_LIN,
     P_DRAG_QUAD,
+    P_DT_CTRL,
     P_GRAVITY,
     P_INERTIA,
     P_KATT_RP,
     P_KATT_YAW,
     P_KF,
+    P_KI_Z,
     P_KM,
     P_KRATE_RP,
     P_KRATE_YAW,
@@ -45,6 +47,7 @@ from safeteleop_gym.vehicle._kernels import (
     S_ROTOR,
     S_ROTOR_CMD,
     S_VEL,
+    S_VZ_INT,
     S_YAW_SP,
 )
 
@@ -144,6 +147,11 @@ def controller(s: np.ndarray, cmd: np.ndarray, p: np.ndarray) -> None:
     # velocity loop with drag feed-forward
     gains = np.array([p[P_KV_XY], p[P_KV_XY], p[P_KV_Z]])
     a = gains * (cmd[:3] - v) - R @ _drag(p, R.T @ cmd[:3]) / m
+    a[2] = gains[2] * (cmd[2] - v[2]) - (R @ _drag(p, R.T @ v))[2] / m  # vertical: drag at v
+    e_z = cmd[2] - v[2]
+    if abs(p[P_KV_Z] * e_z) < 0.25 * p[P_MAX_AZ]:  # conditional anti-windup
+        s[S_VZ_INT] = np.clip(s[S_VZ_INT] + p[P_KI_Z] * e_z * p[P_DT_CTRL], -p[P_MAX_AZ], p[P_MAX_AZ])
+    a[2] += s[S_VZ_INT]
     a[2] = np.clip(a[2], -p[P_MAX_AZ], p[P_MAX_AZ])
     ah_max = p[P_TAN_TILT] * min(g, g + a[2])
     ah = np.hypot(a[0], a[1])

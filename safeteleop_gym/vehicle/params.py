@@ -113,6 +113,10 @@ class QuadrotorParams:
         tighter than PX4 MPC_TILTMAX_AIR (45 deg) for indoor flight.
     velocity_gain_xy, velocity_gain_z : float
         Velocity loop gains, (m/s^2)/(m/s) = 1/s. PX4 MPC_XY_VEL_P_ACC 1.8, MPC_Z_VEL_P_ACC 4.0.
+    velocity_integral_gain_z : float
+        Vertical velocity-loop integral gain, 1/s^2; half PX4's MPC_Z_VEL_I_ACC (2.0), which with
+        our conditional anti-windup keeps a 2 m/s climb step within 0.5 % overshoot. It holds the
+        height where the drag feed-forward is wrong, e.g. pressed against a wall at full tilt.
     max_vertical_accel : float
         Clip of the commanded vertical acceleration, m/s^2 (must stay below gravity).
     attitude_gain_roll_pitch, attitude_gain_yaw : float
@@ -152,6 +156,7 @@ class QuadrotorParams:
     max_tilt: float = math.radians(30.0)
     velocity_gain_xy: float = 1.8
     velocity_gain_z: float = 4.0
+    velocity_integral_gain_z: float = 1.0
     max_vertical_accel: float = 4.0
     attitude_gain_roll_pitch: float = 6.5
     attitude_gain_yaw: float = 2.8
@@ -193,7 +198,8 @@ class QuadrotorParams:
             "mass", "arm_length", "hull_radius", "motor_constant", "moment_constant",
             "max_rotor_speed", "motor_time_constant_up", "motor_time_constant_down", "gravity",
             "max_speed", "max_vertical_speed", "max_yaw_rate", "max_tilt", "velocity_gain_xy",
-            "velocity_gain_z", "max_vertical_accel", "attitude_gain_roll_pitch", "attitude_gain_yaw",
+            "velocity_gain_z", "velocity_integral_gain_z", "max_vertical_accel",
+            "attitude_gain_roll_pitch", "attitude_gain_yaw",
             "rate_gain_roll_pitch", "rate_gain_yaw", "max_roll_pitch_rate", "max_yaw_body_rate",
             "max_yaw_error", "physics_hz", "controller_hz",
         ]  # fmt: skip
@@ -254,6 +260,8 @@ class QuadrotorParams:
         p[k.P_TAN_TILT] = math.tan(self.max_tilt)
         p[k.P_KV_XY] = self.velocity_gain_xy
         p[k.P_KV_Z] = self.velocity_gain_z
+        p[k.P_KI_Z] = self.velocity_integral_gain_z
+        p[k.P_DT_CTRL] = 1.0 / self.controller_hz
         p[k.P_MAX_AZ] = self.max_vertical_accel
         p[k.P_KATT_RP] = self.attitude_gain_roll_pitch
         p[k.P_KATT_YAW] = self.attitude_gain_yaw
