@@ -1,0 +1,11 @@
+"""The paper's 3D occupancy-grid FastSLAM (Mendes & Ventura, section II.A, eq. 1-9).
+
+``FastSLAM`` is the filter; ``FREE``/``UNKNOWN``/``OCCUPIED`` are the int8 cell classes of eq. 6
+(the sign of a cell's log-odds) that :meth:`FastSLAM.map_classes` returns.
+"""
+
+from shields.fastslam.classes import CLASS_LETTERS, FREE, OCCUPIED, UNKNOWN
+from shields.fastslam.config import FastSLAMParams
+from shields.fastslam.filter import FastSLAM
+
+__all__ = ["CLASS_LETTERS", "FREE", "OCCUPIED", "UNKNOWN", "FastSLAM", "FastSLAMParams"]

@@ -1,0 +1,197 @@
+"""FastSLAM parameters, their defaults and sources, validated in one place."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, fields
+from typing import Any
+
+from safeteleop_gym.errors import ConfigError
+
+MOTION_MODELS = ("command", "random-walk")
+
+DEFAULT_VELOCITY_TIME_CONSTANT = 0.4
+"""s. Time constant of the first-order model of the onboard velocity loop, used when the vehicle
+model (``safeteleop_gym.vehicle.params.QuadrotorParams.velocity_time_constant``) is not available."""
+
+
+def default_velocity_time_constant() -> float:
+    """The simulated vehicle's velocity-loop time constant, else :data:`DEFAULT_VELOCITY_TIME_CONSTANT`."""
+    try:
+        from safeteleop_gym.vehicle.params import QuadrotorParams
+
+        tau = float(QuadrotorParams().velocity_time_constant)
+    except (ImportError, AttributeError, TypeError, ValueError):
+        return DEFAULT_VELOCITY_TIME_CONSTANT
+    return tau if math.isfinite(tau) and tau > 0 else DEFAULT_VELOCITY_TIME_CONSTANT
+
+
+@dataclass(frozen=True)
+class FastSLAMParams:
+    """Everything that tunes :class:`shields.fastslam.FastSLAM` besides particles and resolution.
+
+    Attributes
+    ----------
+    motion_model : {"command", "random-walk"}
+        ``"command"``: the commanded velocity through a first-order model of the onboard velocity
+        controller, plus noise. ``"random-walk"``: the paper's predict step without a motion model
+        (eq. 7-8).
+    velocity_time_constant : float or None
+        s, time constant ``tau`` of the command model; None takes the vehicle model's.
+    velocity_noise : 3 floats
+        m/s/sqrt(s), white-noise density on each velocity axis (command model).
+    position_noise : 3 floats
+        m/sqrt(s), white-noise density on each position axis (command model).
+    sigma_x, sigma_y, sigma_z : float
+        m per update, the random walk's ``Q_t`` (eq. 8). Paper (real-world test): 0.3, 0.3, 0.
+    sigma_dist : float
+        m, standard deviation of the sonar likelihood (eq. 2). Paper: 2.
+    sigma_alt : float
+        m, standard deviation of the altimeter likelihood (eq. 3). Paper: 2.
+    log_odds_hit, log_odds_miss : float
+        Log-odds added to an echo cell (> 0) and to a cell seen free (< 0). OctoMap: 0.85, -0.4.
+    log_odds_min, log_odds_max : float
+        Clamping bounds of a cell's log-odds (min < 0 < max). OctoMap: -2, 3.5.
+    echo_margin : float
+        m, range uncertainty of an echo in the inverse sensor model: a reading ``z`` frees the cells a
+        ray leaves before ``z - echo_margin`` and marks the cell holding the point ``echo_margin``
+        beyond ``z``. About twice the sonar's range noise (2 cm in simulation).
+    map_size : 3 floats
+        m, extent of each particle's map, centred on the reset position. Cells outside are unknown,
+        never written; readings taken from outside are not mapped.
+    cone_rings : int
+        Rays per sonar cone: the boresight plus ``cone_rings`` rings of ``6 j`` rays at
+        ``j / cone_rings`` of the half-angle (0 -> 1 ray, 1 -> 7, 2 -> 19).
+    resample_threshold : float
+        Resample when ``N_eff < resample_threshold * N`` (GMapping: 0.5); in (0, 1].
+    ground_z : float or None
+        m, height of the ground plane in the map frame for the altimeter (eq. 3). None: taken at
+        the first altitude reading as the best particle's z minus that altitude.
+    """
+
+    motion_model: str = "command"
+    velocity_time_constant: float | None = None
+    velocity_noise: tuple[float, float, float] = (0.5, 0.5, 0.3)
+    position_noise: tuple[float, float, float] = (0.05, 0.05, 0.05)
+    sigma_x: float = 0.3
+    sigma_y: float = 0.3
+    sigma_z: float = 0.0
+    sigma_dist: float = 2.0
+    sigma_alt: float = 2.0
+    log_odds_hit: float = 0.85
+    log_odds_miss: float = -0.4
+    log_odds_min: float = -2.0
+    log_odds_max: float = 3.5
+    echo_margin: float = 0.05
+    map_size: tuple[float, float, float] = (64.0, 64.0, 16.0)
+    cone_rings: int = 1
+    resample_threshold: float = 0.5
+    ground_z: float | None = None
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> FastSLAMParams:
+        """Build from keyword arguments; an unknown name or a bad value raises :class:`ConfigError`."""
+        names = {f.name for f in fields(cls)}
+        for key in kwargs:
+            if key not in names:
+                raise ConfigError(f"{key}: unknown FastSLAM parameter (known: {', '.join(sorted(names))})")
+        values = {}
+        for key, value in kwargs.items():
+            values[key] = _coerce(key, value)
+        params = cls(**values)
+        params.validate()
+        return params
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first bad field."""
+        if self.motion_model not in MOTION_MODELS:
+            raise ConfigError(f"motion_model: must be one of {MOTION_MODELS}, got {self.motion_model!r}")
+        if self.velocity_time_constant is not None:
+            _positive("velocity_time_constant", self.velocity_time_constant)
+        for name in ("velocity_noise", "position_noise"):
+            _vector(name, getattr(self, name), allow_zero=True)
+        for name in ("sigma_x", "sigma_y", "sigma_z"):
+            _non_negative(name, getattr(self, name))
+        _positive("sigma_dist", self.sigma_dist)
+        _positive("sigma_alt", self.sigma_alt)
+        _finite("log_odds_hit", self.log_odds_hit)
+        if not self.log_odds_hit > 0:
+            raise ConfigError(f"log_odds_hit: must be > 0, got {self.log_odds_hit}")
+        _finite("log_odds_miss", self.log_odds_miss)
+        if not self.log_odds_miss < 0:
+            raise ConfigError(f"log_odds_miss: must be < 0, got {self.log_odds_miss}")
+        _finite("log_odds_min", self.log_odds_min)
+        if not self.log_odds_min < 0:
+            raise ConfigError(f"log_odds_min: must be < 0, got {self.log_odds_min}")
+        _finite("log_odds_max", self.log_odds_max)
+        if not self.log_odds_max > 0:
+            raise ConfigError(f"log_odds_max: must be > 0, got {self.log_odds_max}")
+        _non_negative("echo_margin", self.echo_margin)
+        _vector("map_size", self.map_size, allow_zero=False)
+        rings = self.cone_rings
+        if not isinstance(rings, int) or isinstance(rings, bool) or not 0 <= rings <= 6:
+            raise ConfigError(f"cone_rings: must be an integer in [0, 6], got {self.cone_rings!r}")
+        _finite("resample_threshold", self.resample_threshold)
+        if not 0 < self.resample_threshold <= 1:
+            raise ConfigError(f"resample_threshold: must be in (0, 1], got {self.resample_threshold}")
+        if self.ground_z is not None:
+            _finite("ground_z", self.ground_z)
+
+    @property
+    def tau(self) -> float:
+        """The command model's time constant, s (the vehicle's when not given)."""
+        return self.velocity_time_constant or default_velocity_time_constant()
+
+
+def _coerce(name: str, value: Any) -> Any:
+    if name in ("velocity_noise", "position_noise", "map_size"):
+        try:
+            if isinstance(value, numbers.Real) and not isinstance(value, bool):
+                return (float(value),) * 3
+            items = tuple(float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{name}: must be a number or 3 numbers, got {value!r}") from None
+        if len(items) != 3:
+            raise ConfigError(f"{name}: must be a number or 3 numbers, got {len(items)} values")
+        return items
+    if name in ("motion_model",):
+        return value
+    if name == "cone_rings":
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not float(value).is_integer():
+            raise ConfigError(f"cone_rings: must be an integer in [0, 6], got {value!r}")
+        return int(value)
+    if value is None and name in ("velocity_time_constant", "ground_z"):
+        return None
+    if isinstance(value, bool):
+        raise ConfigError(f"{name}: must be a number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}: must be a number, got {value!r}") from None
+
+
+def _finite(name: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{name}: must be a finite number, got {value!r}")
+
+
+def _positive(name: str, value: float) -> None:
+    _finite(name, value)
+    if not value > 0:
+        raise ConfigError(f"{name}: must be > 0, got {value}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    _finite(name, value)
+    if not value >= 0:
+        raise ConfigError(f"{name}: must be >= 0, got {value}")
+
+
+def _vector(name: str, value, allow_zero: bool) -> None:
+    if len(value) != 3:
+        raise ConfigError(f"{name}: must be 3 numbers, got {value!r}")
+    for v in value:
+        if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+            bound = ">= 0" if allow_zero else "> 0"
+            raise ConfigError(f"{name}: every entry must be finite and {bound}, got {value!r}")
