@@ -14,7 +14,7 @@ REST_SPEED = 0.25
 The decision block's Slow level lets a vehicle at its margin creep at ``k(TTC) v``, so the speed
 falls to a few tenths of a metre per second and then hovers about a point; "stopped" is the first
 moment it falls under this speed."""
-ARM_SPEED = 1.0
+ARM_SPEED = 0.5
 """m/s: a rest counts only after the vehicle has moved toward the obstacle faster than this."""
 
 

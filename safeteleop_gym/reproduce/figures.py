@@ -184,8 +184,48 @@ def fig12(result, path) -> Path:
     return _save(fig, path)
 
 
+def fig13(result, path) -> Path:
+    """Fig. 13 (Table I's set-up): the five poses seen from the side, with the front sonar's cone.
+
+    ``result`` is a :class:`~safeteleop_gym.reproduce.table1.Table1Result`; the cone is drawn at the
+    pose's pitch (nose down is positive), 30 deg wide and 3 m long, in red where the decision was an
+    Override.
+    """
+    from safeteleop_gym.reproduce import table1
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    ax.axhspan(-0.3, 0.0, color="0.6")
+    ax.axvspan(table1.WALL_X, table1.WALL_X + 0.3, color="0.3")
+    ax.axhspan(1.0, 2.0, color="tab:blue", alpha=0.06, lw=0, label="flight layer (1 m cells)")
+    half = np.radians(15.0)
+    for k, (row, est) in enumerate(zip(result.rows, result.estimates, strict=True)):
+        x, z = row["x_m"], table1.HEIGHT
+        pitch = np.radians(row["pitch_deg"])
+        color = "tab:red" if row["decision"] == "Override" else "tab:green"
+        for a in (-half, 0.0, half):
+            dx, dz = np.cos(a - pitch), np.sin(a - pitch)
+            # 3 m, or to the wall or the floor if nearer.
+            reach = min(3.0, (table1.WALL_X - x) / dx if dx > 0 else 3.0, -z / dz if dz < 0 else 3.0)
+            ax.plot([x, x + reach * dx], [z, z + reach * dz], color=color, lw=0.7 if a else 0.4,
+                    ls="-" if a else ":", alpha=0.8)  # fmt: skip
+        ax.plot([x - 0.2 * np.cos(pitch), x + 0.2 * np.cos(pitch)],
+                [z + 0.2 * np.sin(pitch), z - 0.2 * np.sin(pitch)], color="k", lw=3)  # fmt: skip
+        d = row["d_reactive"]
+        label = f"{row['position']}: {row['class']} {row['d_mapping']:.2f} m, {row['decision']}"
+        label += f"\nreactive {d:.1f} m" if d is not None else "\nreactive -"
+        y_text = 2.15 + 0.55 * (k % 2)
+        ax.annotate(label, (x, z + 0.1), xytext=(x, y_text), ha="center", va="bottom", fontsize=7,
+                    color=color, arrowprops={"arrowstyle": "-", "color": color, "lw": 0.5})  # fmt: skip
+        ax.plot(est[0], 0.35, "x", color="tab:blue", ms=4)
+    ax.plot([], [], "x", color="tab:blue", label="best particle's x")
+    ax.set(xlim=(0.0, 6.0), ylim=(-0.3, 3.4), aspect="equal", xlabel="x (m)", ylabel="z (m)",
+           title="Table I: the five poses, front sonar cones (green User, red Override)")  # fmt: skip
+    ax.legend(fontsize=7, loc="lower left")
+    return _save(fig, path)
+
+
 def all_figures(results: dict, out: Path | str) -> list[Path]:
-    """Draw every figure whose experiment is in ``results`` (keys scenario1, scenario2, real_world)."""
+    """Draw every figure whose experiment is in ``results`` (scenario1, scenario2, real_world, table1)."""
     out = Path(out)
     made = []
     if "scenario1" in results:
@@ -195,4 +235,6 @@ def all_figures(results: dict, out: Path | str) -> list[Path]:
     if "real_world" in results:
         r = results["real_world"]
         made += [fig10(r, out / "fig10.png"), fig11(r, out / "fig11.png"), fig12(r, out / "fig12.png")]
+    if "table1" in results:
+        made.append(fig13(results["table1"], out / "fig13.png"))
     return made

@@ -17,7 +17,7 @@ Summary (``paper_results.json["scenario1"]``):
 ``collision``            the hull touched the wall at any step
 ``stop_distance_m``      true distance, vehicle centre to wall face, where the vehicle comes to
                          rest for good (speed toward the wall under 0.25 m/s after last
-                         exceeding 1 m/s); ``earlier_stops_m``: rests it resumed from
+                         exceeding 0.5 m/s); ``earlier_stops_m``: rests it resumed from
 ``stop_distance_estimated_m`` the shield's own distance to the first obstacle at that moment
                          (the quantity of Fig. 6, which is what the paper's 1.3 m reads)
 ``time_stop_s``          when that happens

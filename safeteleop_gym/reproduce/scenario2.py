@@ -13,7 +13,7 @@ end), ``paper-sim`` sensors, the ``fastslam`` shield with the paper's parameters
 Summary (``paper_results.json["scenario2"]``): ``collision``; ``first_stop_m`` and
 ``second_stop_m``, the true distance from the vehicle centre to the wall face where it comes to
 rest for good after the approach (approach and follow phases) and in the re-approach phase
-(speed toward the wall under 0.25 m/s after last exceeding 1 m/s; None if it never does) and
+(speed toward the wall under 0.25 m/s after last exceeding 0.5 m/s; None if it never does) and
 ``*_stop_time_s``, when; ``first_closest_m``/``second_closest_m``, the smallest true distance in each phase;
 ``separation_max_m``, the farthest the vehicle got from the wall after following it (beyond the
 5 m sonar range only the map remembers the wall); ``map_wall_y``, where the best particle's map
