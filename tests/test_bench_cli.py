@@ -37,7 +37,7 @@ REAL = _real_env()
 # The small matrix: 2 pilots x 2 shields x 1 world x 10 seeds. Straight at full speed into
 # the paper's wall: without a shield it always collides; fastslam stops it.
 SMALL = ["--pilots", "straight,waypoint", "--shields", "none,fastslam", "--worlds", "paper-wall",
-         "--episodes", "10", "--max-time", "12"]
+         "--episodes", "10", "--max-time", "8"]
 if not REAL:  # the fake flies straight or random speeds at a wall; it ignores the world's name
     SMALL = [*SMALL[:8], "--episode-fn", "test_bench_fake:fake_episode"]
     SMALL[1] = "straight,random"
@@ -110,8 +110,8 @@ def test_an_interrupted_run_resumes_exactly_once(small_run, tmp_path):
     lines = (out / EPISODES_FILE).read_text().splitlines()
     part = tmp_path / "part"
     part.mkdir()
-    # 15 rows done, the 16th cut mid-write by a kill
-    (part / EPISODES_FILE).write_text("\n".join(lines[:15]) + "\n" + lines[15][:40])
+    # 32 rows done, the 33rd cut mid-write by a kill
+    (part / EPISODES_FILE).write_text("\n".join(lines[:32]) + "\n" + lines[32][:40])
     with pytest.warns(RuntimeWarning, match="unreadable"):
         assert _run([*SMALL, "--workers", "2", "--out", str(part), "--no-progress", "--no-plots"]) == 0
     assert _rows(part) == _rows(out)
