@@ -307,8 +307,9 @@ def run(args: argparse.Namespace) -> int:
                  f"{specs[0].dt:g} s"]
         wanted = {s.key for s in specs}
         rows = [r for r in store.rows if r.get("key") in wanted]
-        paths = write_outputs(out, rows, specs, order, notes, plots=not args.no_plots,
-                              traces=args.episode_fn is None)
+        # The example flights are deterministic: fly them again only when the matrix changed.
+        traces = args.episode_fn is None and (done > 0 or not (out / "trajectory.png").exists())
+        paths = write_outputs(out, rows, specs, order, notes, plots=not args.no_plots, traces=traces)
     print("bench: wrote " + ", ".join(str(p) for p in [out / "episodes.jsonl", *paths]), file=sys.stderr)
     n_err = sum(bool(r.get("error")) for r in rows)
     if n_err:
