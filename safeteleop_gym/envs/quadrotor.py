@@ -16,6 +16,7 @@ from safeteleop_gym.backends.hooks import HARDWARE_BACKENDS, check_link
 from safeteleop_gym.envs.observation import ObservationLayout
 from safeteleop_gym.envs.tasks import StepOutcome, make_task
 from safeteleop_gym.errors import ActionError, ConfigError
+from safeteleop_gym.faults import FaultConfig, FaultInjector, resolve_faults
 from safeteleop_gym.sensor_frame import SensorFrame
 from safeteleop_gym.vehicle.params import QuadrotorParams
 from safeteleop_gym.worlds import World, load_world
@@ -187,7 +188,9 @@ class QuadrotorEnv(gym.Env):
       (a ``QuadrotorParams`` or a dict of its fields), ``render_size`` (width, height).
     * ``render_mode`` (``None``): ``"rgb_array"`` (a chase-camera image, headless) or
       ``"human"`` (the PyBullet GUI).
-    * ``faults`` (``None``): fault injection; only ``None``/``"none"`` for now.
+    * ``faults`` (``None``): sensor faults, a profile (``"none"``, ``"mild"``, ``"harsh"``), a dict
+      of :class:`~safeteleop_gym.faults.FaultConfig` fields or a FaultConfig; every frame from the
+      backend passes through them before the shield and the observation see it.
     * ``dt`` (``0.05``): control period, s (20 Hz).
     * ``max_speed`` (``5.0``): horizontal speed of a full action, m/s (also the vehicle's limit).
     * ``record`` (``None``, a ``gym.make`` argument): a path; every step is written to this flight log (see
@@ -216,14 +219,13 @@ class QuadrotorEnv(gym.Env):
         backend: str | VehicleBackend = "sim",
         backend_kwargs: Mapping[str, Any] | None = None,
         render_mode: str | None = None,
-        faults: str | None = None,
+        faults: str | Mapping[str, Any] | FaultConfig | None = None,
         dt: float = 0.05,
         max_speed: float = 5.0,
         time_limit: float | None = None,
     ) -> None:
         super().__init__()
-        if faults not in (None, "none"):
-            raise ConfigError(f"faults: fault injection is not available yet; use None (got {faults!r})")
+        self.faults = resolve_faults(faults)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ConfigError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
         self.dt = _positive(dt, "dt")
@@ -260,6 +262,9 @@ class QuadrotorEnv(gym.Env):
             raise ConfigError(f"dt: the backend runs at {self.backend.dt} s, not {self.dt} s")
 
         self.layout = self.backend.layout
+        noise_std = getattr(getattr(self.backend, "sensor_config", None), "noise_std", None)
+        # Re-seeded from np_random at every reset; the seed here is never used.
+        self._faults = FaultInjector(self.faults, 0, dt=self.dt, layout=self.layout, noise_std=noise_std)
         defaults = QuadrotorParams()
         limits = getattr(
             self.backend,
@@ -284,6 +289,7 @@ class QuadrotorEnv(gym.Env):
             raise ConfigError(f"options: no reset options are supported yet, got {sorted(options)}")
         # Every random draw of the episode (procedural world, sensor noise) follows from np_random.
         frame = self.backend.reset(seed=int(self.np_random.integers(0, 2**63 - 1)))
+        frame = self._faults.reset(frame, self.np_random)
         truth = self.backend.ground_truth()
         self.task.reset(self.world, truth if truth is not None else _unknown_truth())
         self._last_action = np.zeros(4)
@@ -298,7 +304,7 @@ class QuadrotorEnv(gym.Env):
         a = _check_action(action)
         np.clip(a, -1.0, 1.0, out=a)
         self.backend.send_command(a * self._scale)
-        frame = self.backend.read_frame()
+        frame = self._faults.apply(self.backend.read_frame())
         truth = self.backend.ground_truth()
         outcome = self.task.step(truth if truth is not None else _unknown_truth())
         # On link loss check_link has commanded a hold; the episode ends (DESIGN: info["link_lost"]).
