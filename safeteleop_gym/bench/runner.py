@@ -64,9 +64,17 @@ class InlineRunner:
             yield call_safely(fn, spec)
 
 
+#: Thread pools each worker may start: one episode per core, so one thread per worker (as Ray
+#: does for its one-CPU tasks; a torch pilot or numba would otherwise oversubscribe the cores).
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+               "NUMBA_NUM_THREADS": "1"}
+
+
 def _worker_main(conn, fn: EpisodeFn) -> None:
     # Ctrl-C reaches the whole process group; the parent decides, and terminates workers itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for name, value in _ONE_THREAD.items():  # read by torch and numba when a pilot or env loads them
+        os.environ.setdefault(name, value)
     while True:
         try:
             spec = conn.recv()
