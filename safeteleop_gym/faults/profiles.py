@@ -188,8 +188,12 @@ class FaultConfig:
 
 FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(FaultConfig))
 
-#: The named profiles. ``harsh`` is designed to be hard but survivable for a shield that keeps
-#: a map: a stuck side sonar, a fifth of the readings lost, 0.1 s of latency, a 5.7 deg yaw bias.
+#: The named profiles. ``mild``: a cheap but healthy sensor suite (5 % dropouts, one period of
+#: latency, a 1.7 deg yaw bias). ``harsh`` is designed to be hard but survivable for a shield that
+#: keeps a map: the left sonar stuck from 2 s, 30 % of the readings lost, 20 cm of extra range
+#: noise, 3 % false short echoes, 0.15 s of latency, an 8.6 deg yaw bias and 0.3 m/s of velocity
+#: bias. It is not survivable for everything: a stuck *front* sonar (``stuck_sonar=0``) blinds
+#: the paper's vehicle in the direction it flies (see docs/benchmark.md, Faults).
 PROFILES: dict[str, FaultConfig] = {
     "none": FaultConfig(),
     "mild": FaultConfig(
@@ -198,19 +202,19 @@ PROFILES: dict[str, FaultConfig] = {
         spurious_echo=0.005,
         spurious_range=(0.2, 1.0),
         latency=0.05,
-        yaw_bias=0.02,
+        yaw_bias=0.03,
         velocity_bias=(0.05, 0.05, 0.0),
     ),
     "harsh": FaultConfig(
-        sonar_dropout=0.2,
-        noise_scale=5.0,
-        spurious_echo=0.02,
+        sonar_dropout=0.3,
+        noise_scale=10.0,
+        spurious_echo=0.03,
         spurious_range=(0.2, 1.5),
         stuck_sonar=1,
         stuck_from=2.0,
-        latency=0.1,
-        yaw_bias=0.1,
-        velocity_bias=(0.2, -0.2, 0.0),
+        latency=0.15,
+        yaw_bias=0.15,
+        velocity_bias=(0.3, -0.3, 0.0),
     ),
 }
 
