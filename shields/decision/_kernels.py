@@ -1,0 +1,198 @@
+"""numba kernels of the decision block, each beside a plain-numpy twin in :mod:`._reference`.
+
+:func:`sweep` is the volume check of Fig. 4. A square of half side ``h`` (the hull plus a
+lateral margin), centred on the vehicle's position ``p`` and perpendicular to the unit motion
+direction ``u``, is slid along ``u`` from 0 to the visibility bound ``a``. The square is sampled
+on a lateral lattice spaced at most half a cell (so no cell crossing the square is stepped over)
+and the slide in steps of ``step``; a first hit between two steps is refined by bisection.
+
+The cells the square already overlaps at the start (the footprint, slide 0) do not count: the
+vehicle is in them whatever it does, and leaves them by moving, not by stopping. Only cells the
+square newly meets as it slides are in the way, so a vehicle that drifted into the margin of a
+wall (or whose estimate lies inside an occupied cell) can always back away, and one beside a wall
+can leave it obliquely.
+
+Cells outside the grid take the class ``outside``. No ``fastmath``: distances are ``inf`` when
+nothing is hit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from shields.fastslam import classes
+
+FREE = int(classes.FREE)
+UNKNOWN = int(classes.UNKNOWN)
+OCCUPIED = int(classes.OCCUPIED)
+
+BISECTIONS = 6
+"""Bisection steps refining a first hit: the distance error is at most ``step / 2**BISECTIONS``."""
+
+
+@numba.njit(cache=True)
+def lateral_axes(ux, uy, uz):
+    """Two unit vectors ``e1``, ``e2`` completing the unit ``u`` to a right-handed frame.
+
+    ``e1`` is horizontal (``u x z``, normalised) unless ``u`` is (nearly) vertical, then ``x``.
+    """
+    hn = math.sqrt(ux * ux + uy * uy)
+    if hn > 1e-6:
+        e1x, e1y, e1z = uy / hn, -ux / hn, 0.0
+    else:
+        e1x, e1y, e1z = 1.0, 0.0, 0.0
+    # e2 = e1 x u
+    e2x = e1y * uz - e1z * uy
+    e2y = e1z * ux - e1x * uz
+    e2z = e1x * uy - e1y * ux
+    n2 = math.sqrt(e2x * e2x + e2y * e2y + e2z * e2z)
+    return e1x, e1y, e1z, e2x / n2, e2y / n2, e2z / n2
+
+
+@numba.njit(cache=True)
+def lattice(half_side, resolution):
+    """Lateral sample offsets: ``n`` evenly spaced values over ``[-h, h]``, spacing <= res / 2."""
+    if half_side <= 0.0:
+        return np.zeros(1)
+    n = int(math.ceil(2.0 * half_side / (0.5 * resolution))) + 1
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = -half_side + 2.0 * half_side * i / (n - 1)
+    return out
+
+
+@numba.njit(cache=True)
+def cell_key(i, j, k):
+    """A unique int64 for cell (i, j, k), |i|, |j|, |k| < 2**20 (cells beyond the grid included)."""
+    return ((i + 1048576) * 2097152 + (j + 1048576)) * 2097152 + (k + 1048576)
+
+
+@numba.njit(cache=True)
+def _classify(data, origin, res, outside, x, y, z):
+    """(class, key) of the cell holding point (x, y, z)."""
+    nx, ny, nz = data.shape
+    i = int(math.floor((x - origin[0]) / res))
+    j = int(math.floor((y - origin[1]) / res))
+    k = int(math.floor((z - origin[2]) / res))
+    if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
+        c = data[i, j, k]
+    else:
+        c = outside
+    return c, cell_key(i, j, k)
+
+
+@numba.njit(cache=True)
+def _footprint(data, origin, res, outside, p, e1, e2, offs, excluded):
+    """Record the keys of the non-free cells the square overlaps at slide 0; returns their count."""
+    n = 0
+    for a in offs:
+        for b in offs:
+            c, key = _classify(data, origin, res, outside,
+                               p[0] + a * e1[0] + b * e2[0], p[1] + a * e1[1] + b * e2[1],
+                               p[2] + a * e1[2] + b * e2[2])  # fmt: skip
+            if c != FREE:
+                excluded[n] = key
+                n += 1
+    return n
+
+
+@numba.njit(cache=True)
+def _hits_at(data, origin, res, outside, p, u, e1, e2, offs, s, excluded, n_excluded):
+    """Whether the square at slide ``s`` meets an occupied / an unknown cell outside the footprint."""
+    hit_occ = False
+    hit_unk = False
+    cx = p[0] + s * u[0]
+    cy = p[1] + s * u[1]
+    cz = p[2] + s * u[2]
+    for a in offs:
+        for b in offs:
+            c, key = _classify(data, origin, res, outside,
+                               cx + a * e1[0] + b * e2[0], cy + a * e1[1] + b * e2[1],
+                               cz + a * e1[2] + b * e2[2])  # fmt: skip
+            if c == FREE:
+                continue
+            skip = False
+            for m in range(n_excluded):
+                if excluded[m] == key:
+                    skip = True
+                    break
+            if skip:
+                continue
+            if c == OCCUPIED:
+                hit_occ = True
+            else:
+                hit_unk = True
+            if hit_occ and hit_unk:
+                return True, True
+    return hit_occ, hit_unk
+
+
+@numba.njit(cache=True)
+def _refine(data, origin, res, outside, p, u, e1, e2, offs, excluded, n_excluded, lo, hi, occupied):
+    """Bisect ``(lo, hi]`` (no hit at ``lo``, a hit at ``hi``) for the first hit; returns the lower end."""
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        ho, hu = _hits_at(data, origin, res, outside, p, u, e1, e2, offs, mid, excluded, n_excluded)
+        hit = ho if occupied else hu
+        if hit:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+@numba.njit(cache=True)
+def sweep(data, origin, res, outside, p, u, half_side, length, step):
+    """Volume check (Fig. 4): distances to the first occupied and the first unknown cell.
+
+    Parameters
+    ----------
+    data : int8 array (nx, ny, nz)
+        Cell classes FREE (-1), UNKNOWN (0), OCCUPIED (1).
+    origin : float64 array (3,)
+        World coordinates of the min corner of cell (0, 0, 0), m.
+    res : float
+        Cell edge, m.
+    outside : int
+        Class of cells beyond the grid.
+    p : float64 array (3,)
+        Vehicle position, m.
+    u : float64 array (3,)
+        Unit motion direction.
+    half_side : float
+        Half the side ``b`` of the square, m.
+    length : float
+        Visibility bound ``a``: how far the square slides, m.
+    step : float
+        Slide step, m (> 0).
+
+    Returns
+    -------
+    (float, float)
+        Slide distance at which the square first meets an occupied cell, and an unknown cell, m;
+        ``inf`` when none is met within ``length``.
+    """
+    e1x, e1y, e1z, e2x, e2y, e2z = lateral_axes(u[0], u[1], u[2])
+    e1 = np.array([e1x, e1y, e1z])
+    e2 = np.array([e2x, e2y, e2z])
+    offs = lattice(half_side, res)
+    excluded = np.empty(offs.shape[0] * offs.shape[0], dtype=np.int64)
+    n_ex = _footprint(data, origin, res, outside, p, e1, e2, offs, excluded)
+    d_occ = math.inf
+    d_unk = math.inf
+    n = int(math.ceil(length / step))
+    s_prev = 0.0
+    for m in range(1, n + 1):
+        s = min(m * step, length)
+        ho, hu = _hits_at(data, origin, res, outside, p, u, e1, e2, offs, s, excluded, n_ex)
+        if ho and d_occ == math.inf:
+            d_occ = _refine(data, origin, res, outside, p, u, e1, e2, offs, excluded, n_ex, s_prev, s, True)
+        if hu and d_unk == math.inf:
+            d_unk = _refine(data, origin, res, outside, p, u, e1, e2, offs, excluded, n_ex, s_prev, s, False)
+        if d_occ < math.inf and d_unk < math.inf:
+            break
+        s_prev = s
+    return d_occ, d_unk

@@ -1,0 +1,79 @@
+"""Plain-numpy twins of the kernels in :mod:`._kernels` (same algorithm, vectorised over the square).
+
+Slow and obvious on purpose; ``tests/test_decision_volume.py`` holds each kernel equal to its twin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from shields.decision._kernels import BISECTIONS, FREE, OCCUPIED
+
+
+def lateral_axes(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``e1`` (horizontal unless ``u`` is vertical) and ``e2 = e1 x u``, unit vectors."""
+    u = np.asarray(u, dtype=np.float64)
+    hn = math.hypot(u[0], u[1])
+    e1 = np.array([u[1] / hn, -u[0] / hn, 0.0]) if hn > 1e-6 else np.array([1.0, 0.0, 0.0])
+    e2 = np.cross(e1, u)
+    return e1, e2 / np.linalg.norm(e2)
+
+
+def lattice(half_side: float, resolution: float) -> np.ndarray:
+    """Lateral offsets over ``[-h, h]`` spaced at most ``resolution / 2``."""
+    if half_side <= 0.0:
+        return np.zeros(1)
+    n = math.ceil(2.0 * half_side / (0.5 * resolution)) + 1
+    return -half_side + 2.0 * half_side * np.arange(n) / (n - 1)
+
+
+def _cells_at(data, origin, res, outside, p, u, e1, e2, offs, s) -> tuple[np.ndarray, list]:
+    """Classes and cell indices of the square's samples at slide ``s``."""
+    a, b = np.meshgrid(offs, offs, indexing="ij")
+    pts = p + s * u + a.reshape(-1, 1) * e1 + b.reshape(-1, 1) * e2
+    idx = np.floor((pts - origin) / res).astype(np.int64)
+    inside = np.all((idx >= 0) & (idx < np.array(data.shape)), axis=1)
+    cls = np.full(len(idx), outside, dtype=np.int64)
+    cls[inside] = data[idx[inside, 0], idx[inside, 1], idx[inside, 2]]
+    return cls, [tuple(i) for i in idx.tolist()]
+
+
+def sweep(data, origin, res, outside, p, u, half_side, length, step) -> tuple[float, float]:
+    """Reference of :func:`shields.decision._kernels.sweep` (see there for the arguments)."""
+    data = np.asarray(data)
+    origin = np.asarray(origin, dtype=np.float64)
+    p = np.asarray(p, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    e1, e2 = lateral_axes(u)
+    offs = lattice(half_side, res)
+    cls0, idx0 = _cells_at(data, origin, res, outside, p, u, e1, e2, offs, 0.0)
+    footprint = {i for c, i in zip(cls0, idx0, strict=True) if c != FREE}
+
+    def hits(s: float) -> tuple[bool, bool]:
+        cls, idx = _cells_at(data, origin, res, outside, p, u, e1, e2, offs, s)
+        new = np.array([i not in footprint for i in idx])
+        return bool(np.any(new & (cls == OCCUPIED))), bool(np.any(new & (cls != FREE) & (cls != OCCUPIED)))
+
+    def refine(lo: float, hi: float, which: int) -> float:
+        for _ in range(BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if hits(mid)[which]:
+                hi = mid
+            else:
+                lo = mid
+        return lo
+
+    found = [math.inf, math.inf]
+    s_prev = 0.0
+    for m in range(1, math.ceil(length / step) + 1):
+        s = min(m * step, length)
+        h = hits(s)
+        for which in (0, 1):
+            if h[which] and found[which] == math.inf:
+                found[which] = refine(s_prev, s, which)
+        if found[0] < math.inf and found[1] < math.inf:
+            break
+        s_prev = s
+    return found[0], found[1]

@@ -1,0 +1,337 @@
+"""The decision block (paper Fig. 2): active perception, volume check and classifier in one step.
+
+Inputs: a map of cell classes (Free/Unknown/Occupied, eq. 6), the vehicle's position, velocity
+(the filter's predict step) and yaw, and the pilot's action. One step:
+
+1. **Command check.** Along the pilot's desired velocity ``v_p`` the volume check (Fig. 4) finds
+   the first occupied and the first unknown cell; the obstacle distance ``d_p`` is the nearer of
+   the occupied cell and an unknown cell within TH. The command's speed is capped at
+   ``v_allow(d_p)``, the largest speed from which the vehicle still stops with its clearance
+   (see :mod:`.threat_levels`); the capped command is at the Slow level, a zero cap at Stop.
+2. **Active perception** (Fig. 3). If the first non-free cell along ``v_p`` is Unknown and no
+   sonar faces ``v_p``, the yaw rate turns the nearest sonar toward it.
+3. **Current check.** Along the current velocity ``v_c`` the volume check gives ``d_c`` and the
+   classifier (Fig. 5) a level from ``TTC = d_c / |v_c|``.
+4. **Multiplexer** (Fig. 2, the classifier's choice of input). The more severe level decides:
+
+   * Evasive (current velocity only: a still vehicle has nothing to evade): a brief reverse
+     ``-evasive_speed * v_c / |v_c|``, itself capped by ``v_allow`` of the volume behind;
+   * Stop: hover, if the pilot's command has a component along ``v_c`` (a command away from the
+     threat brakes at least as hard as hover, and is let through within its own cap);
+   * Slow: the pilot's direction at speed ``min(|v_p|, v_allow(d_p), k(TTC) |v_c| / cos)``, where
+     ``cos`` is the cosine between ``v_p`` and ``v_c``, so the command's component along the
+     current motion is the paper's ``k(TTC) v_current``;
+   * No action: the pilot's command.
+
+Every velocity sent along a direction is at most ``v_allow`` of the obstacle distance along that
+direction, so the shield never commands a speed toward a known obstacle from which it could not
+stop; the speed is non-decreasing in every obstacle distance, so a closer obstacle is never treated
+more leniently. ``tests/test_decision_properties.py`` checks both.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from safeteleop_gym.occupancy_grid import OccupancyGrid
+from safeteleop_gym.sensor_frame import SensorLayout
+from shields.base import ActionScales, Decision
+from shields.decision import _kernels
+from shields.decision.active_perception import INACTIVE, Perception, SonarRing, active_perception
+from shields.decision.config import DecisionConfig
+from shields.decision.threat_levels import LEVEL_NAMES, ThreatClassifier, ThreatLevel
+from shields.decision.volume_check import VolumeHit
+
+MIN_SPEED = 1e-3
+"""Speeds below this (m/s) count as no motion: no direction to check."""
+
+_NO_HIT = VolumeHit(math.inf, math.inf)
+
+
+@dataclass(frozen=True)
+class Arbitration:
+    """The multiplexer's outcome (physical units)."""
+
+    level: ThreatLevel
+    level_current: ThreatLevel
+    level_command: ThreatLevel
+    k: float
+    ttc_current: float
+    ttc_command: float
+    speed_limit: float
+    velocity: tuple[float, float, float]
+    pilot_speed_kept: bool
+
+
+def _norm(v: tuple[float, float, float]) -> float:
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def fit_to_limits(v: tuple[float, float, float], max_speed: float, max_vertical_speed: float):
+    """``v`` scaled down uniformly (direction kept) so that it lies within the vehicle's limits."""
+    h = math.hypot(v[0], v[1])
+    scale = 1.0
+    if h > max_speed:
+        scale = max_speed / h
+    if abs(v[2]) * scale > max_vertical_speed:
+        scale = max_vertical_speed / abs(v[2])
+    return (v[0] * scale, v[1] * scale, v[2] * scale)
+
+
+def arbitrate(
+    classifier: ThreatClassifier,
+    evasive_speed: float,
+    pilot_velocity: tuple[float, float, float],
+    current_velocity: tuple[float, float, float],
+    command_distance: float,
+    current_distance: float,
+    distance_along: Callable[[tuple[float, float, float]], float],
+) -> Arbitration:
+    """Steps 1, 3 and 4 of the module docstring, given the obstacle distances.
+
+    Parameters
+    ----------
+    classifier : ThreatClassifier
+    evasive_speed : float
+        m/s.
+    pilot_velocity, current_velocity : (float, float, float)
+        m/s, world frame.
+    command_distance, current_distance : float
+        Obstacle distance along each velocity, m (``inf``: none).
+    distance_along : callable
+        ``(unit direction) -> float``: obstacle distance along another direction, asked only when
+        the applied velocity is not along the pilot's (Evasive, or a Slow/Stop projection).
+    """
+    sp = _norm(pilot_velocity)
+    sc = _norm(current_velocity)
+    if sc > MIN_SPEED:
+        level_c, k, ttc_c = classifier.classify(current_distance, sc)
+    else:
+        level_c, k, ttc_c = ThreatLevel.NONE, 1.0, math.inf
+    if sp > MIN_SPEED:
+        allow = classifier.allowed_speed(command_distance)
+        ttc_p = command_distance / sp
+        if sp <= allow:
+            level_p = ThreatLevel.NONE
+        else:
+            level_p = ThreatLevel.SLOW if allow > 0.0 else ThreatLevel.STOP
+    else:
+        allow, ttc_p, level_p = math.inf, math.inf, ThreatLevel.NONE
+    level = max(level_c, level_p)
+
+    def governed(v: tuple[float, float, float]) -> tuple[float, float, float]:
+        # The speed cap along v's own direction: never faster than the vehicle can stop from.
+        n = _norm(v)
+        if n <= MIN_SPEED:
+            return (0.0, 0.0, 0.0)
+        u = (v[0] / n, v[1] / n, v[2] / n)
+        s = min(n, classifier.allowed_speed(distance_along(u)))
+        return (u[0] * s, u[1] * s, u[2] * s)
+
+    if level_c == ThreatLevel.EVASIVE:
+        v = governed(tuple(-x / sc * evasive_speed for x in current_velocity))
+        return Arbitration(level, level_c, level_p, k, ttc_c, ttc_p, allow, v, False)
+    if sp <= MIN_SPEED:
+        return Arbitration(level, level_c, level_p, k, ttc_c, ttc_p, allow, (0.0, 0.0, 0.0), True)
+    if level_c != ThreatLevel.NONE:
+        # Slow / Stop on the current motion: the command may keep at most k |v_c| (Slow) or
+        # nothing (Stop) of its component along v_c; the rest of the command stands.
+        uc = (current_velocity[0] / sc, current_velocity[1] / sc, current_velocity[2] / sc)
+        along = pilot_velocity[0] * uc[0] + pilot_velocity[1] * uc[1] + pilot_velocity[2] * uc[2]
+        keep = 0.0 if level_c == ThreatLevel.STOP else k * sc
+        if along > keep:
+            cut = along - keep
+            v = (
+                pilot_velocity[0] - cut * uc[0],
+                pilot_velocity[1] - cut * uc[1],
+                pilot_velocity[2] - cut * uc[2],
+            )
+            return Arbitration(level, level_c, level_p, k, ttc_c, ttc_p, allow, governed(v), False)
+    if sp <= allow:
+        return Arbitration(level, level_c, level_p, k, ttc_c, ttc_p, allow, pilot_velocity, True)
+    s = max(0.0, allow) / sp
+    v = (pilot_velocity[0] * s, pilot_velocity[1] * s, pilot_velocity[2] * s)
+    return Arbitration(level, level_c, level_p, k, ttc_c, ttc_p, allow, v, False)
+
+
+def finish(
+    name: str,
+    scales: ActionScales,
+    given: np.ndarray,
+    clipped: list[float],
+    fault: str | None,
+    arb: Arbitration,
+    perception: Perception,
+    distance: float,
+    cell: str,
+    position,
+    velocity,
+    max_vertical_speed: float,
+) -> Decision:
+    """Build the :class:`Decision` from the multiplexer's outcome (step 4 into actions)."""
+    if arb.pilot_speed_kept:
+        applied = list(clipped)
+    else:
+        vx, vy, vz = fit_to_limits(arb.velocity, scales.max_speed, max_vertical_speed)
+        applied = scales.action(vx, vy, vz, 0.0)
+        applied[3] = clipped[3]
+    if perception.active:
+        r = perception.yaw_rate / scales.max_yaw_rate
+        applied[3] = float(np.float32(1.0 if r > 1.0 else -1.0 if r < -1.0 else r))
+    return Decision(
+        level=LEVEL_NAMES[arb.level],
+        overridden=fault is not None or applied != clipped,
+        ttc=min(arb.ttc_current, arb.ttc_command),
+        distance=distance,
+        cell=cell,
+        pilot_action=given,
+        applied_action=np.array(applied, dtype=np.float32),
+        active_perception=perception.active,
+        fault=fault,
+        shield=name,
+        level_current=LEVEL_NAMES[arb.level_current],
+        level_command=LEVEL_NAMES[arb.level_command],
+        ttc_current=arb.ttc_current,
+        ttc_command=arb.ttc_command,
+        speed_limit=arb.speed_limit,
+        position=np.array(position, dtype=np.float64),
+        velocity=np.array(velocity, dtype=np.float64),
+        yaw_error=perception.yaw_error,
+    )
+
+
+def hover_decision(
+    name: str, scales: ActionScales, given: np.ndarray, fault: str, position=None, velocity=None
+):
+    """A hover with ``fault`` recorded: the fallback when the inputs cannot be trusted."""
+    nan3 = (math.nan, math.nan, math.nan)
+    return Decision(
+        level="stop",
+        overridden=True,
+        pilot_action=given,
+        applied_action=np.zeros(4, dtype=np.float32),
+        fault=fault,
+        shield=name,
+        level_command="stop",
+        speed_limit=0.0,
+        position=np.array(nan3 if position is None else position, dtype=np.float64),
+        velocity=np.array(nan3 if velocity is None else velocity, dtype=np.float64),
+    )
+
+
+class DecisionBlock:
+    """The decision block of Fig. 2 over a map of cell classes.
+
+    Parameters
+    ----------
+    layout : SensorLayout
+        The vehicle's sonars (for active perception).
+    config : DecisionConfig, optional
+        Parameters; the defaults when omitted.
+    name : str
+        Name written into each :class:`Decision`.
+    """
+
+    def __init__(self, layout: SensorLayout, config: DecisionConfig | None = None, name: str = "") -> None:
+        if not isinstance(layout, SensorLayout):
+            raise TypeError(f"layout: expected SensorLayout, got {type(layout).__name__}")
+        self.config = DecisionConfig() if config is None else config
+        if not isinstance(self.config, DecisionConfig):
+            raise TypeError(f"config: expected DecisionConfig, got {type(self.config).__name__}")
+        self.name = name
+        self.layout = layout
+        self.ring = SonarRing.from_layout(layout)
+        c = self.config
+        self.scales = ActionScales(c.max_speed, c.max_vertical_speed, c.max_yaw_rate)
+        self._half_side = 0.5 * c.square_side
+        self._visibility = c.visibility
+        self._step = c.check_step
+        self.last_command_hit: VolumeHit = _NO_HIT
+        self.last_current_hit: VolumeHit = _NO_HIT
+
+    def sweep(
+        self, grid: OccupancyGrid, outside: int, position: np.ndarray, direction: np.ndarray
+    ) -> VolumeHit:
+        """The volume check along unit ``direction`` from ``position`` (inputs already validated)."""
+        res = grid.resolution
+        step = self._step or 0.25 * res
+        d_occ, d_unk = _kernels.sweep(
+            grid.data, grid.origin, res, outside, position, direction, self._half_side, self._visibility, step
+        )
+        return VolumeHit(d_occ, d_unk)
+
+    def decide(
+        self,
+        grid: OccupancyGrid,
+        position,
+        velocity,
+        yaw: float,
+        pilot_action,
+        outside: int = 0,
+    ) -> Decision:
+        """One step of Fig. 2.
+
+        Parameters
+        ----------
+        grid : OccupancyGrid
+            int8 cell classes (FREE -1, UNKNOWN 0, OCCUPIED 1) around the vehicle.
+        position : array_like (3,)
+            Vehicle position in the grid's frame, m.
+        velocity : array_like (3,)
+            Current velocity estimate, m/s.
+        yaw : float
+            Current yaw, rad.
+        pilot_action : array_like (4,)
+            The pilot's action in ``[-1, 1]^4``.
+        outside : int
+            Class of cells beyond the grid: UNKNOWN (0) for a map, FREE (-1) for ground truth.
+
+        Returns
+        -------
+        Decision
+        """
+        c = self.config
+        given, clipped, pilot, fault = self.scales.pilot(pilot_action)
+        px, py, pz = np.asarray(position, dtype=np.float64).reshape(3).tolist()
+        vcx, vcy, vcz = np.asarray(velocity, dtype=np.float64).reshape(3).tolist()
+        yaw = float(yaw)
+        if not all(math.isfinite(x) for x in (px, py, pz, vcx, vcy, vcz, yaw)):
+            return hover_decision(
+                self.name, self.scales, given, "estimate: non-finite pose or velocity; hovering",
+                (px, py, pz), (vcx, vcy, vcz),
+            )  # fmt: skip
+        if grid.data.dtype != np.int8 or not grid.data.flags.c_contiguous:
+            raise ValueError(f"grid.data: expected C-contiguous int8 cell classes, got {grid.data.dtype}")
+        th = c.unknown_threshold
+        p = np.array((px, py, pz))
+        vp = (pilot[0], pilot[1], pilot[2])
+        vc = (vcx, vcy, vcz)
+        sp = _norm(vp)
+        hit_p = _NO_HIT
+        perception = INACTIVE
+        if sp > MIN_SPEED:
+            u_p = (vp[0] / sp, vp[1] / sp, vp[2] / sp)
+            hit_p = self.sweep(grid, outside, p, np.array(u_p))
+            perception = active_perception(
+                self.ring, yaw, u_p, hit_p.unknown < hit_p.occupied,
+                c.cover_fraction, c.perception_time_constant, c.max_yaw_rate,
+            )  # fmt: skip
+        sc = _norm(vc)
+        hit_c = _NO_HIT
+        if sc > MIN_SPEED:
+            hit_c = self.sweep(grid, outside, p, np.array((vcx / sc, vcy / sc, vcz / sc)))
+        self.last_command_hit, self.last_current_hit = hit_p, hit_c
+
+        def along(u: tuple[float, float, float]) -> float:
+            return self.sweep(grid, outside, p, np.array(u)).obstacle(th)
+
+        arb = arbitrate(c.classifier, c.evasive_speed, vp, vc, hit_p.obstacle(th), hit_c.obstacle(th), along)
+        shown = hit_p if sp > MIN_SPEED else hit_c
+        return finish(
+            self.name, self.scales, given, clipped, fault, arb, perception,
+            shown.distance, shown.cell, p, vc, c.max_vertical_speed,
+        )  # fmt: skip
