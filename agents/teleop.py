@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default="room", help="preset name or world file (default: room)")
     parser.add_argument("--shield", default="fastslam",
                         help="shield filtering the commands: fastslam (default), reactive, oracle, px4, none")
-    parser.add_argument("--backend", default="sim", help="vehicle backend: sim (default), mavlink, ...")
+    parser.add_argument("--backend", default="sim", help="vehicle backend: sim (default), mavlink, crazyflie")
     parser.add_argument("--backend-kwargs", type=json.loads, default=None, metavar="JSON",
                         help='backend options as JSON, e.g. \'{"url": "udpin:127.0.0.1:14550"}\'')
     parser.add_argument("--sensors", default=None, help="sensor preset (default: the environment's)")
