@@ -33,7 +33,7 @@ from safeteleop_gym.bench.matrix import (
 from safeteleop_gym.bench.runner import make_runner
 from safeteleop_gym.bench.store import EpisodeStore
 from safeteleop_gym.bench.summary import summarize, write_csv, write_markdown
-from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 
 #: The README's main job. Learned pilots are skipped (with a note) when their models are not shipped.
 HEADLINE: dict = {
@@ -133,7 +133,7 @@ def _pilot_available(name: str) -> str | None:
 
         agents.make_pilot(name)
     except Exception as e:  # noqa: BLE001  (any failure means: not available, and why)
-        return f"{type(e).__name__}: {e}"
+        return str(e).split(";")[0] or type(e).__name__
     return None
 
 
@@ -175,7 +175,7 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
             if args.pilots is not None:
                 raise ConfigError(f"pilots: {p!r} is not available here ({reason})")
             pilots.remove(p)
-            notes.append(f"pilot {p} skipped: its model is not available ({reason})")
+            notes.append(f"pilot {p} skipped ({reason})")
     cells = len(pilots) * len(shields) * len(worlds) * len(faults)
     episodes = args.episodes
     if episodes is None:
@@ -289,6 +289,10 @@ def run(args: argparse.Namespace) -> int:
                     bar.set_postfix(collisions=collisions, errors=errors, refresh=False)
             except KeyboardInterrupt:
                 interrupted = True
+            except (BackendError, DependencyNotInstalled) as e:  # Ray missing or unreachable
+                bar.close()
+                print(f"safeteleop bench: error: {e}", file=sys.stderr)
+                return 2
             finally:
                 bar.close()
         wall = time.time() - t0

@@ -33,7 +33,7 @@ from typing import Any, Protocol
 
 from safeteleop_gym.bench.episode import error_row
 from safeteleop_gym.bench.matrix import EpisodeSpec
-from safeteleop_gym.errors import ConfigError, DependencyNotInstalled
+from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 
 EpisodeFn = Callable[[EpisodeSpec], dict]
 
@@ -253,7 +253,11 @@ class RayRunner:
             import shields
 
             code = {"py_modules": [safeteleop_gym, shields, agents]}
-            ray.init(address=self.address, runtime_env=code, **opts)
+            try:
+                ray.init(address=self.address, runtime_env=code, **opts)
+            except Exception as e:  # noqa: BLE001  (ConnectionError, RuntimeError, auth: one clear message)
+                raise BackendError(f"ray: cannot connect to the cluster at {self.address!r}: "
+                                   f"{_last_line(str(e))}") from e
         return True
 
     def run(self, specs: Sequence[EpisodeSpec], fn: EpisodeFn) -> Iterator[dict]:
