@@ -1,0 +1,127 @@
+"""The paper's shield: FastSLAM's best particle and map through the decision block (Fig. 1-2).
+
+Each step, before deciding, the filter is advanced with the newest frame and the command applied
+over the period that frame closes (the previous decision's applied action, in m/s and rad/s);
+then the block reads the best particle's pose (eq. 5), its predict-step velocity and a window of
+its map classified Free/Unknown/Occupied (eq. 6) around it. Cells beyond the window are Unknown.
+
+The map frame is fixed at :meth:`FastSLAMShield.reset`: position ``(0, 0, altitude)`` (the
+altimeter reading, or 0 without one) and the frame's IMU yaw, so its axes are the world's and the
+pilot's world-frame commands need no rotation; only the origin differs from the world's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
+from shields.base import Decision, ShieldBase
+from shields.decision.block import DecisionBlock, hover_decision
+from shields.decision.config import DecisionConfig
+from shields.decision.floor_echo import FloorEchoFilter
+from shields.fastslam import UNKNOWN, FastSLAM
+
+
+class FastSLAMShield(ShieldBase):
+    """FastSLAM (paper section II.A) feeding the decision block (section II.B).
+
+    Parameters
+    ----------
+    layout : SensorLayout
+    config : DecisionConfig, optional
+    num_particles : int
+        Particles (paper: 10).
+    resolution : float
+        Map cell edge, m (paper: 1).
+    seed : int or None
+        Seed of the filter's random draws; :meth:`seed` replaces it for the next reset.
+    map_window : float or None
+        Half size of the map window the block reads, m; ``visibility + square_side`` by default.
+    **slam_params
+        Passed to :class:`~shields.fastslam.FastSLAM` (``measurement_update``, ``motion_model``,
+        ``sigma_dist``, ...).
+    """
+
+    name = "fastslam"
+
+    def __init__(
+        self,
+        layout: SensorLayout,
+        config: DecisionConfig | None = None,
+        num_particles: int = 10,
+        resolution: float = 1.0,
+        seed: int | None = None,
+        map_window: float | None = None,
+        reject_floor_echoes: bool = True,
+        velocity_estimate: str = "mean",
+        **slam_params,
+    ) -> None:
+        super().__init__(layout, DecisionConfig() if config is None else config)
+        self.block = DecisionBlock(layout, self.config, name=self.name)
+        self._slam_args = dict(num_particles=num_particles, resolution=resolution, **slam_params)
+        self._seed = seed
+        self.slam = self._make_slam(seed)
+        if map_window is None:
+            map_window = self.config.visibility + self.config.square_side
+        if not (isinstance(map_window, (int, float)) and math.isfinite(map_window) and map_window > 0):
+            raise ConfigError(f"map_window: must be a positive number of metres, got {map_window!r}")
+        self.map_window = float(map_window)
+        if velocity_estimate not in ("mean", "best"):
+            raise ConfigError(f"velocity_estimate: must be 'mean' or 'best', got {velocity_estimate!r}")
+        self.velocity_estimate = velocity_estimate
+        self.floor_filter = FloorEchoFilter(layout) if reject_floor_echoes else None
+        self._control = np.zeros(4)
+        self._last_t: float | None = None
+        self.last_grid = None
+
+    def _make_slam(self, seed) -> FastSLAM:
+        try:
+            return FastSLAM(self.layout, seed=seed, **self._slam_args)
+        except TypeError as e:  # an unknown keyword
+            raise ConfigError(f"fastslam: {e}") from None
+
+    def seed(self, seed: int | None) -> None:
+        """Use ``seed`` for the filter from the next :meth:`reset` on."""
+        self._seed = seed
+        self.slam = self._make_slam(seed)
+
+    def reset(self, frame: SensorFrame) -> None:
+        alt = float(frame.altitude)
+        yaw = float(frame.attitude[2])
+        self.slam.reset(position=(0.0, 0.0, alt if math.isfinite(alt) and alt >= 0 else 0.0),
+                        yaw=yaw if math.isfinite(yaw) else 0.0)  # fmt: skip
+        self._control[:] = 0.0
+        self._last_t = None
+        self.last_frame = frame
+        self.last_decision = None
+        self.last_grid = None
+
+    def step(self, frame: SensorFrame, pilot_action) -> Decision:
+        # A frame is integrated once: a repeated frame (same time stamp) only re-decides.
+        if self._last_t is None or frame.t > self._last_t:
+            seen = self.floor_filter(frame) if self.floor_filter is not None else frame
+            self.slam.update(seen, self._control, self.dt)
+            self._last_t = frame.t
+        pos = self.slam.pose()
+        if self.velocity_estimate == "best":
+            vel = self.slam.velocity()
+        else:
+            vel = self.slam.weights @ self.slam.particle_velocities
+        grid = self.slam.map_classes(window=(pos, self.map_window)) if np.all(np.isfinite(pos)) else None
+        if grid is None:
+            given, *_ = self.scales.pilot(pilot_action)
+            fault = "estimate: non-finite FastSLAM pose; hovering"
+            d = hover_decision(self.name, self.scales, given, fault, pos, vel)
+        else:
+            d = self.block.decide(
+                grid, pos, vel, float(frame.attitude[2]), pilot_action, outside=int(UNKNOWN)
+            )
+        self.last_grid = grid
+        self._control[:] = self.physical(d.applied_action)
+        return self._remember(frame, d)
+
+    def view_map(self):
+        return (self.last_grid, int(UNKNOWN)) if self.last_grid is not None else None

@@ -1,0 +1,196 @@
+"""``ShieldWrapper``: a shield between the pilot's actions and a SafeTeleop env.
+
+Each ``step(action)`` hands the shield the newest sensor frame (``info["sensors"]`` of the last
+reset or step) and the pilot's action, steps the env with the decision's ``applied_action``, and
+adds ``decision.as_info()`` as ``info["shield"]``. It is a :class:`gymnasium.Wrapper`, not an
+``ActionWrapper``, because the shield needs the sensors as well as the action.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from safeteleop_gym.errors import ConfigError
+from shields.base import Decision, Shield, observe_truth, uses_ground_truth
+from shields.registry import make_shield, shield_names
+
+
+def _env_scales(base: Any) -> dict[str, Any]:
+    """The action scales, period and vehicle of the env, as decision-block parameters."""
+    out: dict[str, Any] = {}
+    backend = getattr(base, "backend", None)
+    limits = getattr(backend, "command_limits", None)
+    max_speed = getattr(base, "max_speed", None)
+    if limits is not None:
+        out["max_speed"] = float(max_speed if max_speed is not None else limits[0])
+        out["max_vertical_speed"] = float(limits[1])
+        out["max_yaw_rate"] = float(limits[2])
+    elif max_speed is not None:
+        out["max_speed"] = float(max_speed)
+    if getattr(base, "dt", None) is not None:
+        out["dt"] = float(base.dt)
+    params = getattr(backend, "params", None)
+    if params is not None and callable(getattr(params, "braking_distance", None)):
+        out["vehicle"] = params
+    return out
+
+
+class ShieldWrapper(gym.Wrapper):
+    """Put a shield between the pilot and a SafeTeleop env.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A SafeTeleop env (its ``unwrapped`` has a ``backend`` with the sonar ``layout``) whose
+        action space is ``Box(-1, 1, (4,))``.
+    shield : str or Shield
+        A name of :func:`~shields.make_shield` (``"none"``, ``"reactive"``, ``"fastslam"``,
+        ``"oracle"``, ``"px4"``), or a :class:`~shields.Shield` instance, used as is.
+    **params
+        Parameters of the named shield. The env's action scales (``max_speed``,
+        ``max_vertical_speed``, ``max_yaw_rate``), ``dt`` and vehicle are filled in unless given;
+        ``oracle`` also gets the env's ``world``.
+
+    Raises
+    ------
+    TypeError
+        ``env`` is not a gymnasium env, or ``shield`` is neither a name nor a Shield.
+    ConfigError
+        Unknown shield name or parameter, or an env without a sonar layout / 4-D action box.
+
+    Examples
+    --------
+    >>> import gymnasium as gym, safeteleop_gym                              # doctest: +SKIP
+    >>> env = ShieldWrapper(gym.make("SafeTeleop/Quadrotor-v0", world="paper-wall", task="free"),
+    ...                     shield="fastslam", seed=0)                     # doctest: +SKIP
+    >>> obs, info = env.reset(seed=0)                                       # doctest: +SKIP
+    >>> obs, r, term, trunc, info = env.step([1.0, 0.0, 0.0, 0.0])          # doctest: +SKIP
+    >>> info["shield"]["level"]                                             # doctest: +SKIP
+    'none'
+    """
+
+    def __init__(self, env: gym.Env, shield: str | Shield = "fastslam", **params: Any) -> None:
+        if not isinstance(env, gym.Env):
+            raise TypeError(f"env: expected a gymnasium.Env, got {type(env).__name__}")
+        space = env.action_space
+        if not (isinstance(space, gym.spaces.Box) and space.shape == (4,)):
+            raise ConfigError(f"env: expected an action space Box(-1, 1, (4,)), got {space}")
+        base = env.unwrapped
+        layout = getattr(base, "layout", None) or getattr(getattr(base, "backend", None), "layout", None)
+        if isinstance(shield, str):
+            if shield not in shield_names():
+                raise ConfigError(
+                    f"shield: unknown shield {shield!r}; choose one of {', '.join(shield_names())}"
+                )
+            if layout is None:
+                raise ConfigError("env: has no sonar layout (env.unwrapped.layout or .backend.layout)")
+            for key, value in _env_scales(base).items():
+                params.setdefault(key, value)
+            if shield == "oracle" and "world" not in params:
+                world = getattr(base, "world", None)
+                if world is None:
+                    raise ConfigError(
+                        "world: the 'oracle' shield needs the env's world (env.unwrapped.world)"
+                    )
+                params["world"] = world
+            shield_obj = make_shield(shield, layout, **params)
+        elif callable(getattr(shield, "step", None)) and callable(getattr(shield, "reset", None)):
+            if params:
+                raise ConfigError(
+                    f"{sorted(params)[0]}: parameters are for a shield given by name, not a Shield instance"
+                )
+            shield_obj = shield
+        else:
+            raise TypeError(f"shield: expected a shield name or a Shield, got {type(shield).__name__}")
+        super().__init__(env)
+        self.shield = shield_obj
+        self._frame = None
+        self._viewer = None
+        self.last_decision: Decision | None = None
+
+    # ------------------------------------------------------------------ gymnasium API
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        if seed is not None and callable(getattr(self.shield, "seed", None)):
+            self.shield.seed(int(seed))
+        world = getattr(self.env.unwrapped, "world", None)
+        if world is not None and callable(getattr(self.shield, "observe_world", None)):
+            self.shield.observe_world(world)
+        self._truth()
+        self._frame = info["sensors"]
+        self.shield.reset(self._frame)
+        self.last_decision = None
+        info["shield"] = Decision(
+            shield=getattr(self.shield, "name", ""), applied_action=np.zeros(4, np.float32)
+        ).as_info()
+        return obs, info
+
+    def step(self, action):
+        if self._frame is None:
+            raise gym.error.ResetNeeded("ShieldWrapper: call reset() before step()")
+        decision = self.shield.step(self._frame, action)
+        applied = np.asarray(decision.applied_action, dtype=np.float32)
+        if applied.shape != (4,) or not np.all(np.isfinite(applied)):
+            # Nothing non-finite reaches the vehicle, whatever a user-supplied shield returns.
+            applied = np.zeros(4, dtype=np.float32)
+        obs, reward, terminated, truncated, info = self.env.step(np.clip(applied, -1.0, 1.0))
+        self._frame = info["sensors"]
+        self._truth()
+        self.last_decision = decision
+        info["shield"] = decision.as_info()
+        return obs, reward, terminated, truncated, info
+
+    def _truth(self) -> None:
+        if uses_ground_truth(self.shield):
+            backend = getattr(self.env.unwrapped, "backend", None)
+            truth = backend.ground_truth() if backend is not None else None
+            observe_truth(self.shield, truth)
+
+    # ------------------------------------------------------------------ rendering
+
+    def live_view(self, size: int = 480, half_extent: float = 8.0) -> np.ndarray:
+        """The top-down live view of the shield (H, W, 3) uint8 (:mod:`shields.live_view`)."""
+        from shields.live_view import LiveViewState, render_live_view
+
+        state = LiveViewState.from_shield(self.shield)
+        return render_live_view(state, size=size, half_extent=half_extent)
+
+    def render(self):
+        """The live view: an RGB array for ``render_mode="rgb_array"``; shown in a window for ``"human"``.
+
+        Without a render mode it returns None, like the env. The env's own camera image stays
+        available as ``wrapper.env.render()``.
+        """
+        mode = self.render_mode
+        if mode is None:
+            return None
+        image = self.live_view()
+        if mode == "human":
+            self._show(image)
+            return None
+        return image
+
+    def _show(self, image: np.ndarray) -> None:
+        import matplotlib.pyplot as plt
+
+        if self._viewer is None or not plt.fignum_exists(self._viewer[0].number):
+            fig, ax = plt.subplots(figsize=(5, 5))
+            ax.set_axis_off()
+            self._viewer = (fig, ax.imshow(image))
+            plt.show(block=False)
+        else:
+            self._viewer[1].set_data(image)
+        self._viewer[0].canvas.draw_idle()
+        self._viewer[0].canvas.flush_events()
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._viewer[0])
+            self._viewer = None
+        super().close()
