@@ -245,8 +245,9 @@ class RayRunner:
             # Workers of a local instance see the driver's modules (an episode function defined
             # beside the driver's script, say), as local worker processes do.
             path = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
-            ray.init(num_cpus=self.workers or os.cpu_count(), runtime_env={"env_vars": {"PYTHONPATH": path}},
-                     **opts)
+            # address="local": always a new instance, never a cluster that happens to run here.
+            ray.init(address="local", num_cpus=self.workers or os.cpu_count(),
+                     runtime_env={"env_vars": {"PYTHONPATH": path}}, **opts)
         else:
             import agents
             import safeteleop_gym
