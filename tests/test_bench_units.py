@@ -206,3 +206,17 @@ def test_summary_per_cell_excludes_error_rows():
     assert "| w | p | 80 [49–94] | 10 [2–40] |" in md
     assert "1 error rows" in md
     assert not any(isinstance(v, float) and math.isnan(v) for c in cells for v in c.values())
+
+
+def test_summary_and_plots_survive_a_cell_of_only_error_rows(tmp_path):
+    from safeteleop_gym.bench import plots
+
+    rows = [{**_episode("none", s, True, 0.0)} for s in range(3)]
+    rows += [{**_episode("fastslam", s, False, None), "error": "WorkerDied: x", "collision": None,
+              "success": None, "sim_time_s": None} for s in range(3)]
+    cells = summarize(rows)
+    bad = next(c for c in cells if c["shield"] == "fastslam")
+    assert bad["n"] == 0 and bad["n_errors"] == 3 and bad["collision_rate"] is None
+    assert "3 error rows" in markdown(cells)
+    assert plots.plot_collision_rates(cells, tmp_path / "c.png").stat().st_size > 0
+    assert plots.plot_clearance(rows, tmp_path / "h.png").stat().st_size > 0
