@@ -160,12 +160,32 @@ def test_same_seed_same_result_other_seed_other_result():
 
 
 def test_resampling_shares_tiles_instead_of_copying_maps():
-    slam = run(9, steps=40)
-    assert slam.resample_count > 0
+    world = room()
+    lay = paper_sim_layout()
+    slam = FastSLAM(lay, num_particles=8, resolution=0.25, seed=9, sigma_dist=0.2, velocity_noise=0.5,
+                    map_size=(12.0, 10.0, 6.0))  # fmt: skip
+    x = np.array([0.0, 0.0, 1.5])
+    slam.reset(x)
+    rng = np.random.default_rng(0)
+    for i in range(200):
+        x = x + [0.025, 0.01, 0.0]
+        frame = sense(world, lay, x, (0.0, 0.0, 0.05 * i), noise=0.02, rng=rng)
+        slam.update(frame, (0.5, 0.2, 0.0, 1.0), 0.05)
+        if slam.resample_count:
+            break
+    assert slam.resample_count == 1
     slam.maps.check()
-    per_particle = [np.count_nonzero(slam.maps.tables[p] >= 0) for p in range(slam.num_particles)]
-    # Without sharing every particle would hold all its tiles alone.
-    assert slam.maps.tiles_in_use < 0.6 * sum(per_particle)
+    tables = slam.maps.tables
+    twins = [(a, b) for a in range(8) for b in range(a) if np.array_equal(tables[a], tables[b])]
+    assert twins  # a drawn-twice particle holds the very same tiles, not a copy
+    held = sum(np.count_nonzero(t >= 0) for t in tables)
+    assert slam.maps.tiles_in_use < held
+    a, b = twins[0]
+    before = slam.maps.log_odds(b)
+    slam.update(sense(world, lay, x, (0.0, 0.0, 0.05 * i), noise=0.02, rng=rng), (0.5, 0.2, 0.0, 1.0), 0.05)
+    slam.maps.check()
+    assert not np.array_equal(tables[a], tables[b])  # the first write copied the tiles it touched
+    assert not np.array_equal(slam.maps.log_odds(b), before)
 
 
 def test_dead_reckoning_never_weights_or_resamples():

@@ -1,14 +1,21 @@
-"""``safeteleop perf slam``: FastSLAM update time and memory.
+"""``safeteleop perf slam``: FastSLAM update time and memory, and the map/pose experiment.
 
-The filter is fed a recorded flight: by default a synthetic one, a smooth loop around the pillars of
-the ``room`` world whose sonar frames come from an exact analytic ray caster (boxes, cylinders and
-the floor; the cone sampled by 13 rays, 2 cm noise), so the benchmark needs neither PyBullet nor the
-environment. Each configuration replays the whole flight once to warm up (and compile), then times
-every :meth:`FastSLAM.update` of a second replay; it reports the median and 90th percentile and the
-memory the maps hold (tile tables and pool), and the process's peak resident set size.
+The filter is fed a recorded flight: by default 60 s in the ``room`` world (four pillars) through
+the simulator (``gym.make("SafeTeleop/Quadrotor-v0", world="room", task="free")``, paper-sim
+sensors), the vehicle following an ellipse round the middle pillar under smooth velocity commands
+while yawing slowly. ``--source synthetic`` replaces the simulator by an exact analytic ray caster
+and a first-order vehicle (no PyBullet needed). Each configuration replays the flight once to warm
+up (and compile), then times every :meth:`FastSLAM.update` of a second replay: median and 90th
+percentile of wall-clock and of process CPU time (the machine may be shared), the memory the maps
+hold (tile tables and pool) and the process's peak resident set size.
 
 Targets (issue 3): the paper's configuration (10 particles, 1 m cells, paper-sim sensors) at most
 100 us per update (median); 100 particles at 0.25 m at most 3 ms and 400 MB.
+
+``--experiment`` runs the accuracy study instead: on the same flight, for several seeds, the mean
+position error of the filter against dead reckoning with the same motion model
+(``measurement_update=False``) and against the commands integrated without noise, and the share of
+the cells the best particle has observed that agree with ``World.occupancy_grid``.
 """
 
 from __future__ import annotations
@@ -200,6 +207,62 @@ def paper_sim_layout() -> SensorLayout:
     return load_sensors("paper-sim")[0]
 
 
+def record_env_flight(world: str = "room", seconds: float = 60.0, seed: int = 0) -> Flight:
+    """Fly the simulator round an ellipse in the middle of ``world`` and record what FastSLAM needs.
+
+    The pilot steers by the true position (this is a recording, not a shield's view): the command
+    tracks a point running round an ellipse over 20 s per lap, at most 2.5 m/s, yawing slowly.
+    """
+    import gymnasium as gym
+
+    import safeteleop_gym  # noqa: F401  (registers the environment)
+
+    env = gym.make("SafeTeleop/Quadrotor-v0", world=world, task="free")
+    try:
+        unwrapped = env.unwrapped
+        _, info = env.reset(seed=seed)
+        w = unwrapped.world
+        scale = unwrapped._scale
+        dt = unwrapped.dt
+        lo, hi = w.bounds_min, w.bounds_max
+        centre = 0.5 * (lo + hi)
+        radii = 0.36 * (hi[:2] - lo[:2])
+        start = np.array(info["position"], dtype=np.float64)
+        omega = 2 * math.pi / 20.0
+        phase = math.atan2((start[1] - centre[1]) / radii[1], (start[0] - centre[0]) / radii[0])
+        frames, controls, truth = [], [], []
+        pos = start
+        for i in range(int(round(seconds / dt))):
+            t = i * dt + 0.5
+            a = omega * t + phase
+            p_ref = np.array([centre[0] + radii[0] * math.cos(a), centre[1] + radii[1] * math.sin(a), 1.5])
+            v_ref = np.array([-radii[0] * omega * math.sin(a), radii[1] * omega * math.cos(a), 0.0])
+            cmd = v_ref + 0.8 * (p_ref - pos)
+            cmd[:2] = np.clip(cmd[:2], -2.5, 2.5)
+            cmd[2] = np.clip(cmd[2], -1.0, 1.0)
+            action = np.clip(np.array([*cmd, 0.3 * math.sin(0.2 * i * dt)]) / scale, -1.0, 1.0)
+            _, _, terminated, truncated, info = env.step(action.astype(np.float32))
+            frames.append(info["sensors"])
+            controls.append(action * scale)
+            truth.append(np.array(info["position"], dtype=np.float64))
+            pos = truth[-1]
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    return Flight(frames, np.array(controls), np.array(truth), dt, start)
+
+
+def load_flight(source: str, world_name: str, seconds: float, seed: int) -> tuple[Flight, object]:
+    """The flight to replay and its world: ``source`` is ``"env"`` or ``"synthetic"``."""
+    from safeteleop_gym.worlds import load_world
+
+    world = load_world(world_name)
+    if source == "env":
+        return record_env_flight(world_name, seconds, seed), world
+    return synthetic_flight(world, paper_sim_layout(), seconds=seconds, seed=seed), world
+
+
 # ----------------------------------------------------------------------------- timing
 
 
@@ -209,6 +272,7 @@ class Timing:
     resolution: float
     median_us: float
     p90_us: float
+    cpu_median_us: float
     map_mb: float
     tiles: int
     resamples: int
@@ -220,19 +284,23 @@ def time_filter(flight: Flight, particles: int, resolution: float, seed: int = 0
 
     layout = flight.frames[0].layout
     slam = FastSLAM(layout, num_particles=particles, resolution=resolution, seed=seed, **params)
-    times = np.empty(len(flight.frames))
+    wall = np.empty(len(flight.frames))
+    cpu = np.empty(len(flight.frames))
     peak_bytes = 0
-    for rep in range(2):
+    for _ in range(2):
         slam.reset(flight.start)
         for i, (frame, u) in enumerate(zip(flight.frames, flight.controls, strict=True)):
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             slam.update(frame, u, flight.dt)
-            times[i] = time.perf_counter() - t0
-            if rep == 1 and i % 50 == 0:
+            wall[i] = time.perf_counter() - t0
+            cpu[i] = time.thread_time() - c0
+            if i % 50 == 0:
                 peak_bytes = max(peak_bytes, slam.memory_bytes())
     peak_bytes = max(peak_bytes, slam.memory_bytes())
-    return Timing(particles, resolution, float(np.median(times) * 1e6), float(np.percentile(times, 90) * 1e6),
-                  peak_bytes / 1e6, slam.maps.tiles_in_use, slam.resample_count)  # fmt: skip
+    return Timing(particles, resolution, float(np.median(wall) * 1e6), float(np.percentile(wall, 90) * 1e6),
+                  float(np.median(cpu) * 1e6), peak_bytes / 1e6, slam.maps.tiles_in_use,
+                  slam.resample_count)  # fmt: skip
 
 
 def peak_rss_mb() -> float:
@@ -242,7 +310,9 @@ def peak_rss_mb() -> float:
 
 def sweep_plot(flight: Flight, path: Path, particles=(10, 25, 50, 100, 200),
                resolutions=(1.0, 0.5, 0.25, 0.1), seed: int = 0) -> list[Timing]:  # fmt: skip
-    """Median update time against particles, one line per resolution; saved as a PNG at ``path``."""
+    """Median update CPU time and map memory against particles, one line per resolution (PNG at ``path``).
+
+    CPU time rather than wall-clock, so that a shared machine's load does not bend the curves."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -256,12 +326,12 @@ def sweep_plot(flight: Flight, path: Path, particles=(10, 25, 50, 100, 200),
             tm = time_filter(flight, n, res, seed)
             rows.append(tm)
             line.append(tm)
-            print(f"  {n:4d} particles  {res:5.2f} m  median {tm.median_us:9.1f} us  "
-                  f"maps {tm.map_mb:7.1f} MB", flush=True)  # fmt: skip
-        ax[0].plot(particles, [t.median_us / 1e3 for t in line], "o-", label=f"{res:g} m")
+            print(f"  {n:4d} particles  {res:5.2f} m  median {tm.median_us:9.1f} us "
+                  f"(cpu {tm.cpu_median_us:9.1f})  maps {tm.map_mb:7.1f} MB", flush=True)  # fmt: skip
+        ax[0].plot(particles, [t.cpu_median_us / 1e3 for t in line], "o-", label=f"{res:g} m")
         ax[1].plot(particles, [t.map_mb for t in line], "o-", label=f"{res:g} m")
-    ax[0].set(xlabel="particles", ylabel="median update time (ms)", xscale="log", yscale="log",
-              title="FastSLAM update cost")  # fmt: skip
+    ax[0].set(xlabel="particles", ylabel="median update, CPU time (ms)", xscale="log", yscale="log",
+              title="FastSLAM update cost (paper-sim sensors)")  # fmt: skip
     ax[1].set(xlabel="particles", ylabel="map memory (MB)", xscale="log", yscale="log", title="map memory")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
@@ -275,27 +345,107 @@ def sweep_plot(flight: Flight, path: Path, particles=(10, 25, 50, 100, 200),
     return rows
 
 
+# ----------------------------------------------------------------------------- accuracy
+
+
+def map_agreement(slam, world) -> tuple[float, int]:
+    """Share of the best particle's observed cells whose class matches ground truth, and their count.
+
+    Ground truth is ``world.occupancy_grid`` on the map's own grid (same origin and shape)."""
+    from shields.fastslam import OCCUPIED, UNKNOWN
+
+    grid = slam.map_classes()
+    truth = world.occupancy_grid(grid.resolution, origin=grid.origin, shape=grid.shape).data
+    seen = grid.data != UNKNOWN
+    return float(((grid.data == OCCUPIED) == truth)[seen].mean()), int(seen.sum())
+
+
+def accuracy_run(flight: Flight, world, particles: int, resolution: float, seed: int,
+                 measurement_update: bool = True, **params) -> dict:  # fmt: skip
+    """Mean and final position error (m) and map agreement of one filter over ``flight``."""
+    from shields.fastslam import FastSLAM
+
+    slam = FastSLAM(flight.frames[0].layout, num_particles=particles, resolution=resolution, seed=seed,
+                    measurement_update=measurement_update, **params)  # fmt: skip
+    slam.reset(flight.start)
+    errors = np.empty(len(flight.frames))
+    for i, (frame, u, x) in enumerate(zip(flight.frames, flight.controls, flight.truth, strict=True)):
+        slam.update(frame, u, flight.dt)
+        errors[i] = np.linalg.norm(slam.pose() - x)
+    agree, seen = map_agreement(slam, world)
+    return {"mean_error_m": float(errors.mean()), "final_error_m": float(errors[-1]), "agreement": agree,
+            "observed_cells": seen}  # fmt: skip
+
+
+NOISIER = {"velocity_noise": 0.2, "position_noise": 0.02}
+"""A motion model four times less sure of itself than the default (as for a real vehicle)."""
+
+EXPERIMENT_CONFIGS = ((30, 0.25, {}), (10, 1.0, {}), (30, 1.0, {}), (30, 0.25, NOISIER))
+
+
+def experiment(flight: Flight, world, seeds=range(5), configs=EXPERIMENT_CONFIGS) -> list[dict]:
+    """The filter against dead reckoning with the same model, per configuration, over ``seeds``."""
+    rows = []
+    for n, res, params in configs:
+        label = " (noise x4)" if params else ""
+        for mode in ("fastslam", "dead reckoning"):
+            runs = [accuracy_run(flight, world, n, res, s, mode == "fastslam", **params) for s in seeds]
+            rows.append({
+                "particles": n, "resolution": res, "mode": mode + label, "params": params, "seeds": len(runs),
+                "mean_error_m": float(np.mean([r["mean_error_m"] for r in runs])),
+                "mean_error_sd_m": float(np.std([r["mean_error_m"] for r in runs])),
+                "final_error_m": float(np.mean([r["final_error_m"] for r in runs])),
+                "agreement": float(np.mean([r["agreement"] for r in runs])),
+                "agreement_min": float(np.min([r["agreement"] for r in runs])),
+                "observed_cells": int(np.mean([r["observed_cells"] for r in runs])),
+                "per_seed_error_m": [r["mean_error_m"] for r in runs],
+            })  # fmt: skip
+        if not params:
+            exact = accuracy_run(flight, world, 1, res, 0, False, velocity_noise=0.0, position_noise=0.0)
+            rows.append({"particles": 1, "resolution": res, "mode": "commands integrated, no noise",
+                         "params": {}, "seeds": 1, **exact})  # fmt: skip
+    return rows
+
+
+def print_experiment(rows: list[dict]) -> None:
+    print(f"{'config':>14}  {'mode':<30} {'mean err (m)':>14} {'final (m)':>10} {'agreement':>10} "
+          f"{'cells':>7}")  # fmt: skip
+    for r in rows:
+        sd = f" +- {r['mean_error_sd_m']:.3f}" if "mean_error_sd_m" in r else ""
+        err = f"{r['mean_error_m']:.3f}{sd}"
+        agree = f"{100 * r['agreement']:.1f} %"
+        print(f"{r['particles']:4d} @ {r['resolution']:4.2f} m  {r['mode']:<30} {err:>14} "
+              f"{r['final_error_m']:10.3f} {agree:>10} {r['observed_cells']:7d}")  # fmt: skip
+
+
 # ----------------------------------------------------------------------------- command line
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--world", default="room", help="world preset or file to fly in (default: room)")
+    parser.add_argument("--world", default="room", help="world preset to fly in (default: room)")
+    parser.add_argument("--source", choices=("env", "synthetic"), default="env",
+                        help="record the flight with the simulator (default) or the analytic caster")
     parser.add_argument("--seconds", type=float, default=60.0, help="length of the replayed flight, s")
     parser.add_argument("--particles", type=int, nargs="*", help="time only these particle counts")
     parser.add_argument("--resolution", type=float, nargs="*", help="time only these cell sizes, m")
     parser.add_argument("--sweep", metavar="PNG", help="also sweep 10-200 particles x 1-0.1 m; plot to PNG")
+    parser.add_argument("--experiment", action="store_true",
+                        help="run the accuracy study (filter vs dead reckoning, map agreement)")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds of the accuracy study")
     parser.add_argument("--json", metavar="PATH", help="write the results as JSON")
     parser.add_argument("--seed", type=int, default=0)
 
 
 def run(args: argparse.Namespace) -> int:
-    from safeteleop_gym.worlds import load_world
-
-    world = load_world(args.world)
-    layout = paper_sim_layout()
-    flight = synthetic_flight(world, layout, seconds=args.seconds, seed=args.seed)
-    print(f"FastSLAM on a {args.seconds:g} s synthetic flight in '{args.world}' "
+    flight, world = load_flight(args.source, args.world, args.seconds, args.seed)
+    print(f"FastSLAM on a {len(flight.frames) * flight.dt:g} s {args.source} flight in '{args.world}' "
           f"({len(flight.frames)} updates, paper-sim sensors)")  # fmt: skip
+    if args.experiment:
+        rows = experiment(flight, world, seeds=range(args.seeds))
+        print_experiment(rows)
+        if args.json:
+            Path(args.json).write_text(json.dumps({"experiment": rows}, indent=1))
+        return 0
     if args.particles or args.resolution:
         configs = [(n, r) for n in (args.particles or [10]) for r in (args.resolution or [1.0])]
     else:
@@ -312,15 +462,16 @@ def run(args: argparse.Namespace) -> int:
                 passed = tm.median_us <= target["median_us"] and tm.map_mb <= limit_mb
                 ok &= passed
                 verdict = f"  [{name} target: {'met' if passed else 'MISSED'}]"
-        print(f"{n:4d} particles  {res:5.2f} m   median {tm.median_us:9.1f} us   p90 {tm.p90_us:9.1f} us   "
-              f"maps {tm.map_mb:7.1f} MB   tiles {tm.tiles:6d}   resamples {tm.resamples:4d}"
-              f"{verdict}")  # fmt: skip
+        print(f"{n:4d} particles  {res:5.2f} m   median {tm.median_us:8.1f} us "
+              f"(cpu {tm.cpu_median_us:8.1f})   p90 {tm.p90_us:8.1f} us   maps {tm.map_mb:6.1f} MB   "
+              f"tiles {tm.tiles:6d}   resamples {tm.resamples:4d}{verdict}")  # fmt: skip
     print(f"peak RSS of this process: {peak_rss_mb():.0f} MB")
     if args.sweep:
         print(f"sweep -> {args.sweep}")
         results += [asdict(t) for t in sweep_plot(flight, Path(args.sweep), seed=args.seed)]
     if args.json:
-        Path(args.json).write_text(json.dumps({"results": results, "peak_rss_mb": peak_rss_mb()}, indent=1))
+        out = {"results": results, "peak_rss_mb": peak_rss_mb()}
+        Path(args.json).write_text(json.dumps(out, indent=1))
     return 0 if ok else 1
 
 

@@ -562,34 +562,42 @@ def observe_particle(
             continue
         rmax = max_range[s]
         z = ranges[s]
-        length = max(z + eps, rmax) if code == ECHO else rmax
+        # An echo's rays need tracing only to the echo point: beyond it only the first cell not
+        # known free matters, and only when every cell before it is free (then traced again).
+        length = z + eps if code == ECHO else rmax
         sx = px + offs_w[s, 0]
         sy = py + offs_w[s, 1]
         sz = pz + offs_w[s, 2]
         near = rmax  # nearest cell along the cone that is not known free (occupied or unknown)
         far = rmax  # nearest known-occupied cell
-        for k in range(n_rays):
-            keys = key_buf[s, k]
-            ts = t_buf[s, k]
-            cnt, t_exit = traverse(
-                sx, sy, sz, dirs_w[s, k, 0], dirs_w[s, k, 1], dirs_w[s, k, 2], length,
-                gx, gy, gz, res, nx, ny, nz, keys, ts,
-            )  # fmt: skip
-            count_buf[s, k] = cnt
-            exit_buf[s, k] = t_exit
-            if do_likelihood:
-                for c in range(cnt):
-                    t = ts[c]
-                    if t >= far:
-                        break
-                    key = keys[c]
-                    slot = tables[p, key >> (3 * TILE_BITS)]
-                    v = pool[slot, key & (TILE_CELLS - 1)] if slot >= 0 else np.float32(0.0)
-                    if v >= 0.0 and t < near:
-                        near = t
-                    if v > 0.0:
-                        far = t
-                        break
+        for _ in range(2):
+            for k in range(n_rays):
+                keys = key_buf[s, k]
+                ts = t_buf[s, k]
+                cnt, t_exit = traverse(
+                    sx, sy, sz, dirs_w[s, k, 0], dirs_w[s, k, 1], dirs_w[s, k, 2], length,
+                    gx, gy, gz, res, nx, ny, nz, keys, ts,
+                )  # fmt: skip
+                count_buf[s, k] = cnt
+                exit_buf[s, k] = t_exit
+                if do_likelihood:
+                    for c in range(cnt):
+                        t = ts[c]
+                        if t >= far:
+                            break
+                        key = keys[c]
+                        slot = tables[p, key >> (3 * TILE_BITS)]
+                        v = pool[slot, key & (TILE_CELLS - 1)] if slot >= 0 else np.float32(0.0)
+                        if v >= 0.0 and t < near:
+                            near = t
+                        if v > 0.0:
+                            far = t
+                            break
+            if not (do_likelihood and code == ECHO and near >= length and length < rmax):
+                break
+            length = rmax  # every cell up to the echo point is free: look further for `near`
+            near = rmax
+            far = rmax
         if do_likelihood:
             ll += _gauss_log(_gap(z, near, far), 0.0, fp[FP_SIGMA_DIST])  # eq. 2
     if do_likelihood and not math.isnan(altitude):

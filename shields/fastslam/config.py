@@ -40,7 +40,10 @@ class FastSLAMParams:
     velocity_time_constant : float or None
         s, time constant ``tau`` of the command model; None takes the vehicle model's.
     velocity_noise : 3 floats
-        m/s/sqrt(s), white-noise density on each velocity axis (command model).
+        m/s/sqrt(s), white-noise density on each velocity axis (command model). The default suits
+        the simulated quadrotor, whose velocity loop follows the first-order lag closely under
+        smooth commands (integrating the commands drifts about 7 cm in a 60 s flight in ``room``);
+        raise it for a real vehicle, wind, or a poorly known time constant.
     position_noise : 3 floats
         m/sqrt(s), white-noise density on each position axis (command model).
     sigma_x, sigma_y, sigma_z : float
@@ -72,8 +75,8 @@ class FastSLAMParams:
 
     motion_model: str = "command"
     velocity_time_constant: float | None = None
-    velocity_noise: tuple[float, float, float] = (0.5, 0.5, 0.3)
-    position_noise: tuple[float, float, float] = (0.05, 0.05, 0.05)
+    velocity_noise: tuple[float, float, float] = (0.05, 0.05, 0.05)
+    position_noise: tuple[float, float, float] = (0.005, 0.005, 0.005)
     sigma_x: float = 0.3
     sigma_y: float = 0.3
     sigma_z: float = 0.0

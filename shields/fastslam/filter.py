@@ -14,12 +14,23 @@ The work runs in one numba kernel (:func:`._kernels.filter_step`).
 
 Measurement semantics (decided here, the paper leaves them open):
 
-- The expected sonar distance is from the sonar (the particle position plus the rotated mounting
-  offset) to the first cell with ``P(occ) > 0.5`` along any ray of the cone, within ``max_range``.
-  Unknown cells count as not occupied, and with no occupied cell the expected distance is
-  ``max_range``: an unexplored map then predicts "no echo", so a particle is never penalised for
-  space nobody has seen yet, and a ``NO_ECHO`` reading (scored as ``z = max_range``) agrees with it.
-  Treating unknown as occupied instead would reward particles for *not* having mapped.
+- Sonar likelihood (eq. 2) and unknown cells. Along the rays of a cone (from the sonar: the
+  particle position plus the rotated mounting offset), within ``max_range``, the map allows an
+  echo anywhere from the nearest cell *not known free* (``near``) to the nearest *known-occupied*
+  cell (``far``, ``max_range`` if none): an unknown cell may hold the surface, a free cell may not,
+  an occupied one must echo. A reading ``z`` (``max_range`` for ``NO_ECHO``) scores a Gaussian of
+  width ``sigma_dist`` on its distance to ``[near, far]``. On a fully known map ``near = far`` is
+  the distance to the first occupied cell and this is eq. 2 as written. Why not treat unknown as
+  free (expected distance ``max_range`` until something is mapped)? Then every echo from unexplored
+  space punishes the particles that have not mapped it, and weights measure how much a particle has
+  mapped rather than how well it is placed; treating unknown as occupied punishes the opposite. The
+  interval does neither.
+- Inverse sensor model (the map update). An echo frees the cells its rays leave before
+  ``z - echo_margin`` and offers, per ray, the cell holding the point just beyond ``z`` as the
+  surface; the echo is attributed to the candidates with the largest log-odds (ties: the most
+  central ring of rays), which share one hit. A wide cone's arc thereby stops marking free cells
+  beside pillars and in front of walls met obliquely. ``NO_ECHO`` frees the cone to ``max_range``.
+  Each cell changes at most once per reading. See :func:`._kernels.observe_particle`.
 - The altimeter compares the altitude with the particle's height above the ground plane
   ``z = ground_z`` (a flat floor), not with its map: each particle's map is built from its own
   heights, so only the plane pins z absolutely, which is what the paper uses the altimeter for.
@@ -168,7 +179,7 @@ class FastSLAM:
         self._ip = ip
 
         n = self.num_particles
-        self.maps = TileMap(n, tuple(cells), capacity=max(2 * self._per_particle_tiles, 64 * n))
+        self.maps = TileMap(n, tuple(cells), capacity=2 * self._per_particle_tiles + 8 * n)
         self._pos = np.zeros((n, 3))
         self._vel = np.zeros((n, 3))
         self._logw = np.zeros(n)
@@ -260,8 +271,8 @@ class FastSLAM:
             )  # fmt: skip
             if done >= self.num_particles:
                 break
-            # The pool ran short before particle `done`: grow it and carry on from there.
-            maps.grow(self._per_particle_tiles * (self.num_particles - done))
+            # The pool ran short before particle `done`: grow it (doubling) and carry on from there.
+            maps.grow(self._per_particle_tiles)
             ip[K.IP_START] = done
         if self._resampled[0]:
             self.resample_count += 1
