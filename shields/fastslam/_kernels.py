@@ -227,23 +227,14 @@ def max_tiles_per_ray(length: float, res: float) -> int:
 # --------------------------------------------------------------------------- tile access
 
 
-@numba.njit(cache=True, inline="always")
-def read_key(tables, p, pool, key):
-    """Log-odds of the cell ``key`` in particle ``p``'s map (0.0 where its tile was never written)."""
-    slot = tables[p, key >> (3 * TILE_BITS)]
-    if slot < 0:
-        return np.float32(0.0)
-    return pool[slot, key & (TILE_CELLS - 1)]
-
-
 @numba.njit(cache=True)
 def own_tile(tables, p, tile, pool, refcount, free_stack, free_top):
     """Give particle ``p`` a tile of its own at ``tile`` and return its slot.
 
     A tile never written is allocated zeroed (unknown); a shared tile is copied (copy on write).
-    The caller guarantees a free slot is on the stack (see ``IP_CAPACITY``). The rare path of a
-    write: the hot loops inline the common one, since a call with array arguments costs reference
-    counting.
+    The caller guarantees a free slot is on the stack (see ``IP_CAPACITY``). This is the rare path
+    of a write; :func:`observe_particle` inlines the common one (stamp check, add, clamp) by hand,
+    since a numba call with array arguments costs reference counting on every cell.
     """
     slot = tables[p, tile]
     top = free_top[0] - 1
@@ -259,31 +250,6 @@ def own_tile(tables, p, tile, pool, refcount, free_stack, free_top):
     refcount[new] = 1
     tables[p, tile] = new
     return new
-
-
-@numba.njit(cache=True)
-def update_key(tables, p, pool, stamps, refcount, free_stack, free_top, key, delta, lo, hi, cid):
-    """Add ``delta`` to cell ``key``'s log-odds, clamped to [lo, hi], once per reading ``cid``.
-
-    A cell already stamped ``cid`` is left alone (one update per cell per reading); the first write
-    into a tile never written or shared goes through :func:`own_tile`. Stamps need no reset: they
-    only grow, and a tile shared or fresh cannot carry the current reading's stamp.
-    (:func:`observe_particle` inlines this body.)
-    """
-    tile = key >> (3 * TILE_BITS)
-    off = key & (TILE_CELLS - 1)
-    slot = tables[p, tile]
-    if slot < 0 or refcount[slot] > 1:
-        slot = own_tile(tables, p, tile, pool, refcount, free_stack, free_top)
-    elif stamps[slot, off] == cid:
-        return
-    stamps[slot, off] = cid
-    v = pool[slot, off] + delta
-    if v < lo:
-        v = lo
-    elif v > hi:
-        v = hi
-    pool[slot, off] = v
 
 
 @numba.njit(cache=True)
