@@ -29,7 +29,8 @@ def test_writes_every_figure_and_the_json(reproduced):
         path = out / name
         assert path.stat().st_size > 10_000, name
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    sections = {"scenario1", "scenario2", "real_world", "table1", "table1_robustness", "paper", "meta"}
+    sections = {"scenario1", "scenario2", "real_world", "table1", "table1_robustness", "paper", "meta",
+                "scenario1_seeds", "scenario2_seeds"}  # fmt: skip
     assert sections <= set(doc)
     assert doc["paper"] == json.loads(json.dumps(PAPER))
 
@@ -45,6 +46,14 @@ def test_scenario1_stops_short_of_the_wall_without_collision(reproduced):
     assert s["max_speed_mps"] > 2.5
     assert 0.0 < s["time_wall_found_s"] < s["time_stop_s"] <= s["duration_s"]
     assert s["time_first_override_s"] is not None and s["oscillations"] >= 1
+
+
+def test_flights_under_more_seeds(reproduced):
+    s1, s2 = reproduced[1]["scenario1_seeds"], reproduced[1]["scenario2_seeds"]
+    assert s1["seeds"] == s2["seeds"] == 2
+    assert s1["collisions"] == 0 and s2["collisions"] == 0
+    assert all(0.5 <= d <= 2.5 for d in s1["stop_distance_m"])
+    assert 0 <= s2["second_farther"] <= 2 and len(s2["second_stop_m"]) == 2
 
 
 def test_scenario2_both_near_collisions_avoided(reproduced):

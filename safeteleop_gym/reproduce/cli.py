@@ -1,9 +1,10 @@
 """``safeteleop reproduce``: the paper's experiments, figures and Table I in one command.
 
 Writes into ``--out``: ``paper_results.json`` (``scenario1``, ``scenario2``, ``real_world``,
-``table1`` and ``table1_robustness``, beside ``paper``, what the paper reports) and ``fig6.png``
-... ``fig12.png``; prints each result beside the paper's. The whole run takes well under a minute
-on one core (``--quick``: fewer runs and seeds, for a smoke test).
+``table1``; the same flights under more seeds in ``scenario1_seeds``, ``scenario2_seeds`` and
+``table1_robustness``; beside ``paper``, what the paper reports) and ``fig6.png`` ... ``fig13.png``;
+prints each result beside the paper's. The whole run takes well under a minute on one core
+(``--quick``: fewer runs and seeds, for a smoke test).
 """
 
 from __future__ import annotations
@@ -31,8 +32,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=10, help="real-world FastSLAM runs (paper: 10)")
     parser.add_argument("--robustness-seeds", type=int, default=20,
                         help="seeds over which Table I's pattern is counted (default: 20; 0 to skip)")
+    parser.add_argument("--flight-seeds", type=int, default=5,
+                        help="seeds over which scenarios 1 and 2 are repeated (default: 5; 0 to skip)")
     parser.add_argument("--quick", action="store_true",
-                        help="a smoke test: 2 real-world runs, 3 robustness seeds, no ablation")
+                        help="smoke test: 2 real-world runs, 3 Table I seeds, 2 flight seeds, no ablation")
     parser.add_argument("--no-figures", action="store_true", help="write the JSON only")
 
 
@@ -47,14 +50,14 @@ def _only(text: str) -> tuple[str, ...]:
 
 def run_all(out: Path | str, seed: int = 0, only: tuple[str, ...] = EXPERIMENTS, runs: int = 10,
             robustness_seeds: int = 20, quick: bool = False, figures: bool = True,
-            log=print) -> dict[str, Any]:  # fmt: skip
+            flight_seeds: int = 5, log=print) -> dict[str, Any]:  # fmt: skip
     """Run the experiments in ``only``; write ``out/paper_results.json`` and the figures; return the JSON."""
     from safeteleop_gym.reproduce import real_world, scenario1, scenario2, table1
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if quick:
-        runs, robustness_seeds = min(runs, 2), min(robustness_seeds, 3)
+        runs, robustness_seeds, flight_seeds = min(runs, 2), min(robustness_seeds, 3), min(flight_seeds, 2)
     results: dict[str, Any] = {}
     doc: dict[str, Any] = {}
     timings: dict[str, float] = {}
@@ -63,9 +66,13 @@ def run_all(out: Path | str, seed: int = 0, only: tuple[str, ...] = EXPERIMENTS,
         if name == "scenario1":
             r = scenario1.run(seed=seed)
             results[name], doc[name] = r, r.summary
+            if flight_seeds > 0:
+                doc["scenario1_seeds"] = scenario1.over_seeds(flight_seeds, first=seed)
         elif name == "scenario2":
             r = scenario2.run(seed=seed)
             results[name], doc[name] = r, r.summary
+            if flight_seeds > 0:
+                doc["scenario2_seeds"] = scenario2.over_seeds(flight_seeds, first=seed)
         elif name == "real_world":
             r = real_world.run(runs=runs, seed=seed, ablation=not quick)
             results[name], doc[name] = r, r.summary
@@ -78,7 +85,7 @@ def run_all(out: Path | str, seed: int = 0, only: tuple[str, ...] = EXPERIMENTS,
         log(f"{name}: {timings[name]:.1f} s")
     doc["paper"] = PAPER
     doc["meta"] = {"seed": seed, "quick": quick, "runs": runs, "robustness_seeds": robustness_seeds,
-                   "command": f"safeteleop reproduce --out {out}"}  # fmt: skip
+                   "flight_seeds": flight_seeds, "command": f"safeteleop reproduce --out {out}"}  # fmt: skip
     doc = jsonable(doc)
     (out / RESULTS_FILE).write_text(json.dumps(doc, indent=2) + "\n")
     if figures:
@@ -115,6 +122,10 @@ def report(doc: dict[str, Any]) -> str:
             f"scenario 2: collision {s2['collision']} (paper: False); stops {_fmt(s2['first_stop_m'])} m, "
             f"then {_fmt(s2['second_stop_m'])} m from the wall (paper: the second farther)"
         )
+        many = doc.get("scenario2_seeds")
+        if many:
+            lines.append(f"  over {many['seeds']} seeds: second stop farther in {many['second_farther']}, "
+                         f"{many['collisions']} collisions")  # fmt: skip
     rw = doc.get("real_world")
     if rw:
         lines.append(f"real world: mean error {_fmt(rw['mean_error_m'])} m over {rw['runs']} runs "
@@ -142,12 +153,15 @@ def run(args: argparse.Namespace) -> int:
     """``safeteleop reproduce``: run, write, print the comparison; 0 on success."""
     if args.runs < 1:
         raise ConfigError(f"--runs: must be >= 1, got {args.runs}")
+    if args.flight_seeds < 0:
+        raise ConfigError(f"--flight-seeds: must be >= 0, got {args.flight_seeds}")
     if args.robustness_seeds < 0:
         raise ConfigError(f"--robustness-seeds: must be >= 0, got {args.robustness_seeds}")
     t0 = time.perf_counter()
     doc = run_all(
         args.out, seed=args.seed, only=_only(args.only), runs=args.runs,
         robustness_seeds=args.robustness_seeds, quick=args.quick, figures=not args.no_figures,
+        flight_seeds=args.flight_seeds,
     )  # fmt: skip
     print(report(doc))
     print(f"done in {time.perf_counter() - t0:.0f} s")

@@ -83,6 +83,19 @@ def run(seed: int = 0, duration: float = DURATION_S) -> Scenario1Result:
     return Scenario1Result(summarize(series, wall_x), series, wall_x)
 
 
+def over_seeds(seeds: int = 5, first: int = 0, duration: float = DURATION_S) -> dict[str, Any]:
+    """Scenario 1 under ``seeds`` seeds: the spread of the stop distance and of the collisions."""
+    rows = [run(seed=s, duration=duration).summary for s in range(first, first + seeds)]
+    stops = [r["stop_distance_m"] for r in rows if r["stop_distance_m"] is not None]
+    return {
+        "seeds": seeds,
+        "collisions": sum(r["collision"] for r in rows),
+        "stop_distance_m": [r["stop_distance_m"] for r in rows],
+        "stop_distance_mean_m": float(np.mean(stops)) if stops else None,
+        "time_wall_found_s": [r["time_wall_found_s"] for r in rows],
+    }
+
+
 def summarize(series: dict[str, np.ndarray], wall_x: float) -> dict[str, Any]:
     """The JSON summary of one flight (see the module docstring)."""
     t = series["t"]

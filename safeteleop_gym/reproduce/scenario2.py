@@ -84,6 +84,21 @@ def run(seed: int = 0, duration: float = DURATION_S) -> Scenario2Result:
     return result
 
 
+def over_seeds(seeds: int = 5, first: int = 0, duration: float = DURATION_S) -> dict[str, Any]:
+    """Scenario 2 under ``seeds`` seeds: how often the second stop is farther from the wall."""
+    rows = [run(seed=s, duration=duration).summary for s in range(first, first + seeds)]
+    pairs = [(r["first_stop_m"], r["second_stop_m"]) for r in rows]
+    both = [(a, b) for a, b in pairs if a is not None and b is not None]
+    return {
+        "seeds": seeds,
+        "collisions": sum(r["collision"] for r in rows),
+        "first_stop_m": [a for a, _ in pairs],
+        "second_stop_m": [b for _, b in pairs],
+        "second_farther": sum(b > a for a, b in both),
+        "separation_max_m": [r["separation_max_m"] for r in rows],
+    }
+
+
 def map_wall_face(map_xy: np.ndarray, origin: np.ndarray, resolution: float, wall_y: float,
                   x_range: tuple[float, float]) -> float | None:  # fmt: skip
     """World y (m) where the map puts the wall's face: the median, over the columns in ``x_range``,
