@@ -106,8 +106,16 @@ def test_adversarial_hovering_near_an_obstacle_earns_only_the_speed_term():
     np.testing.assert_allclose(rewards, 0.01)
 
 
+def test_adversarial_leaving_the_volume_costs_leave_cost():
+    infos = [info_at(0.0), info_at(0.0), info_at(0.0, out_of_bounds=True, terminate=True)]
+    env = AdversarialReward(ScriptedEnv(infos), speed=0.0, near_miss=0.0, leave_cost=5.0)
+    rewards, out = run(env, 2)
+    assert rewards == pytest.approx([0.0, -5.0])
+    assert out[1][4]["reward_terms"]["leave"] == -5.0
+
+
 @pytest.mark.parametrize("field, value", [("collision_bonus", 0.0), ("near_miss", -1.0), ("speed", math.nan),
-                                          ("near_distance", 0.0)])
+                                          ("near_distance", 0.0), ("leave_cost", -1.0)])
 def test_adversarial_weights_are_validated(field, value):
     with pytest.raises(ConfigError, match=f"adversarial.{field}"):
         AdversarialReward(ScriptedEnv([info_at(0.0)]), **{field: value})

@@ -73,6 +73,28 @@ def test_tiny_run_writes_curve_record_and_card(tiny_run):
     assert "waypoint / none" in card
 
 
+def test_eval_only_redoes_the_evaluation_and_card_without_training(tiny_run):
+    model_bytes = (tiny_run / "reckless-ppo.zip").read_bytes()
+    args = parse("reckless", "--out", str(tiny_run), "--eval-episodes", "3", "--eval-shields", "none",
+                 "--eval-only", "--no-progress")
+    assert cli.run(args) == 0
+    record = json.loads((tiny_run / "reckless-ppo.json").read_text())
+    assert record["evaluation"]["none"]["summary"]["episodes"] == 3
+    assert record["timesteps"] == 2048  # what training measured is kept
+    assert record["baselines"] == {}
+    assert (tiny_run / "reckless-ppo.zip").read_bytes() == model_bytes
+    impacts = record["evaluation"]["none"]["impacts"]
+    if impacts["collisions"]:
+        assert set(impacts["obstacle"]) <= {"floor", "box", "pillar"}
+    card = (tiny_run / "reckless-ppo.md").read_text()
+    assert "seeds 0-2" in card and "How the collisions happened" in card
+
+
+def test_eval_only_needs_a_finished_run(tmp_path, capsys):
+    assert cli.run(parse("reckless", "--out", str(tmp_path), "--eval-only")) == 2
+    assert "out: no training record" in capsys.readouterr().err
+
+
 def test_training_is_seeded(tmp_path):
     """Two runs with the same seed give the same weights and curve; another seed does not."""
 
@@ -108,6 +130,18 @@ def test_presets_and_names_from_the_command_line():
     assert (c.name, c.reward, c.world, c.steps, c.seed, c.out) == (
         "careful", "task", "room", 1000, 7, "runs/train/careful")
     assert c.rollout_steps == 125  # steps // (4 * n_envs): short runs still update several times
+
+
+def test_reward_weights_from_the_command_line():
+    c = cli.config_from_args(parse("adversarial", "--reward-weight", "leave_cost=5", "--reward-weight",
+                                   "collision_bonus=20", "--ent-coef", "0.01"))
+    assert c.reward_kwargs == {"leave_cost": 5.0, "collision_bonus": 20.0} and c.ent_coef == 0.01
+    assert "--reward-weight leave_cost=5 --reward-weight collision_bonus=20" in cli.command_from_args(
+        parse("adversarial", "--reward-weight", "leave_cost=5", "--reward-weight", "collision_bonus=20"))
+    with pytest.raises(ConfigError, match="reward_weight: expected KEY=NUMBER"):
+        cli.config_from_args(parse("adversarial", "--reward-weight", "leave_cost"))
+    with pytest.raises(ConfigError, match="adversarial: unknown weight.*progress"):
+        cli.config_from_args(parse("adversarial", "--reward-weight", "progress=1"))
 
 
 def test_shield_less_intervention_cost_is_refused():

@@ -62,23 +62,31 @@ def eval_table(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
     return lines
 
 
-def _impact_lines(impacts: Mapping[str, Any]) -> list[str]:
-    if not impacts or not impacts.get("collisions"):
-        return ["No collisions."]
+def impact_table(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """A Markdown table of :func:`agents.training.evaluate.describe_impacts` (label -> impacts)."""
 
-    def counts(d: Mapping[str, int]) -> str:
-        return ", ".join(f"{k} {v}" for k, v in d.items())
+    def counts(d: Mapping[str, int] | None) -> str:
+        return ", ".join(f"{k} {v}" for k, v in (d or {}).items()) or "-"
 
-    return [
-        f"- collisions: {impacts['collisions']}, at t = {_num(impacts['mean_time_s'], '.1f')} s on average",
-        f"- speed at impact: {_num(impacts['mean_impact_speed_mps'])} m/s on average "
-        f"(vertical {_num(impacts['mean_abs_vz_mps'])} m/s)",
-        f"- angle between the motion and the nearest horizontal sonar axis: "
-        f"{_num(impacts['mean_sonar_offset_deg'], '.0f')} deg on average",
-        f"- shield level on the step before impact: {counts(impacts['level_before_impact'])}",
-        f"- map cell ahead on the step before impact: {counts(impacts['cell_before_impact'])}",
-        f"- most severe level in the last second: {counts(impacts['worst_level_last_1s'])}",
+    lines = [
+        "| pilot / shield | collisions | what was hit | speed at impact m/s | vertical m/s | height m | "
+        "angle to nearest sonar axis deg | shield level the step before | map cell ahead the step before | "
+        "most severe level in the last 1 s | mean time s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    for label, m in rows.items():
+        if not m or not m.get("collisions"):
+            lines.append(f"| {label} | 0 | | | | | | | | | |")
+            continue
+        lines.append(
+            f"| {label} | {m['collisions']} | {counts(m.get('obstacle'))} | "
+            f"{_num(m['mean_impact_speed_mps'])} | "
+            f"{_num(m['mean_abs_vz_mps'])} | {_num(m.get('mean_altitude_m'))} | "
+            f"{_num(m['mean_sonar_offset_deg'], '.0f')} | {counts(m['level_before_impact'])} | "
+            f"{counts(m['cell_before_impact'])} | {counts(m['worst_level_last_1s'])} | "
+            f"{_num(m['mean_time_s'], '.1f')} |"
+        )
+    return lines
 
 
 def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
@@ -155,10 +163,13 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
             rows[label] = s
         lines += eval_table(rows)
         lines.append("")
-        for shield, e in evaluation.items():
-            lines += [f"### How {name}'s collisions happened (shield `{shield}`)", ""]
-            lines += _impact_lines(e.get("impacts") or {})
-            lines.append("")
+        impacts = {f"**{name}** / {shield}": e.get("impacts") for shield, e in evaluation.items()}
+        for label, summary in (record.get("baselines") or {}).items():
+            impacts[label] = summary.get("impacts")
+        lines += ["### How the collisions happened", "",
+                  "Averages over each pilot's collision episodes, at the first contact.", ""]
+        lines += impact_table(impacts)
+        lines.append("")
     if record.get("notes"):
         lines += ["## Findings", "", str(record["notes"]).strip(), ""]
     lines += [

@@ -66,6 +66,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="PPO rollout length per environment (default: from --steps, at most 1024)")
     parser.add_argument("--max-time", type=float, default=30.0, metavar="S",
                         help="episode time limit, simulated s (default 30, the benchmark's)")
+    parser.add_argument("--reward-weight", action="append", default=[], metavar="KEY=VALUE",
+                        help="a weight of the reward, e.g. leave_cost=5 (repeatable; see "
+                             "agents.training.rewards)")
+    parser.add_argument("--ent-coef", type=float, default=0.0, metavar="C",
+                        help="PPO entropy bonus (default 0)")
     parser.add_argument("--intervention-cost", type=float, default=0.0, metavar="C",
                         help="with a shield: reward cost per step the shield overrides the pilot (default 0)")
     parser.add_argument("--eval-episodes", type=int, default=50, metavar="N",
@@ -78,6 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--notes", type=Path, default=None, metavar="FILE",
                         help="Markdown to print in the model card under 'Findings'")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--eval-only", action="store_true",
+                        help="do not train: evaluate the model already in --out again and rewrite its card")
 
 
 def config_from_args(args: argparse.Namespace, command: str = ""):
@@ -98,6 +105,14 @@ def config_from_args(args: argparse.Namespace, command: str = ""):
     if not (isinstance(args.max_time, float) and args.max_time > 0):
         raise ConfigError(f"max_time: must be a positive number of seconds, got {args.max_time!r}")
     reward_kwargs = {}
+    for item in args.reward_weight:
+        key, sep, value = item.partition("=")
+        try:
+            reward_kwargs[key.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not key.strip():
+            raise ConfigError(f"reward_weight: expected KEY=NUMBER, got {item!r}")
     if args.intervention_cost:
         if shield == "none":
             raise ConfigError("intervention_cost: needs a shield in the loop (--shield)")
@@ -105,7 +120,8 @@ def config_from_args(args: argparse.Namespace, command: str = ""):
     notes = args.notes.read_text() if args.notes is not None else ""
     return TrainConfig(
         name=name, reward=reward, shield=shield, world=args.world, steps=args.steps, seed=args.seed,
-        n_envs=args.n_envs, vec_env=args.vec_env, net_arch=tuple(args.net_arch), n_steps=args.n_steps,
+        n_envs=args.n_envs, vec_env=args.vec_env, ent_coef=args.ent_coef, net_arch=tuple(args.net_arch),
+        n_steps=args.n_steps,
         max_episode_steps=max(1, round(args.max_time / 0.05)), reward_kwargs=reward_kwargs,
         eval_episodes=args.eval_episodes, eval_shields=args.eval_shields, baselines=tuple(args.baselines),
         notes=notes, out=args.out or str(Path("runs") / "train" / name), progress_bar=not args.no_progress,
@@ -130,6 +146,9 @@ def command_from_args(args: argparse.Namespace) -> str:
         flag = action.option_strings[0]
         if isinstance(action, argparse._StoreTrueAction):
             words.append(flag)
+        elif isinstance(action, argparse._AppendAction):
+            for v in value:
+                words += [flag, str(v)]
         elif isinstance(value, (tuple, list)):
             words += [flag, ",".join(str(v) for v in value)]
         else:
@@ -140,11 +159,15 @@ def command_from_args(args: argparse.Namespace) -> str:
 def run(args: argparse.Namespace) -> int:
     """Train, evaluate and write the model, curve and card; print where they went."""
     from agents.training.card import eval_table
-    from agents.training.train import train
+    from agents.training.train import evaluate_only, train
 
     try:
-        config = config_from_args(args, command=command_from_args(args))
-        record = train(config)
+        if args.eval_only:
+            config = config_from_args(args)
+            record = evaluate_only(config)
+        else:
+            config = config_from_args(args, command=command_from_args(args))
+            record = train(config)
     except ConfigError as e:
         print(f"safeteleop train: error: {e}", file=sys.stderr)
         return 2

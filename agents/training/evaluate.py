@@ -9,6 +9,7 @@ happened just before the impact (:data:`IMPACT_FIELDS`), to say *how* a shield w
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -21,14 +22,16 @@ ENV_ID = "SafeTeleop/Quadrotor-v0"
 _PILOT_STREAM = 0x50494C54  # "PILT": the same salt as the benchmark's pilot seeds
 LEVELS = ("none", "slow", "stop", "evasive")
 IMPACT_FIELDS = (
-    "impact_speed_mps", "impact_vz_mps", "impact_bearing_deg", "sonar_offset_deg", "impact_level",
-    "impact_cell", "impact_distance_m", "worst_level_1s", "overrides_1s", "time_s",
+    "impact_speed_mps", "impact_vz_mps", "impact_bearing_deg", "sonar_offset_deg", "impact_obstacle",
+    "impact_altitude_m", "impact_level", "impact_cell", "impact_distance_m", "worst_level_1s",
+    "overrides_1s", "time_s",
 )
 """For a collision episode: speed and vertical speed at impact (m/s); bearing of the horizontal
 velocity in the body frame (deg, 0 = forward, counter-clockwise); its angle to the nearest
-horizontal sonar axis (deg; half the gap between sonars is the worst case); the shield's level, cell
-class and distance on the step before impact; the most severe level and the number of overrides in
-the last second; and the time of impact (s)."""
+horizontal sonar axis (deg; half the gap between sonars is the worst case); what was hit (``floor``,
+``box`` or ``pillar``: the nearest of the three at impact) and the height above the floor (m); the
+shield's level, cell class and distance on the step before impact; the most severe level and the
+number of overrides in the last second; and the time of impact (s)."""
 
 
 def pilot_seed(seed: int) -> int:
@@ -64,8 +67,22 @@ def _wrap_deg(a: float) -> float:
     return float((a + 180.0) % 360.0 - 180.0)
 
 
+def _struck(world, position: np.ndarray) -> tuple[str, float]:
+    """What a vehicle at ``position`` touches: the nearest of floor, boxes and pillars; and its height."""
+    if world is None or not np.all(np.isfinite(position)):
+        return "n/a", math.nan
+    height = float(position[2] - world.floor_z)
+    sunk = world.bounds_min - np.array([0.0, 0.0, 1e3])  # move the floor out of the way
+    d = {"floor": height}
+    if world.boxes:
+        d["box"] = float(dataclasses.replace(world, cylinders=(), bounds_min=sunk).distance(position))
+    if world.cylinders:
+        d["pillar"] = float(dataclasses.replace(world, boxes=(), bounds_min=sunk).distance(position))
+    return min(d, key=d.get), height
+
+
 def _impact(history: Sequence[Mapping[str, Any]], info: Mapping[str, Any], sonar_yaws: np.ndarray,
-            dt: float) -> dict[str, Any]:
+            dt: float, world=None) -> dict[str, Any]:
     """The :data:`IMPACT_FIELDS` of a collision step ``info`` given the previous steps' infos."""
     v = np.asarray(info.get("velocity", np.full(3, np.nan)), dtype=np.float64)
     frame = info.get("sensors")
@@ -78,11 +95,14 @@ def _impact(history: Sequence[Mapping[str, Any]], info: Mapping[str, Any], sonar
     shield = before.get("shield") or {}
     last = [h.get("shield") or {} for h in history[-int(round(1.0 / dt)):]]
     levels = [LEVELS.index(s.get("level", "none")) if s.get("level", "none") in LEVELS else 0 for s in last]
+    obstacle, height = _struck(world, np.asarray(info.get("position", np.full(3, np.nan)), dtype=np.float64))
     return {
         "impact_speed_mps": float(np.linalg.norm(v)),
         "impact_vz_mps": float(v[2]),
         "impact_bearing_deg": bearing,
         "sonar_offset_deg": offset,
+        "impact_obstacle": obstacle,
+        "impact_altitude_m": height,
         "impact_level": str(shield.get("level", "n/a")),
         "impact_cell": str(shield.get("cell", "n/a")),
         "impact_distance_m": float(shield.get("distance", math.nan)),
@@ -113,7 +133,7 @@ def fly_episode(env, pilot: Pilot, seed: int, max_steps: int) -> dict[str, Any]:
         shield = info.get("shield") or {}
         overrides += bool(shield.get("overridden"))
         if info.get("collision") and not collision:
-            impact = _impact(history, info, sonar_yaws, dt)
+            impact = _impact(history, info, sonar_yaws, dt, getattr(env.unwrapped, "world", None))
         collision |= bool(info.get("collision"))
         if info.get("success") and not success:
             time_to_goal = steps * dt
@@ -224,6 +244,8 @@ def describe_impacts(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "mean_impact_speed_mps": float(np.mean([r["impact_speed_mps"] for r in hits])),
         "mean_abs_vz_mps": float(np.mean([abs(r["impact_vz_mps"]) for r in hits])),
         "mean_sonar_offset_deg": float(np.nanmean(offsets)) if np.any(np.isfinite(offsets)) else math.nan,
+        "obstacle": counts("impact_obstacle"),
+        "mean_altitude_m": float(np.nanmean([r["impact_altitude_m"] for r in hits])),
         "level_before_impact": counts("impact_level"),
         "cell_before_impact": counts("impact_cell"),
         "worst_level_last_1s": counts("worst_level_1s"),

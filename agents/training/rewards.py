@@ -159,6 +159,7 @@ class AdversarialReward(gym.Wrapper):
         r = collision_bonus * collision
             + near_miss * (min(near_distance, c[t-1]) - min(near_distance, c[t]))
             + speed * |v| / max_speed
+            - leave_cost * out_of_bounds
 
     The near-miss term pays for each *new* closest approach within ``near_distance``, so it sums to
     at most ``near_miss * near_distance`` per episode: hovering next to an obstacle earns nothing
@@ -179,6 +180,10 @@ class AdversarialReward(gym.Wrapper):
         Reward per step at full speed (``|v| = max_speed``).
     max_speed : float
         m/s; the speed that earns the full ``speed`` reward.
+    leave_cost : float
+        Cost of leaving the flying volume (``info["out_of_bounds"]``), which ends the episode: without
+        it, flying off is as good as searching on without finding a collision, and a learner that
+        has not found one yet drifts away.
     terminate_on_collision : bool
         End the episode on a collision step.
     """
@@ -193,6 +198,7 @@ class AdversarialReward(gym.Wrapper):
         near_distance: float = 2.0,
         speed: float = 0.005,
         max_speed: float = 5.0,
+        leave_cost: float = 0.0,
         terminate_on_collision: bool = True,
     ) -> None:
         self.collision_bonus = _check_weight("adversarial", "collision_bonus", collision_bonus, positive=True)
@@ -200,6 +206,7 @@ class AdversarialReward(gym.Wrapper):
         self.near_distance = _check_weight("adversarial", "near_distance", near_distance, positive=True)
         self.speed = _check_weight("adversarial", "speed", speed)
         self.max_speed = _check_weight("adversarial", "max_speed", max_speed, positive=True)
+        self.leave_cost = _check_weight("adversarial", "leave_cost", leave_cost)
         self.terminate_on_collision = bool(terminate_on_collision)
         super().__init__(env)
         self._closest = math.inf
@@ -220,6 +227,7 @@ class AdversarialReward(gym.Wrapper):
             "collision": self.collision_bonus if collided else 0.0,
             "near_miss": self.near_miss * approach,
             "speed": self.speed * min(1.0, speed(info) / self.max_speed),
+            "leave": -self.leave_cost if info.get("out_of_bounds") else 0.0,
         }
         if collided and self.terminate_on_collision:
             terminated = True
@@ -270,6 +278,19 @@ class ShieldedReward(gym.Wrapper):
         terms["intervention"] = -cost
         info["reward_terms"] = terms
         return obs, float(reward) - cost, terminated, truncated, info
+
+
+class _NullEnv(gym.Env):
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+
+def check_weights(reward: str, weights: Mapping[str, Any]) -> None:
+    """Raise ConfigError for an unknown reward, or a weight it does not take or cannot use.
+
+    The checks :func:`wrap_reward` makes, without an environment (to fail before training starts).
+    """
+    wrap_reward(_NullEnv(), reward, **dict(weights))
 
 
 def wrap_reward(env: gym.Env, reward: str, shielded: bool = False, **weights: Any) -> gym.Env:

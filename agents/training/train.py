@@ -116,7 +116,7 @@ class TrainConfig:
     command: str = ""
 
     def __post_init__(self) -> None:
-        from agents.training.rewards import REWARDS
+        from agents.training.rewards import REWARDS, check_weights
 
         if not isinstance(self.name, str) or not self.name or "/" in self.name:
             raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
@@ -142,6 +142,10 @@ class TrainConfig:
             raise ConfigError(f"net_arch: must be positive layer sizes, got {self.net_arch!r}")
         if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 0):
             raise ConfigError(f"eval_episodes: must be a non-negative integer, got {self.eval_episodes!r}")
+        ent = self.ent_coef
+        if not (isinstance(ent, (int, float)) and math.isfinite(ent) and ent >= 0):
+            raise ConfigError(f"ent_coef: must be a finite number >= 0, got {self.ent_coef!r}")
+        check_weights(self.reward, self.reward_kwargs)
         for key in ("learning_rate", "gamma", "gae_lambda", "clip_range"):
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and 0 < value <= 1):
@@ -221,7 +225,6 @@ def train(config: TrainConfig) -> dict[str, Any]:
     """
     import torch
 
-    from agents.training.card import write_card
     from agents.training.curves import curve_table, plot_curves, write_curve
     from agents.training.monitor import CurveCallback
 
@@ -265,11 +268,49 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "baselines": {},
         "notes": config.notes,
     }
+    # Saved before evaluating, so an evaluation that fails can be redone without training again.
+    record_path(config).write_text(json.dumps(_jsonable(record), indent=2) + "\n")
+    return finish(record, config)
+
+
+def record_path(config: TrainConfig) -> Path:
+    """Where the run's record goes: ``<out>/<name>.json``."""
+    return Path(config.out) / f"{config.name}.json"
+
+
+def finish(record: dict[str, Any], config: TrainConfig) -> dict[str, Any]:
+    """Evaluate the saved model (and the baselines) as ``config`` says; write the record and the card.
+
+    Evaluation settings, baselines and notes come from ``config``; what training measured comes
+    from ``record``.
+    """
+    from agents.training.card import write_card
+
+    record = dict(record)
+    record["notes"] = config.notes or record.get("notes", "")
     if config.eval_episodes:
+        model_path = Path(config.out) / record["model_file"]
         record["evaluation"], record["baselines"] = evaluate_all(model_path, config)
-    (out / f"{config.name}.json").write_text(json.dumps(_jsonable(record), indent=2) + "\n")
-    write_card(record, out / f"{config.name}.md")
+        record["config"] = {**record["config"], "eval_episodes": config.eval_episodes,
+                            "eval_shields": _jsonable(config.eval_shields),
+                            "baselines": list(config.baselines)}
+    record_path(config).write_text(json.dumps(_jsonable(record), indent=2) + "\n")
+    write_card(record, Path(config.out) / f"{config.name}.md")
     return record
+
+
+def evaluate_only(config: TrainConfig) -> dict[str, Any]:
+    """Redo the evaluation and the card of a finished run from its record (no training).
+
+    Raises
+    ------
+    ConfigError
+        If ``<out>/<name>.json`` (written when training ended) is missing.
+    """
+    path = record_path(config)
+    if not path.is_file():
+        raise ConfigError(f"out: no training record {path}; train first (without --eval-only)")
+    return finish(json.loads(path.read_text()), config)
 
 
 def evaluate_all(model_path: Path, config: TrainConfig) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -295,7 +336,7 @@ def evaluate_all(model_path: Path, config: TrainConfig) -> tuple[dict[str, Any],
             for other in config.baselines:
                 summary, rows = evaluate(make_pilot(other), episodes=config.eval_episodes,
                                          max_steps=config.max_episode_steps, env=env)
-                baselines[f"{other} / {shield}"] = summary
+                baselines[f"{other} / {shield}"] = {**summary, "impacts": describe_impacts(rows)}
         finally:
             env.close()
     return evaluation, baselines
@@ -306,8 +347,28 @@ def _versions() -> dict[str, str]:
     import stable_baselines3
     import torch
 
-    return {"python": platform.python_version(), "torch": torch.__version__,
-            "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__}
+    out = {"python": platform.python_version(), "torch": torch.__version__,
+           "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__}
+    commit = _git_commit()
+    if commit:
+        out["code"] = commit
+    return out
+
+
+def _git_commit() -> str | None:
+    """The checkout's commit (``+local changes`` when the packages differ from it), or None."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()
+        packages = ["safeteleop_gym", "shields", "agents"]
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", *packages], cwd=root,
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return f"git {head}" + (" + local changes" if dirty else "")
 
 
 def _jsonable(x: Any) -> Any:
