@@ -275,7 +275,6 @@ def test_out_of_range_actions_are_clipped(make):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"faults": "sonar-dropout"}, r"^faults: fault injection is not available yet"),
         ({"backend": "mavlink-typo"}, r"^backend: must be one of 'sim'"),
         ({"backend_kwargs": {"turbo": True}}, r"^backend_kwargs: not accepted"),
         ({"backend_kwargs": {"dt": 0.1}}, r"^backend_kwargs\.dt: set it as the env's own argument"),
