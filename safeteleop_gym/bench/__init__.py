@@ -1,0 +1,1 @@
+"""`safeteleop bench`: collision statistics of shields under pilots across worlds and fault profiles."""
