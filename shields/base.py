@@ -181,14 +181,17 @@ class ActionScales:
             raise ActionError(f"pilot_action: expected 4 numbers, got {action!r}") from None
         if given.shape != (4,):
             raise ActionError(f"pilot_action: expected shape (4,), got {given.shape}")
-        values = given.tolist()
-        if not all(math.isfinite(x) for x in values):
+        ax, ay, az, ar = given.tolist()
+        isf = math.isfinite
+        if not (isf(ax) and isf(ay) and isf(az) and isf(ar)):
             names = ("vx", "vy", "vz", "yaw_rate")
-            bad = [n for n, x in zip(names, values, strict=True) if not math.isfinite(x)]
+            bad = [n for n, x in zip(names, (ax, ay, az, ar), strict=True) if not isf(x)]
             fault = f"pilot_action: non-finite {', '.join(bad)}; hovering"
             return given, [0.0, 0.0, 0.0, 0.0], (0.0, 0.0, 0.0, 0.0), fault
         # Rounded through float32 as the env's action space holds it.
-        clipped = [float(np.float32(1.0 if x > 1.0 else -1.0 if x < -1.0 else x)) for x in values]
+        clipped = np.array(
+            [1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in (ax, ay, az, ar)], dtype=np.float32
+        ).tolist()
         ax, ay, az, ar = clipped
         vx, vy = ax * self.max_speed, ay * self.max_speed
         h = math.hypot(vx, vy)
@@ -237,13 +240,13 @@ class ShieldBase:
 
     def physical(self, action: np.ndarray) -> np.ndarray:
         """An action as the command the vehicle flies: ``(vx, vy, vz, yaw_rate)`` in m/s, rad/s."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        ax, ay, az, ar = (1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in np.asarray(action).tolist())
         s = self.scales
-        out = a * np.array((s.max_speed, s.max_speed, s.max_vertical_speed, s.max_yaw_rate))
-        h = math.hypot(out[0], out[1])
+        vx, vy = ax * s.max_speed, ay * s.max_speed
+        h = math.hypot(vx, vy)
         if h > s.max_speed:
-            out[:2] *= s.max_speed / h
-        return out
+            vx, vy = vx * s.max_speed / h, vy * s.max_speed / h
+        return np.array((vx, vy, az * s.max_vertical_speed, ar * s.max_yaw_rate))
 
     def _remember(self, frame: SensorFrame, decision: Decision) -> Decision:
         self.last_frame = frame

@@ -8,6 +8,13 @@ its map classified Free/Unknown/Occupied (eq. 6) around it. Cells beyond the win
 The map frame is fixed at :meth:`FastSLAMShield.reset`: position ``(0, 0, altitude)`` (the
 altimeter reading, or 0 without one) and the frame's IMU yaw, so its axes are the world's and the
 pilot's world-frame commands need no rotation; only the origin differs from the world's.
+
+Two choices beyond the paper (``docs/shield.md`` has the measurements behind them):
+
+* frames pass :class:`~shields.decision.floor_echo.FloorEchoFilter` before FastSLAM sees them
+  (``reject_floor_echoes``): echoes a tilted cone gets from the floor carry no obstacle;
+* the current velocity is the weighted mean of the particles' predict-step velocities
+  (``velocity_estimate="mean"``); ``"best"`` takes the best particle's, which jumps with it.
 """
 
 from __future__ import annotations
@@ -37,9 +44,14 @@ class FastSLAMShield(ShieldBase):
     resolution : float
         Map cell edge, m (paper: 1).
     seed : int or None
-        Seed of the filter's random draws; :meth:`seed` replaces it for the next reset.
+        Seed of the filter's random draws (see :meth:`seed`).
     map_window : float or None
-        Half size of the map window the block reads, m; ``visibility + square_side`` by default.
+        Half size of the map window the block reads, m; ``visibility + square_side / 2`` by
+        default, the farthest a volume check reaches.
+    reject_floor_echoes : bool
+        Hide floor-explained echoes from FastSLAM (see the module docstring).
+    velocity_estimate : {"mean", "best"}
+        Which predict-step velocity the block uses.
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM` (``measurement_update``, ``motion_model``,
         ``sigma_dist``, ...).
@@ -64,8 +76,8 @@ class FastSLAMShield(ShieldBase):
         self._slam_args = dict(num_particles=num_particles, resolution=resolution, **slam_params)
         self._seed = seed
         self.slam = self._make_slam(seed)
-        if map_window is None:
-            map_window = self.config.visibility + self.config.square_side
+        if map_window is None:  # the farthest point a volume check can reach
+            map_window = self.config.visibility + 0.5 * self.config.square_side
         if not (isinstance(map_window, (int, float)) and math.isfinite(map_window) and map_window > 0):
             raise ConfigError(f"map_window: must be a positive number of metres, got {map_window!r}")
         self.map_window = float(map_window)
@@ -84,9 +96,15 @@ class FastSLAMShield(ShieldBase):
             raise ConfigError(f"fastslam: {e}") from None
 
     def seed(self, seed: int | None) -> None:
-        """Use ``seed`` for the filter from the next :meth:`reset` on."""
-        self._seed = seed
-        self.slam = self._make_slam(seed)
+        """Reseed the filter for the next :meth:`reset` (the wrapper passes the env's reset seed).
+
+        With a ``seed`` given at construction too, the filter draws from both
+        (``default_rng([construction seed, seed])``), so either one changes the episode.
+        """
+        if seed is None or self._seed is None:
+            self.slam = self._make_slam(seed)
+        else:
+            self.slam = self._make_slam(np.random.default_rng([int(self._seed), int(seed)]))
 
     def reset(self, frame: SensorFrame) -> None:
         alt = float(frame.altitude)
@@ -110,7 +128,9 @@ class FastSLAMShield(ShieldBase):
             vel = self.slam.velocity()
         else:
             vel = self.slam.weights @ self.slam.particle_velocities
-        grid = self.slam.map_classes(window=(pos, self.map_window)) if np.all(np.isfinite(pos)) else None
+        x, y, z = pos.tolist()
+        ok = math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
+        grid = self.slam.map_classes(window=(pos, self.map_window)) if ok else None
         if grid is None:
             given, *_ = self.scales.pilot(pilot_action)
             fault = "estimate: non-finite FastSLAM pose; hovering"

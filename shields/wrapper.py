@@ -54,6 +54,12 @@ class ShieldWrapper(gym.Wrapper):
         ``max_vertical_speed``, ``max_yaw_rate``), ``dt`` and vehicle are filled in unless given;
         ``oracle`` also gets the env's ``world``.
 
+    Notes
+    -----
+    ``reset(seed=s)`` also reseeds the shield (its optional ``seed(s)`` hook), so one seed fixes
+    the whole episode; the ``oracle`` gets the episode's world (``observe_world``) and, before each
+    reset and step, the backend's ground truth (``observe_truth``).
+
     Raises
     ------
     TypeError

@@ -21,7 +21,8 @@ CLS = CONFIG.classifier
 def test_stopping_distance_is_latency_travel_plus_braking():
     m = StoppingModel(VEHICLE.braking_distance, latency=0.05, top_speed=10.0)
     for v in (0.0, 0.5, 2.0, 5.0):
-        assert m.distance(v) == pytest.approx(0.05 * v + VEHICLE.braking_distance(v))
+        assert m.exact_distance(v) == pytest.approx(0.05 * v + VEHICLE.braking_distance(v))
+        assert m.exact_distance(v) <= m.distance(v) <= m.exact_distance(v) + 1e-4  # the chord errs long
 
 
 @pytest.mark.parametrize("d", [0.01, 0.3, 1.0, 2.5, 3.9, 8.0])

@@ -208,8 +208,8 @@ def test_oracle_gets_ground_truth_and_the_world():
 
 
 def test_same_seed_same_decisions():
-    def run():
-        env = make_env("fastslam", seed=3)
+    def run(shield_seed=3):
+        env = make_env("fastslam", seed=shield_seed)
         try:
             env.reset(seed=5)
             out = []
@@ -220,7 +220,10 @@ def test_same_seed_same_decisions():
         finally:
             env.close()
 
-    np.testing.assert_array_equal(run(), run())
+    first = run()
+    np.testing.assert_array_equal(first, run())
+    # The shield's own seed still matters when the env is seeded (both feed the filter).
+    assert not np.array_equal(first, run(shield_seed=4))
 
 
 def test_render_returns_the_live_view():

@@ -71,71 +71,79 @@ def cell_key(i, j, k):
 
 
 @numba.njit(cache=True)
-def _classify(data, origin, res, outside, x, y, z):
-    """(class, key) of the cell holding point (x, y, z)."""
-    nx, ny, nz = data.shape
-    i = int(math.floor((x - origin[0]) / res))
-    j = int(math.floor((y - origin[1]) / res))
-    k = int(math.floor((z - origin[2]) / res))
-    if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
-        c = data[i, j, k]
-    else:
-        c = outside
-    return c, cell_key(i, j, k)
-
-
-@numba.njit(cache=True)
-def _footprint(data, origin, res, outside, p, e1, e2, offs, excluded):
-    """Record the keys of the non-free cells the square overlaps at slide 0; returns their count."""
-    n = 0
+def samples(p, origin, res, e1, e2, offs):
+    """Lattice points of the square at slide 0, in cell units: ``(p + a e1 + b e2 - origin) / res``."""
+    n = offs.shape[0]
+    q = np.empty((n * n, 3))
+    inv = 1.0 / res
+    m = 0
     for a in offs:
         for b in offs:
-            c, key = _classify(data, origin, res, outside,
-                               p[0] + a * e1[0] + b * e2[0], p[1] + a * e1[1] + b * e2[1],
-                               p[2] + a * e1[2] + b * e2[2])  # fmt: skip
-            if c != FREE:
-                excluded[n] = key
-                n += 1
-    return n
+            for c in range(3):
+                q[m, c] = (p[c] + a * e1[c] + b * e2[c] - origin[c]) * inv
+            m += 1
+    return q
 
 
 @numba.njit(cache=True)
-def _hits_at(data, origin, res, outside, p, u, e1, e2, offs, s, excluded, n_excluded):
-    """Whether the square at slide ``s`` meets an occupied / an unknown cell outside the footprint."""
+def _hits_at(data, outside, q, du, s, excluded, n_excluded):
+    """Whether the square at slide ``s`` meets an occupied / an unknown cell outside the footprint.
+
+    ``q`` are the lattice points at slide 0 and ``du`` the direction, both in cell units; the
+    first ``n_excluded`` keys of ``excluded`` are the footprint's cells.
+    """
+    nx, ny, nz = data.shape
     hit_occ = False
     hit_unk = False
-    cx = p[0] + s * u[0]
-    cy = p[1] + s * u[1]
-    cz = p[2] + s * u[2]
-    for a in offs:
-        for b in offs:
-            c, key = _classify(data, origin, res, outside,
-                               cx + a * e1[0] + b * e2[0], cy + a * e1[1] + b * e2[1],
-                               cz + a * e1[2] + b * e2[2])  # fmt: skip
-            if c == FREE:
-                continue
-            skip = False
-            for m in range(n_excluded):
-                if excluded[m] == key:
-                    skip = True
-                    break
-            if skip:
-                continue
-            if c == OCCUPIED:
-                hit_occ = True
-            else:
-                hit_unk = True
-            if hit_occ and hit_unk:
-                return True, True
+    for m in range(q.shape[0]):
+        i = int(math.floor(q[m, 0] + s * du[0]))
+        j = int(math.floor(q[m, 1] + s * du[1]))
+        k = int(math.floor(q[m, 2] + s * du[2]))
+        if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
+            c = data[i, j, k]
+        else:
+            c = outside
+        if c == FREE:
+            continue
+        key = cell_key(i, j, k)
+        skip = False
+        for e in range(n_excluded):
+            if excluded[e] == key:
+                skip = True
+                break
+        if skip:
+            continue
+        if c == OCCUPIED:
+            hit_occ = True
+        else:
+            hit_unk = True
+        if hit_occ and hit_unk:
+            return True, True
     return hit_occ, hit_unk
 
 
 @numba.njit(cache=True)
-def _refine(data, origin, res, outside, p, u, e1, e2, offs, excluded, n_excluded, lo, hi, occupied):
+def _footprint(data, outside, q, excluded):
+    """Record the keys of the non-free cells under the square at slide 0; returns their count."""
+    nx, ny, nz = data.shape
+    n = 0
+    for m in range(q.shape[0]):
+        i = int(math.floor(q[m, 0]))
+        j = int(math.floor(q[m, 1]))
+        k = int(math.floor(q[m, 2]))
+        c = data[i, j, k] if (0 <= i < nx and 0 <= j < ny and 0 <= k < nz) else outside
+        if c != FREE:
+            excluded[n] = cell_key(i, j, k)
+            n += 1
+    return n
+
+
+@numba.njit(cache=True)
+def _refine(data, outside, q, du, excluded, n_excluded, lo, hi, occupied):
     """Bisect ``(lo, hi]`` (no hit at ``lo``, a hit at ``hi``) for the first hit; returns the lower end."""
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
-        ho, hu = _hits_at(data, origin, res, outside, p, u, e1, e2, offs, mid, excluded, n_excluded)
+        ho, hu = _hits_at(data, outside, q, du, mid, excluded, n_excluded)
         hit = ho if occupied else hu
         if hit:
             hi = mid
@@ -178,20 +186,22 @@ def sweep(data, origin, res, outside, p, u, half_side, length, step):
     e1x, e1y, e1z, e2x, e2y, e2z = lateral_axes(u[0], u[1], u[2])
     e1 = np.array([e1x, e1y, e1z])
     e2 = np.array([e2x, e2y, e2z])
-    offs = lattice(half_side, res)
-    excluded = np.empty(offs.shape[0] * offs.shape[0], dtype=np.int64)
-    n_ex = _footprint(data, origin, res, outside, p, e1, e2, offs, excluded)
+    q = samples(p, origin, res, e1, e2, lattice(half_side, res))
+    inv = 1.0 / res
+    du = np.array([u[0] * inv, u[1] * inv, u[2] * inv])
+    excluded = np.empty(q.shape[0], dtype=np.int64)
+    n_ex = _footprint(data, outside, q, excluded)
     d_occ = math.inf
     d_unk = math.inf
     n = int(math.ceil(length / step))
     s_prev = 0.0
     for m in range(1, n + 1):
         s = min(m * step, length)
-        ho, hu = _hits_at(data, origin, res, outside, p, u, e1, e2, offs, s, excluded, n_ex)
+        ho, hu = _hits_at(data, outside, q, du, s, excluded, n_ex)
         if ho and d_occ == math.inf:
-            d_occ = _refine(data, origin, res, outside, p, u, e1, e2, offs, excluded, n_ex, s_prev, s, True)
+            d_occ = _refine(data, outside, q, du, excluded, n_ex, s_prev, s, True)
         if hu and d_unk == math.inf:
-            d_unk = _refine(data, origin, res, outside, p, u, e1, e2, offs, excluded, n_ex, s_prev, s, False)
+            d_unk = _refine(data, outside, q, du, excluded, n_ex, s_prev, s, False)
         if d_occ < math.inf and d_unk < math.inf:
             break
         s_prev = s

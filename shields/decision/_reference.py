@@ -29,11 +29,15 @@ def lattice(half_side: float, resolution: float) -> np.ndarray:
     return -half_side + 2.0 * half_side * np.arange(n) / (n - 1)
 
 
-def _cells_at(data, origin, res, outside, p, u, e1, e2, offs, s) -> tuple[np.ndarray, list]:
-    """Classes and cell indices of the square's samples at slide ``s``."""
+def samples(p, origin, res, e1, e2, offs) -> np.ndarray:
+    """Lattice points of the square at slide 0 in cell units (n*n, 3), in the kernel's order."""
     a, b = np.meshgrid(offs, offs, indexing="ij")
-    pts = p + s * u + a.reshape(-1, 1) * e1 + b.reshape(-1, 1) * e2
-    idx = np.floor((pts - origin) / res).astype(np.int64)
+    return (p + a.reshape(-1, 1) * e1 + b.reshape(-1, 1) * e2 - origin) * (1.0 / res)
+
+
+def _cells_at(data, outside, q, du, s) -> tuple[np.ndarray, list]:
+    """Classes and cell indices of the square's samples at slide ``s``."""
+    idx = np.floor(q + s * du).astype(np.int64)
     inside = np.all((idx >= 0) & (idx < np.array(data.shape)), axis=1)
     cls = np.full(len(idx), outside, dtype=np.int64)
     cls[inside] = data[idx[inside, 0], idx[inside, 1], idx[inside, 2]]
@@ -47,12 +51,13 @@ def sweep(data, origin, res, outside, p, u, half_side, length, step) -> tuple[fl
     p = np.asarray(p, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
     e1, e2 = lateral_axes(u)
-    offs = lattice(half_side, res)
-    cls0, idx0 = _cells_at(data, origin, res, outside, p, u, e1, e2, offs, 0.0)
+    q = samples(p, origin, res, e1, e2, lattice(half_side, res))
+    du = u * (1.0 / res)
+    cls0, idx0 = _cells_at(data, outside, q, du, 0.0)
     footprint = {i for c, i in zip(cls0, idx0, strict=True) if c != FREE}
 
     def hits(s: float) -> tuple[bool, bool]:
-        cls, idx = _cells_at(data, origin, res, outside, p, u, e1, e2, offs, s)
+        cls, idx = _cells_at(data, outside, q, du, s)
         new = np.array([i not in footprint for i in idx])
         return bool(np.any(new & (cls == OCCUPIED))), bool(np.any(new & (cls != FREE) & (cls != OCCUPIED)))
 

@@ -198,7 +198,7 @@ def finish(
         ttc_current=arb.ttc_current,
         ttc_command=arb.ttc_command,
         speed_limit=arb.speed_limit,
-        position=np.array(position, dtype=np.float64),
+        position=position if isinstance(position, np.ndarray) else np.array(position, dtype=np.float64),
         velocity=np.array(velocity, dtype=np.float64),
         yaw_error=perception.yaw_error,
     )
@@ -299,7 +299,8 @@ class DecisionBlock:
         px, py, pz = np.asarray(position, dtype=np.float64).reshape(3).tolist()
         vcx, vcy, vcz = np.asarray(velocity, dtype=np.float64).reshape(3).tolist()
         yaw = float(yaw)
-        if not all(math.isfinite(x) for x in (px, py, pz, vcx, vcy, vcz, yaw)):
+        isf = math.isfinite
+        if not (isf(px) and isf(py) and isf(pz) and isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)):
             return hover_decision(
                 self.name, self.scales, given, "estimate: non-finite pose or velocity; hovering",
                 (px, py, pz), (vcx, vcy, vcz),

@@ -52,35 +52,41 @@ class FloorEchoFilter:
         self.rejected = 0
         """Readings rejected since construction (a diagnostic)."""
 
-    def floor_ranges(self, frame: SensorFrame) -> list[float]:
-        """Range at which each checked sonar's cone first meets the floor, m (inf: never)."""
+    def floor_ranges(self, frame: SensorFrame, only=None) -> list[float]:
+        """Range at which each checked sonar's cone first meets the floor, m (inf: never).
+
+        ``only``: positions (into the checked sonars) to compute; the others read inf.
+        """
         n = len(self._index)
+        out = [math.inf] * n
         alt = float(frame.altitude)
         roll, pitch, _ = frame.attitude.tolist()
         if not (math.isfinite(alt) and alt >= 0 and math.isfinite(roll) and math.isfinite(pitch)):
-            return [math.inf] * n
+            return out
         # Only the world z of body vectors matters: the third row of Rz(yaw) Ry(pitch) Rx(roll).
         cp = math.cos(pitch)
         r0, r1, r2 = -math.sin(pitch), cp * math.sin(roll), cp * math.cos(roll)
-        out = []
-        for (dx, dy, dz), (px, py, pz), half in zip(
-            self._dirs_list, self._pos_list, self._half_list, strict=True
-        ):
+        for m in range(n) if only is None else only:
+            dx, dy, dz = self._dirs_list[m]
+            px, py, pz = self._pos_list[m]
             elev = math.asin(max(-1.0, min(1.0, r0 * dx + r1 * dy + r2 * dz)))
             height = alt + r0 * px + r1 * py + r2 * pz
-            dip = half - elev  # angle of the lowest ray below the horizon
-            out.append(height / math.sin(min(dip, 0.5 * math.pi)) if dip > 1e-6 and height > 0 else math.inf)
+            dip = self._half_list[m] - elev  # angle of the lowest ray below the horizon
+            if dip > 1e-6 and height > 0:
+                out[m] = height / math.sin(min(dip, 0.5 * math.pi))
         return out
 
     def __call__(self, frame: SensorFrame) -> SensorFrame:
         """``frame`` with its floor-explained echoes made ``INVALID`` (the same frame if there are none)."""
-        floor = self.floor_ranges(frame)
         status = frame.sonar_status.tolist()
+        echoes = [m for m, i in enumerate(self._index_list) if status[i] == SonarStatus.VALID]
+        if not echoes:
+            return frame
+        floor = self.floor_ranges(frame, echoes)
         ranges = frame.sonar_range.tolist()
         bad = [
-            i for i, f in zip(self._index_list, floor, strict=True)
-            if status[i] == SonarStatus.VALID and ranges[i] >= f - self.tolerance
-        ]  # fmt: skip
+            self._index_list[m] for m in echoes if ranges[self._index_list[m]] >= floor[m] - self.tolerance
+        ]
         if not bad:
             return frame
         new_status = frame.sonar_status.copy()

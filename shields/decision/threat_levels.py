@@ -111,6 +111,7 @@ class StoppingModel:
     top_speed: float
     _speeds: list = field(init=False, repr=False)
     _distances: list = field(init=False, repr=False)
+    _dv: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.latency) and self.latency >= 0):
@@ -118,24 +119,40 @@ class StoppingModel:
         if not (math.isfinite(self.top_speed) and self.top_speed > 0):
             raise ValueError(f"top_speed: must be a positive number of m/s, got {self.top_speed!r}")
         v = np.linspace(0.0, self.top_speed, _TABLE_POINTS)
-        d = np.array([self.distance(x) for x in v])
+        d = np.array([self.exact_distance(x) for x in v])
         if not np.all(np.isfinite(d)) or np.any(np.diff(d) < -1e-12):
             raise ValueError("braking_distance: must be finite and non-decreasing in the speed")
-        # Tabulated so that the inverse costs a bisection, not a root search, per step.
+        # Tabulated so that a threshold costs an index and the inverse a bisection, not a call of
+        # the braking model (logarithms) or a root search, per step.
         object.__setattr__(self, "_speeds", v.tolist())
         object.__setattr__(self, "_distances", np.maximum.accumulate(d).tolist())
+        object.__setattr__(self, "_dv", float(v[1] - v[0]))
 
-    def distance(self, speed: float) -> float:
-        """``D(v)``: distance travelled from speed ``v`` (m/s) until at rest after a hover command, m."""
+    def exact_distance(self, speed: float) -> float:
+        """``D(v) = v L + B(v)`` from the braking model itself, m."""
         v = abs(float(speed))
         return v * self.latency + float(self.braking_distance(v))
+
+    def distance(self, speed: float) -> float:
+        """``D(v)``: distance travelled from speed ``v`` (m/s) until at rest after a hover command, m.
+
+        Linear interpolation of the tabulated :meth:`exact_distance` (the exact model beyond
+        ``top_speed``). ``D`` is convex, so the chord lies above it: never shorter than the model.
+        """
+        v = abs(speed)
+        x = v / self._dv
+        i = int(x)
+        if i >= _TABLE_POINTS - 1:
+            return self.exact_distance(v)
+        d = self._distances
+        return d[i] + (d[i + 1] - d[i]) * (x - i)
 
     def max_speed(self, distance: float) -> float:
         """The inverse of :meth:`distance`: the largest ``v`` with ``D(v) <= distance``, m/s.
 
-        Linear interpolation of the tabulated inverse. ``D`` grows faster than linearly, so its
-        inverse is concave and the chord lies below it: the result never exceeds the true bound.
-        0 for a non-positive distance; ``top_speed`` beyond ``D(top_speed)``.
+        Linear interpolation of the tabulated inverse, on the chords of :meth:`distance`, which lie
+        above the convex ``D``: the result never exceeds the true bound. 0 for a non-positive
+        distance; ``top_speed`` beyond ``D(top_speed)``.
         """
         if not distance > 0.0:  # also catches NaN
             return 0.0
@@ -145,7 +162,9 @@ class StoppingModel:
         i = bisect.bisect_right(ds, distance)  # ds[i-1] <= distance < ds[i]
         d0, d1 = ds[i - 1], ds[i]
         v0, v1 = self._speeds[i - 1], self._speeds[i]
-        return v0 + (v1 - v0) * (distance - d0) / (d1 - d0) if d1 > d0 else v0
+        v = v0 + (v1 - v0) * (distance - d0) / (d1 - d0) if d1 > d0 else v0
+        # On the same chords as distance(), so D(v) = distance up to rounding: step just inside.
+        return max(0.0, v - 1e-9)
 
 
 @dataclass(frozen=True, eq=False)
