@@ -147,7 +147,7 @@ def test_stop_on_the_current_motion_keeps_the_part_of_the_command_that_turns_awa
 def test_non_finite_pilot_action_becomes_hover_with_a_fault():
     for bad in ([math.nan, 0, 0, 0], [0, 0, math.inf, 0], [0, 0, 0, -math.inf]):
         d = decide(room(None), action=bad)
-        assert d.fault is not None and "pilot_action" in d.fault and d.overridden
+        assert d.fault is not None and "pilot_action" in d.fault and d.overridden and d.level == "stop"
         assert np.all(d.applied_action == 0) and np.all(np.isfinite(d.applied_action))
     # A fault does not switch off the protection: still evasive when needed.
     d = decide(room(15.0), x=12.0, v=(5.0, 0.0, 0.0), action=[math.nan] * 4)

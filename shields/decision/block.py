@@ -182,8 +182,11 @@ def finish(
     if perception.active:
         r = perception.yaw_rate / scales.max_yaw_rate
         applied[3] = float(np.float32(1.0 if r > 1.0 else -1.0 if r < -1.0 else r))
+    level = arb.level
+    if fault is not None:  # a hover replaced the pilot's command: at least Stop
+        level = max(level, ThreatLevel.STOP)
     return Decision(
-        level=LEVEL_NAMES[arb.level],
+        level=LEVEL_NAMES[level],
         overridden=fault is not None or applied != clipped,
         ttc=min(arb.ttc_current, arb.ttc_command),
         distance=distance,
