@@ -52,6 +52,7 @@ import numpy as np
 
 from safeteleop_gym.backends.base import GroundTruth
 from safeteleop_gym.backends.mavlink import resolve_layout
+from safeteleop_gym.backends.streamed_setpoint import StreamedSetpoint
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 
@@ -166,7 +167,7 @@ def cflib_subscribe(cf: Any, name: str, variables, period_ms: int, callback: Cal
 # ---- the backend --------------------------------------------------------------------------------
 
 
-class CrazyflieBackend:
+class CrazyflieBackend(StreamedSetpoint):
     """Fly a Crazyflie with Multi-ranger and Flow decks through the environment.
 
     Parameters
@@ -439,29 +440,7 @@ class CrazyflieBackend:
         if self.takeoff_height is not None and not self.flying:
             self.take_off(self.takeoff_height)
         with self._lock:
-            self._command_t = time.monotonic()
-            self._t0 = time.monotonic()
-            self._next_tick = self._t0 + self.dt
-        return self._frame(time.monotonic())
-
-    def send_command(self, command: np.ndarray) -> None:
-        """Set the world-frame ``(vx, vy, vz, yaw_rate)`` (m/s, rad/s) the keep-alive streams."""
-        c = np.asarray(command, dtype=np.float64)
-        if c.shape != (4,) or not np.all(np.isfinite(c)):
-            raise ValueError(f"command: expected 4 finite numbers (vx, vy, vz, yaw_rate), got {command!r}")
-        with self._lock:
-            self._command = c.copy()
-            self._command_t = time.monotonic()
-
-    def read_frame(self) -> SensorFrame:
-        """Sleep to the end of the control period and return the newest readings."""
-        self._check_open()
-        now = time.monotonic()
-        with self._lock:
-            tick = self._next_tick
-            self._next_tick = tick + self.dt if now - tick < self.dt else now + self.dt
-        if tick > now:
-            time.sleep(tick - now)
+            self._start_clock()
         return self._frame(time.monotonic())
 
     def _frame(self, now: float) -> SensorFrame:

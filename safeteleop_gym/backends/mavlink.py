@@ -48,6 +48,7 @@ import numpy as np
 
 from safeteleop_gym.backends import mavlink_frames as mf
 from safeteleop_gym.backends.base import GroundTruth
+from safeteleop_gym.backends.streamed_setpoint import StreamedSetpoint
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 
@@ -137,7 +138,7 @@ def _positive(name: str, value: float) -> float:
     return v
 
 
-class MavlinkBackend:
+class MavlinkBackend(StreamedSetpoint):
     """Fly a MAVLink vehicle through the environment.
 
     Parameters
@@ -570,31 +571,8 @@ class MavlinkBackend:
             self.takeoff(self.takeoff_altitude)
         with self._lock:
             self._hold = False
-            self._command_t = time.monotonic()
-            self._t0 = time.monotonic()
-            self._next_tick = self._t0 + self.dt
+            self._start_clock()
             self._feedback_t = self._t0  # give the vehicle a feedback period to start echoing
-        return self._frame(time.monotonic())
-
-    def send_command(self, command: np.ndarray) -> None:
-        """Set the streamed set-point ``(vx, vy, vz, yaw_rate)`` (world frame, m/s, rad/s)."""
-        c = np.asarray(command, dtype=np.float64)
-        if c.shape != (4,) or not np.all(np.isfinite(c)):
-            raise ValueError(f"command: expected 4 finite numbers (vx, vy, vz, yaw_rate), got {command!r}")
-        with self._lock:
-            self._command = c.copy()
-            self._command_t = time.monotonic()
-
-    def read_frame(self) -> SensorFrame:
-        """Sleep to the end of the control period and return the newest readings as a frame."""
-        self._check_open()
-        now = time.monotonic()
-        with self._lock:
-            tick = self._next_tick
-            # Behind by more than a period (a slow step): restart the clock instead of racing.
-            self._next_tick = tick + self.dt if now - tick < self.dt else now + self.dt
-        if tick > now:
-            time.sleep(tick - now)
         return self._frame(time.monotonic())
 
     def _frame(self, now: float) -> SensorFrame:
