@@ -14,7 +14,11 @@ Every simulated minute (``--sample-every``) it records:
   ``env.step`` over the minute (``perf_counter``), and ``cpu_ms_mean``, the process CPU time per
   step (on a shared machine the wall time includes waiting for a core);
 * ``map_mb``, ``tiles`` — what the FastSLAM maps hold (tile tables and pool) and the tiles in use;
-* ``py_objects`` — objects the garbage collector tracks (a Python-level leak shows here first).
+* ``py_objects`` — objects the garbage collector tracks (a Python-level leak shows here first);
+* ``collisions`` (contacts begun, cumulative), ``collision_steps`` (steps in contact,
+  cumulative) and ``drift_m``, the horizontal distance between the shield's position estimate
+  (its map frame: the start pose) and the true displacement since the start: what an hour of
+  dead-reckoning-free SLAM does to the shield's sense of where the walls are.
 
 The series is printed as it grows and saved to ``--out`` (``soak.json``: the settings, the series
 and the verdict; ``soak.csv``; ``soak.png`` unless ``--no-plot``). The verdict compares the last
@@ -40,8 +44,9 @@ from typing import Any
 import numpy as np
 
 SERIES_FIELDS = (
-    "minute", "sim_time_s", "steps", "resets", "collisions", "rss_mb", "step_ms_mean", "step_ms_p50",
-    "step_ms_p99", "step_ms_max", "cpu_ms_mean", "map_mb", "tiles", "py_objects",
+    "minute", "sim_time_s", "steps", "resets", "collisions", "collision_steps", "drift_m", "rss_mb",
+    "step_ms_mean", "step_ms_p50", "step_ms_p99", "step_ms_max", "cpu_ms_mean", "map_mb", "tiles",
+    "py_objects",
 )  # fmt: skip
 
 
@@ -141,7 +146,9 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
     pilot.reset(seed=seed)
     slam = _find_slam(env)
     series: list[dict] = []
-    resets = collisions = 0
+    resets = collisions = collision_steps = 0
+    in_contact = False
+    start = np.array(info["position"], dtype=np.float64)
     step_s = np.empty(per_sample)
     t_start = time.perf_counter()
     gc.collect()
@@ -149,7 +156,7 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
          f"pilot {args.pilot}, world {args.world}, faults {args.faults or 'none'}; "
          f"a sample every {per_sample * dt:g} s simulated")  # fmt: skip
     echo(f"{'min':>6} {'RSS MB':>8} {'step ms':>8} {'p99 ms':>7} {'cpu ms':>7} {'map MB':>7} {'tiles':>6} "
-         f"{'objects':>8} {'resets':>6}")  # fmt: skip
+         f"{'objects':>8} {'resets':>6} {'contacts':>8} {'drift m':>7}")  # fmt: skip
     step = 0
     try:
         while step < total:
@@ -160,23 +167,33 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
                 t0 = time.perf_counter()
                 obs, _, terminated, truncated, info = env.step(action)
                 step_s[i] = time.perf_counter() - t0
-                collisions += bool(info["collision"])
+                contact = bool(info["collision"])
+                collision_steps += contact
+                collisions += contact and not in_contact
+                in_contact = contact
                 if terminated or truncated:
                     resets += 1
                     seed += 1
                     obs, info = env.reset(seed=seed)
                     pilot.reset(seed=seed)
                     slam = _find_slam(env)
+                    start = np.array(info["position"], dtype=np.float64)
+                    in_contact = False
             cpu = time.process_time() - cpu0
             step += n
             ms = step_s[:n] * 1e3
             map_mb, tiles = _map_stats(slam)
+            shield_info = info.get("shield") or {}
+            estimate = np.asarray(shield_info.get("position", [math.nan] * 3), dtype=np.float64)
+            drift = float(np.linalg.norm(estimate[:2] - (info["position"][:2] - start[:2])))
             row = {
                 "minute": round(step * dt / 60.0, 6),
                 "sim_time_s": round(step * dt, 6),
                 "steps": step,
                 "resets": resets,
                 "collisions": collisions,
+                "collision_steps": collision_steps,
+                "drift_m": drift if math.isfinite(drift) else None,
                 "rss_mb": rss_mb(),
                 "step_ms_mean": float(ms.mean()),
                 "step_ms_p50": float(np.percentile(ms, 50)),
@@ -190,7 +207,8 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
             series.append(row)
             echo(f"{row['minute']:6.1f} {row['rss_mb']:8.1f} {row['step_ms_mean']:8.3f} "
                  f"{row['step_ms_p99']:7.2f} {row['cpu_ms_mean']:7.3f} {row['map_mb']:7.2f} "
-                 f"{row['tiles']:6d} {row['py_objects']:8d} {resets:6d}")  # fmt: skip
+                 f"{row['tiles']:6d} {row['py_objects']:8d} {resets:6d} {collisions:8d} "
+                 f"{drift:7.2f}")  # fmt: skip
     finally:
         env.close()
     wall = time.perf_counter() - t_start
@@ -254,9 +272,10 @@ def run(args: argparse.Namespace) -> int:
     result = soak(args)
     paths = write(result, Path(args.out), plot=not args.no_plot)
     v = result["verdict"]
-    print(f"{result['series'][-1]['steps']} steps in {result['wall_time_s']:.0f} s wall "
-          f"(real-time factor {result['real_time_factor']:.0f}x); {result['series'][-1]['resets']} resets, "
-          f"{result['series'][-1]['collisions']} collision steps")  # fmt: skip
+    last = result["series"][-1]
+    print(f"{last['steps']} steps in {result['wall_time_s']:.0f} s wall "
+          f"(real-time factor {result['real_time_factor']:.0f}x); {last['resets']} resets, "
+          f"{last['collisions']} contacts ({last['collision_steps']} steps in contact)")  # fmt: skip
     if v.get("flat_memory") is None:
         print(f"verdict: {v['note']}")
     else:
