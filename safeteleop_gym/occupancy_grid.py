@@ -41,7 +41,8 @@ class OccupancyGrid:
 
     def index_of(self, points: np.ndarray) -> np.ndarray:
         """Integer cell indices (..., 3) of world points (..., 3); may lie outside the grid."""
-        return np.floor((np.asarray(points, dtype=np.float64) - self.origin) / self.resolution).astype(np.int64)
+        offset = np.asarray(points, dtype=np.float64) - self.origin
+        return np.floor(offset / self.resolution).astype(np.int64)
 
     def center_of(self, index: np.ndarray) -> np.ndarray:
         """World coordinates (..., 3) of the centres of cells (..., 3)."""
