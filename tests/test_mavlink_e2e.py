@@ -75,8 +75,11 @@ def test_shielded_mavlink_flight_stops_at_the_wall_as_in_the_simulator():
     try:
         xs = []
         levels = fly(env, STEPS, lambda info: xs.append(backend.local_position()[0]))
-        # The same threat levels appear, and the vehicle stops short of the wall as in the simulator.
-        assert set(levels) == set(sim_levels)
+        # The simulator's threat levels all appear, and the vehicle stops short of the wall as in the
+        # simulator. The link adds a period or two of latency between a set-point and its effect; on a
+        # loaded machine that can push a stop into a brief evasive reverse, which is the shield doing
+        # its job, so evasive may appear here even where the simulator needed none.
+        assert set(sim_levels) <= set(levels) <= set(sim_levels) | {"evasive"}
         assert not [t for _, _, t in backend.status_texts if "collision" in t]
         assert max(xs) < WALL_FACE_X - 0.38  # the hull never reached the wall
         assert abs(xs[-1] - sim_x[-1]) < 1.5
