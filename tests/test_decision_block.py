@@ -185,3 +185,18 @@ def test_info_dict_has_the_contract_fields():
     assert isinstance(info["level"], str) and isinstance(info["overridden"], bool)
     assert isinstance(info["ttc"], float) and info["cell"] in ("F", "U", "O")
     assert info["applied_action"].shape == (4,) and info["applied_action"].dtype == np.float32
+
+
+def test_a_push_into_an_obstacle_under_the_square_is_stopped():
+    # At rest 0.3 m from the face of an occupied cell beside it (x in [0, 1), y in [2, 3)): the
+    # 0.86 m square overlaps it. A command along it drifting toward it is held; along it or
+    # away from it passes at full speed.
+    g = room(None)
+    g.data[10, 12, 2] = OCCUPIED
+    d = decide(g, x=0.5, y=1.7, action=(1.0, 0.2, 0.0, 0.0))
+    assert d.level == "stop" and d.overridden and d.distance == 0.0 and d.cell == "O"
+    assert np.allclose(d.applied_action[:3], 0.0)
+    along = decide(g, x=0.5, y=1.7, action=(1.0, 0.0, 0.0, 0.0))
+    away = decide(g, x=0.5, y=1.7, action=(1.0, -0.2, 0.0, 0.0))
+    assert along.level == "none" and away.level == "none"
+    assert along.applied_action[0] == pytest.approx(1.0) and away.applied_action[1] == pytest.approx(-0.2)

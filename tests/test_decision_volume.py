@@ -157,3 +157,30 @@ def test_lateral_helpers_equal_reference():
         assert np.allclose(_kernels.lattice(h, r), _reference.lattice(h, r))
         if h > 0:
             assert np.max(np.diff(_reference.lattice(h, r))) <= 0.5 * r + 1e-12
+
+
+def test_a_footprint_cell_the_motion_approaches_is_in_the_way():
+    # A pillar cell x in [0, 1), y in [1, 2) beside a vehicle at y = 0.7, 0.3 m from its face.
+    # Flying along +x with a slight drift toward it, the square (half side 0.43, perpendicular to
+    # the motion) already overlaps the cell at slide 0: it is met at once (before, it was ignored
+    # and no later slide met it again). Running along it or leaving it is free; straight toward
+    # it the square meets the face 0.3 m on, as before.
+    data = free_grid()
+    data[5, 6, :] = OCCUPIED
+    g = grid(data)
+    p = (0.5, 0.7, 1.5)
+    drift = check_volume(g, p, (1, 0.2, 0), side=0.86, length=5.0)
+    assert drift.occupied == 0.0 and drift.cell == "O" and drift.distance == 0.0
+    assert check_volume(g, p, (1, 0, 0), side=0.86, length=5.0).occupied == math.inf
+    assert check_volume(g, p, (1, -0.2, 0), side=0.86, length=5.0).occupied == math.inf
+    assert check_volume(g, p, (0, -1, 0), side=0.86, length=5.0).occupied == math.inf
+    toward = check_volume(g, p, (0, 1, 0), side=0.86, length=5.0).occupied
+    assert toward == pytest.approx(0.3, abs=0.01) and toward <= 0.3
+    # Unknown cells follow the same rule (they count within TH).
+    data[5, 6, :] = UNKNOWN
+    assert check_volume(grid(data), p, (1, 0.2, 0), side=0.86, length=5.0).unknown == 0.0
+    # Kernel and twin agree on it.
+    for u in ((1, 0.2, 0), (1, 0, 0), (0, 1, 0), (-1, -0.2, 0)):
+        un = np.asarray(u, float) / np.linalg.norm(u)
+        args = (data, ORIGIN, 1.0, int(UNKNOWN), np.array(p), un, 0.43, 5.0, 0.25)
+        assert _kernels.sweep(*args) == _reference.sweep(*args)

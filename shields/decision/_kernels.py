@@ -6,11 +6,14 @@ direction ``u``, is slid along ``u`` from 0 to the visibility bound ``a``. The s
 on a lateral lattice spaced at most half a cell (so no cell crossing the square is stepped over)
 and the slide in steps of ``step``; a first hit between two steps is refined by bisection.
 
-The cells the square already overlaps at the start (the footprint, slide 0) do not count: the
-vehicle is in them whatever it does, and leaves them by moving, not by stopping. Only cells the
-square newly meets as it slides are in the way, so a vehicle that drifted into the margin of a
-wall (or whose estimate lies inside an occupied cell) can always back away, and one beside a wall
-can leave it obliquely.
+The cells the square already overlaps at the start (the footprint, slide 0) are in the way only
+if the motion approaches them: if ``u`` has a positive component toward the cell's point nearest
+to the vehicle's centre ``p``, the cell is met at slide 0 (distance 0); otherwise (the motion leaves
+it or runs along it, or ``p`` lies inside it) it does not count. So a vehicle that drifted into the
+margin of a wall (or whose estimate lies inside an occupied cell) can always back away or slide
+along it, but cannot push further into an obstacle that is already under its square: with 1 m
+cells the square (0.86 m) overlaps a neighbouring cell whenever the centre is within 0.43 m of its
+face, and such a cell is exactly the one a sideways push hits first.
 
 Cells outside the grid take the class ``outside``. No ``fastmath``: distances are ``inf`` when
 nothing is hit.
@@ -31,6 +34,9 @@ OCCUPIED = int(classes.OCCUPIED)
 
 BISECTIONS = 6
 """Bisection steps refining a first hit: the distance error is at most ``step / 2**BISECTIONS``."""
+
+APPROACH_EPS = 1e-9
+"""Cell units: a footprint cell is approached when ``u`` nears it by more than this (rounding)."""
 
 
 @numba.njit(cache=True)
@@ -123,19 +129,41 @@ def _hits_at(data, outside, q, du, s, excluded, n_excluded):
 
 
 @numba.njit(cache=True)
-def _footprint(data, outside, q, excluded):
-    """Record the keys of the non-free cells under the square at slide 0; returns their count."""
+def approaches(pc, du, i, j, k):
+    """Whether motion along ``du`` from ``pc`` (cell units) nears cell (i, j, k)'s nearest point."""
+    w0 = min(max(pc[0], i), i + 1.0) - pc[0]
+    w1 = min(max(pc[1], j), j + 1.0) - pc[1]
+    w2 = min(max(pc[2], k), k + 1.0) - pc[2]
+    return du[0] * w0 + du[1] * w1 + du[2] * w2 > APPROACH_EPS
+
+
+@numba.njit(cache=True)
+def _footprint(data, outside, q, pc, du, excluded):
+    """Sort the non-free cells under the square at slide 0 (see the module docstring).
+
+    Records the keys of those the motion does not approach in ``excluded``; returns their count
+    and whether an approached one is occupied / unknown (met at slide 0).
+    """
     nx, ny, nz = data.shape
     n = 0
+    occ0 = False
+    unk0 = False
     for m in range(q.shape[0]):
         i = int(math.floor(q[m, 0]))
         j = int(math.floor(q[m, 1]))
         k = int(math.floor(q[m, 2]))
         c = data[i, j, k] if (0 <= i < nx and 0 <= j < ny and 0 <= k < nz) else outside
-        if c != FREE:
+        if c == FREE:
+            continue
+        if approaches(pc, du, i, j, k):
+            if c == OCCUPIED:
+                occ0 = True
+            else:
+                unk0 = True
+        else:
             excluded[n] = cell_key(i, j, k)
             n += 1
-    return n
+    return n, occ0, unk0
 
 
 @numba.njit(cache=True)
@@ -190,9 +218,12 @@ def sweep(data, origin, res, outside, p, u, half_side, length, step):
     inv = 1.0 / res
     du = np.array([u[0] * inv, u[1] * inv, u[2] * inv])
     excluded = np.empty(q.shape[0], dtype=np.int64)
-    n_ex = _footprint(data, outside, q, excluded)
-    d_occ = math.inf
-    d_unk = math.inf
+    pc = np.array([(p[0] - origin[0]) * inv, (p[1] - origin[1]) * inv, (p[2] - origin[2]) * inv])
+    n_ex, occ0, unk0 = _footprint(data, outside, q, pc, du, excluded)
+    d_occ = 0.0 if occ0 else math.inf
+    d_unk = 0.0 if unk0 else math.inf
+    if occ0 and unk0:
+        return d_occ, d_unk
     n = int(math.ceil(length / step))
     s_prev = 0.0
     for m in range(1, n + 1):

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from shields.decision._kernels import BISECTIONS, FREE, OCCUPIED
+from shields.decision._kernels import APPROACH_EPS, BISECTIONS, FREE, OCCUPIED
 
 
 def lateral_axes(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -54,7 +54,20 @@ def sweep(data, origin, res, outside, p, u, half_side, length, step) -> tuple[fl
     q = samples(p, origin, res, e1, e2, lattice(half_side, res))
     du = u * (1.0 / res)
     cls0, idx0 = _cells_at(data, outside, q, du, 0.0)
-    footprint = {i for c, i in zip(cls0, idx0, strict=True) if c != FREE}
+    pc = (p - origin) * (1.0 / res)
+
+    def approached(i) -> bool:  # the motion nears the cell's point nearest to the centre
+        w = np.clip(pc, np.array(i, dtype=np.float64), np.array(i, dtype=np.float64) + 1.0) - pc
+        return float(du @ w) > APPROACH_EPS
+
+    footprint, found = set(), [math.inf, math.inf]
+    for c, i in zip(cls0, idx0, strict=True):
+        if c == FREE:
+            continue
+        if approached(i):
+            found[0 if c == OCCUPIED else 1] = 0.0
+        else:
+            footprint.add(i)
 
     def hits(s: float) -> tuple[bool, bool]:
         cls, idx = _cells_at(data, outside, q, du, s)
@@ -70,7 +83,6 @@ def sweep(data, origin, res, outside, p, u, half_side, length, step) -> tuple[fl
                 lo = mid
         return lo
 
-    found = [math.inf, math.inf]
     s_prev = 0.0
     for m in range(1, math.ceil(length / step) + 1):
         s = min(m * step, length)
