@@ -128,6 +128,32 @@ def test_clearance_matches_the_exact_distance(closing):
     np.testing.assert_allclose(got, exact, atol=2e-3)
 
 
+def test_every_obstacle_of_a_large_world_answers_rays_and_clearance(closing):
+    # PyBullet keeps only 16 children per compound shape: obstacles beyond must not vanish.
+    pillars = [{"center": [2.0 * i, 3.0, 2.0], "radius": 0.3, "height": 4.0} for i in range(24)]
+    boxes = [{"center": [2.0 * i + 1.0, -3.0, 2.0], "half_extents": [0.2, 0.2, 2.0]} for i in range(20)]
+    world = {
+        "bounds": {"min": [-5, -10, 0], "max": [60, 10, 5]},
+        "cylinders": pillars,
+        "boxes": boxes,
+        "start": {"position": [-2, 0, 1.5]},
+    }
+    b = closing(world)
+    b.reset(seed=0)
+    xs = np.array([c["center"][0] for c in pillars] + [c["center"][0] for c in boxes])
+    side = np.array([1.0] * len(pillars) + [-1.0] * len(boxes))
+    starts = np.stack([xs, np.zeros_like(xs), np.full_like(xs, 1.5)], axis=1)
+    ends = starts + np.stack([np.zeros_like(xs), 6.0 * side, np.zeros_like(xs)], axis=1)
+    fraction, _ = b.geometry.cast(starts, ends)
+    expected = np.where(side > 0, 3.0 - 0.3, 3.0 - 0.2) / 6.0
+    np.testing.assert_allclose(fraction, expected, atol=1e-3)
+    # Clearance next to the last pillar and the last box.
+    for x, y in ((xs[len(pillars) - 1], 2.0), (xs[-1], -2.0)):
+        point = np.array([x, y, 1.5])
+        exact = b.world.distance(point[None])[0] - b.params.hull_radius
+        assert b._query(point, 1.0)[0] == pytest.approx(exact, abs=2e-3)
+
+
 def _fly_into(b: SimBackend, command, seconds: float):
     xs, collided = [], []
     for _ in range(round(seconds / b.dt)):

@@ -38,8 +38,9 @@ GOAL_RGBA = (0.10, 0.85, 0.20, 1.0)
 BODY_RGBA = (0.15, 0.15, 0.18, 1.0)
 ROTOR_RGBA = (0.25, 0.45, 0.85, 1.0)
 NOSE_RGBA = (0.90, 0.15, 0.10, 1.0)
-VISUAL_CHUNK = 16
-"""Most shapes per ``createVisualShapeArray`` call (PyBullet 3.2 segfaults beyond 16)."""
+SHAPE_CHUNK = 16
+"""Most shapes per body: PyBullet keeps only the first 16 children of a compound collision shape,
+and its ``createVisualShapeArray`` segfaults beyond 16."""
 
 
 def _quat_xyzw(yaw: float) -> tuple[float, float, float, float]:
@@ -80,7 +81,7 @@ class PyBulletWorld:
         self.world: World | None = None
         self.builds = 0
         """How many times bodies were built (a test of "same world, no rebuild")."""
-        self._obstacles = -1
+        self._obstacles: list[int] = []
         self._hull_shape = -1
         self._vehicle = -1
         self._goal = -1
@@ -130,10 +131,14 @@ class PyBulletWorld:
             0, plane, vis, basePosition=[center[0], center[1], world.floor_z], physicsClientId=cid
         )
 
-    def _build_obstacles(self, world: World) -> int:
+    def _build_obstacles(self, world: World) -> list[int]:
+        """Static bodies holding the obstacles, at most ``SHAPE_CHUNK`` shapes each.
+
+        PyBullet keeps only the first 16 children of a compound collision shape (and its visual
+        arrays crash beyond 16), so one body per chunk: with more, the rest would be invisible to
+        the rays and the contacts.
+        """
         n = len(world.boxes) + len(world.cylinders)
-        if n == 0:
-            return -1
         types, half, radii, lengths, pos, orn, rgba = [], [], [], [], [], [], []
         for b in world.boxes:
             types.append(p.GEOM_BOX)
@@ -152,28 +157,27 @@ class PyBulletWorld:
             orn.append((0.0, 0.0, 0.0, 1.0))
             rgba.append(PILLAR_RGBA)
         cid = self._cid
-        col = p.createCollisionShapeArray(
-            shapeTypes=types,
-            halfExtents=half,
-            radii=radii,
-            lengths=lengths,
-            collisionFramePositions=pos,
-            collisionFrameOrientations=orn,
-            physicsClientId=cid,
-        )
-        # A body without a visual shape is drawn from its collision shapes (the first 16, in grey),
-        # which would fight with the coloured visuals below: give it an invisible speck instead.
+        # A body without a visual shape is drawn from its collision shapes (in grey), which would
+        # fight with the coloured visuals below: give it an invisible speck instead.
         hidden = -1
         if self.visual:
             hidden = p.createVisualShape(
                 p.GEOM_SPHERE, radius=1e-4, rgbaColor=(0, 0, 0, 0), physicsClientId=cid
             )
-        body = p.createMultiBody(0, col, hidden, physicsClientId=cid)
-        if self.visual:
-            # Visual-only bodies (no collision shape: rays pass), at most VISUAL_CHUNK shapes each:
-            # PyBullet's createVisualShapeArray crashes beyond 16.
-            for i in range(0, n, VISUAL_CHUNK):
-                j = slice(i, i + VISUAL_CHUNK)
+        bodies = []
+        for i in range(0, n, SHAPE_CHUNK):
+            j = slice(i, i + SHAPE_CHUNK)
+            col = p.createCollisionShapeArray(
+                shapeTypes=types[j],
+                halfExtents=half[j],
+                radii=radii[j],
+                lengths=lengths[j],
+                collisionFramePositions=pos[j],
+                collisionFrameOrientations=orn[j],
+                physicsClientId=cid,
+            )
+            bodies.append(p.createMultiBody(0, col, hidden, physicsClientId=cid))
+            if self.visual:  # visual-only bodies (no collision shape: rays pass)
                 vis = p.createVisualShapeArray(
                     shapeTypes=types[j],
                     halfExtents=half[j],
@@ -185,7 +189,7 @@ class PyBulletWorld:
                     physicsClientId=cid,
                 )
                 p.createMultiBody(0, -1, vis, physicsClientId=cid)
-        return body
+        return bodies
 
     def _place_goal(self) -> None:
         if not self.visual or self.world is None:
@@ -249,10 +253,10 @@ class PyBulletWorld:
         if floor < max_distance:
             near.append((np.array([0.0, 0.0, 1.0]), floor))
             best = floor
-        if self._obstacles >= 0:
+        for body in self._obstacles:
             pts = p.getClosestPoints(
                 -1,
-                self._obstacles,
+                body,
                 max_distance,
                 collisionShapeA=self._hull_shape,
                 collisionShapePositionA=position,
