@@ -185,9 +185,8 @@ def test_world_files_load_or_name_the_field_and_the_file(spec, suffix, corrupt):
             assert str(path) in msg or msg.startswith("world:"), msg
 
 
-@pytest.mark.xfail(strict=True, reason="worlds._checks.fields prints an empty key as ': unknown field'")
 def test_an_empty_unknown_key_is_named_readably():
-    """Found by the fuzzer: ``{"": 0}`` gives the message ``": unknown field; ..."``."""
+    """Found by the fuzzer: ``{"": 0}`` once gave the message ``": unknown field; ..."``."""
     with pytest.raises(ConfigError) as e:
         load_world({"": 0, "bounds": {"min": [0, 0, 0], "max": [1, 1, 1]}, "start": {"position": [0.5] * 3}})
     assert names_a_field(str(e.value), {}) or str(e.value).startswith("''"), str(e.value)

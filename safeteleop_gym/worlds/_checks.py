@@ -38,7 +38,8 @@ def fields(value: Any, path: str, allowed: Sequence[str], required: Sequence[str
         )
     for key in value:
         if not isinstance(key, str) or key not in allowed:
-            raise ConfigError(f"{join(path, str(key))}: unknown field; expected {', '.join(allowed)}")
+            name = key if isinstance(key, str) and key.strip() else repr(key)  # '' must stay visible
+            raise ConfigError(f"{join(path, name)}: unknown field; expected {', '.join(allowed)}")
     for key in required:
         if key not in value:
             raise ConfigError(f"{join(path, key)}: required field missing")
