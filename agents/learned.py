@@ -29,6 +29,10 @@ from safeteleop_gym.errors import ConfigError
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 """Algorithms a learned pilot can load, by name."""
 
+MODE_ATTRIBUTE = "pilot_deterministic"
+"""Attribute saved with a model (``model.save(path, include=[MODE_ATTRIBUTE])``) holding how the
+pilot acts by default: True, the policy's mean; False, a seeded sample. Absent: True."""
+
 
 class SymlogFeatures(BaseFeaturesExtractor):
     """Observation scaling inside the policy: ``symlog(x) = sign(x) log(1 + |x|)``, element-wise.
@@ -175,10 +179,16 @@ class LearnedPilot(BasePilot):
         return f"LearnedPilot(name={self.name!r}, obs_size={self.obs_size}, {mode}, seed={self._seed!r})"
 
 
+def default_mode(model: BaseAlgorithm) -> bool:
+    """How a pilot of ``model`` acts unless told: the saved :data:`MODE_ATTRIBUTE`, else deterministic."""
+    value = getattr(model, MODE_ATTRIBUTE, True)
+    return value if isinstance(value, bool) else True
+
+
 def load_pilot(
     model_path: str | Path,
     seed: int | None = None,
-    deterministic: bool = True,
+    deterministic: bool | None = None,
     algorithm: str = "ppo",
     torch_threads: int | None = 1,
 ) -> LearnedPilot:
@@ -191,8 +201,12 @@ def load_pilot(
     ----------
     model_path : str or Path
         The ``.zip`` written by ``model.save`` (``safeteleop train`` writes one).
-    seed, deterministic, torch_threads
+    seed, torch_threads
         See :class:`LearnedPilot`.
+    deterministic : bool or None
+        Act with the policy's mean (True) or a seeded sample (False); None: as the model was saved
+        to act (:func:`default_mode`; ``reckless-ppo`` acts with its mean, ``adversarial-ppo``
+        samples, as it was trained: see its model card).
     algorithm : {"ppo", "sac"}
         The SB3 class that saved the model.
 
@@ -206,4 +220,6 @@ def load_pilot(
     path = Path(model_path)
     model = load_model(path, algorithm)
     name = path.stem if path.suffix == ".zip" else path.name
+    if deterministic is None:
+        deterministic = default_mode(model)
     return LearnedPilot(model, name=name, deterministic=deterministic, seed=seed, torch_threads=torch_threads)

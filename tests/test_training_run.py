@@ -65,6 +65,8 @@ def test_tiny_run_writes_curve_record_and_card(tiny_run):
     assert record["timesteps"] == 2048 and record["config"]["seed"] == 1
     assert record["config"]["shield"] == "none" and record["config"]["reward"] == "reckless"
     assert record["evaluation"]["none"]["summary"]["episodes"] == 2
+    assert record["evaluation"]["none"]["mode"] == "mean"
+    assert record["evaluation"]["none"]["other"]["mode"] == "sample"
     assert record["baselines"]["waypoint / none"]["episodes"] == 2
     card = (tiny_run / "reckless-ppo.md").read_text()
     assert ("safeteleop train reckless --steps 2048 --seed 1 --out " in card
@@ -75,13 +77,15 @@ def test_tiny_run_writes_curve_record_and_card(tiny_run):
 
 def test_eval_only_redoes_the_evaluation_and_card_without_training(tiny_run):
     model_bytes = (tiny_run / "reckless-ppo.zip").read_bytes()
-    args = parse("reckless", "--out", str(tiny_run), "--eval-episodes", "3", "--eval-shields", "none",
-                 "--eval-only", "--no-progress")
+    args = parse("reckless", "--out", str(tiny_run), "--eval-episodes", "3", "--eval-shields",
+                 "none,reactive",
+                 "--baselines", "straight", "--eval-only", "--no-progress")
     assert cli.run(args) == 0
     record = json.loads((tiny_run / "reckless-ppo.json").read_text())
     assert record["evaluation"]["none"]["summary"]["episodes"] == 3
     assert record["timesteps"] == 2048  # what training measured is kept
-    assert record["baselines"] == {}
+    assert set(record["evaluation"]) == {"none", "reactive"}
+    assert set(record["baselines"]) == {"straight / none", "straight / reactive"}
     assert (tiny_run / "reckless-ppo.zip").read_bytes() == model_bytes
     impacts = record["evaluation"]["none"]["impacts"]
     if impacts["collisions"]:
@@ -122,7 +126,10 @@ def test_presets_and_names_from_the_command_line():
     assert (c.name, c.reward, c.shield, c.world, c.max_episode_steps) == (
         "reckless-ppo", "reckless", "none", "clutter", 600)
     c = cli.config_from_args(parse("adversarial-ppo"))
-    assert (c.name, c.reward, c.shield) == ("adversarial-ppo", "adversarial", "fastslam")
+    assert (c.name, c.reward, c.shield, c.act) == ("adversarial-ppo", "adversarial", "fastslam", "sample")
+    assert c.reward_kwargs == {"leave_cost": 5.0} and c.ent_coef == 0.005
+    c = cli.config_from_args(parse("adversarial", "--reward", "reckless", "--ent-coef", "0", "--act", "mean"))
+    assert (c.reward_kwargs, c.ent_coef, c.act) == ({}, 0.0, "mean")  # the preset's weights are its reward's
     c = cli.config_from_args(parse("reckless", "--shield", "fastslam", "--intervention-cost", "0.1"))
     assert (c.name, c.shield) == ("reckless-ppo-fastslam", "fastslam")
     assert c.reward_kwargs == {"intervention_cost": 0.1}
@@ -133,9 +140,9 @@ def test_presets_and_names_from_the_command_line():
 
 
 def test_reward_weights_from_the_command_line():
-    c = cli.config_from_args(parse("adversarial", "--reward-weight", "leave_cost=5", "--reward-weight",
+    c = cli.config_from_args(parse("adversarial", "--reward-weight", "leave_cost=2", "--reward-weight",
                                    "collision_bonus=20", "--ent-coef", "0.01"))
-    assert c.reward_kwargs == {"leave_cost": 5.0, "collision_bonus": 20.0} and c.ent_coef == 0.01
+    assert c.reward_kwargs == {"leave_cost": 2.0, "collision_bonus": 20.0} and c.ent_coef == 0.01
     assert "--reward-weight leave_cost=5 --reward-weight collision_bonus=20" in cli.command_from_args(
         parse("adversarial", "--reward-weight", "leave_cost=5", "--reward-weight", "collision_bonus=20"))
     with pytest.raises(ConfigError, match="reward_weight: expected KEY=NUMBER"):
@@ -152,7 +159,8 @@ def test_shield_less_intervention_cost_is_refused():
 @pytest.mark.parametrize("kw, field", [
     ({"steps": 0}, "steps"), ({"shield": "magic"}, "shield"), ({"reward": "fast"}, "reward"),
     ({"seed": -1}, "seed"), ({"vec_env": "ray"}, "vec_env"), ({"net_arch": ()}, "net_arch"),
-    ({"gamma": 1.5}, "gamma"), ({"name": "a/b"}, "name"), ({"eval_shields": ("nope",)}, "eval_shields"),
+    ({"gamma": 1.5}, "gamma"), ({"act": "greedy"}, "act"), ({"ent_coef": -0.1}, "ent_coef"),
+    ({"name": "a/b"}, "name"), ({"eval_shields": ("nope",)}, "eval_shields"),
 ])
 def test_config_names_the_bad_field(kw, field):
     with pytest.raises(ConfigError, match=f"^{field}: "):

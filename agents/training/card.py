@@ -149,24 +149,34 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
     evaluation = record.get("evaluation") or {}
     if evaluation:
         first = next(iter(evaluation.values()))["summary"]["episodes"]
+        mode = next(iter(evaluation.values())).get("mode", "mean")
+        how = ("its policy's mean action (deterministic)" if mode == "mean" else
+               "actions sampled from its policy's Gaussian with the pilot's seeded generator (as it "
+               "was trained; the same seed flies the same episode)")
         lines += [
             "## Evaluation",
             "",
-            f"Deterministic policy (the Gaussian's mean), world `{cfg['world']}`, environment seeds "
-            f"0-{first - 1} (the benchmark's seeds: `safeteleop bench` with the same pilots, shields and "
-            f"world flies the same episodes), at most {cfg['max_episode_steps'] * 0.05:g} s each. "
-            "Rates with Wilson 95 % intervals.",
+            f"`make_pilot(\"{name}\")` acts with {how}. World `{cfg['world']}`, environment seeds "
+            f"0-{first - 1} and the benchmark's pilot seeds (`safeteleop bench` with the same pilots, "
+            f"shields and world flies the same episodes), at most {cfg['max_episode_steps'] * 0.05:g} s "
+            "each. Rates with Wilson 95 % intervals. The row marked *(other mode)* is the same policy "
+            "acting the other way. Measured with code "
+            f"{(record.get('evaluated_with') or record['versions']).get('code', 'of unknown version')}: "
+            "a change to a shield or the simulator changes these numbers.",
             "",
         ]
-        rows = {f"**{name}** / {shield}": e["summary"] for shield, e in evaluation.items()}
-        for label, s in (record.get("baselines") or {}).items():
-            rows[label] = s
-        lines += eval_table(rows)
-        lines.append("")
-        impacts = {f"**{name}** / {shield}": e.get("impacts") for shield, e in evaluation.items()}
+        rows: dict[str, Any] = {}
+        impacts: dict[str, Any] = {}
+        for shield, e in evaluation.items():
+            label = f"**{name}** / {shield}"
+            rows[label], impacts[label] = e["summary"], e.get("impacts")
+            if "other" in e:
+                label = f"{name} / {shield} *(other mode: {e['other']['mode']})*"
+                rows[label], impacts[label] = e["other"]["summary"], e["other"].get("impacts")
         for label, summary in (record.get("baselines") or {}).items():
-            impacts[label] = summary.get("impacts")
-        lines += ["### How the collisions happened", "",
+            rows[label], impacts[label] = summary, summary.get("impacts")
+        lines += eval_table(rows)
+        lines += ["", "### How the collisions happened", "",
                   "Averages over each pilot's collision episodes, at the first contact.", ""]
         lines += impact_table(impacts)
         lines.append("")

@@ -67,10 +67,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-time", type=float, default=30.0, metavar="S",
                         help="episode time limit, simulated s (default 30, the benchmark's)")
     parser.add_argument("--reward-weight", action="append", default=[], metavar="KEY=VALUE",
-                        help="a weight of the reward, e.g. leave_cost=5 (repeatable; see "
-                             "agents.training.rewards)")
-    parser.add_argument("--ent-coef", type=float, default=0.0, metavar="C",
-                        help="PPO entropy bonus (default 0)")
+                        help="a weight of the reward, e.g. collision_bonus=20 (repeatable; see "
+                             "agents.training.rewards; adversarial's default: leave_cost=5)")
+    parser.add_argument("--act", choices=("mean", "sample"), default=None,
+                        help="how the saved pilot acts by default: the policy's mean, or a seeded sample "
+                             "(default: sample for adversarial, else mean)")
+    parser.add_argument("--ent-coef", type=float, default=None, metavar="C",
+                        help="PPO entropy bonus (default: 0.005 for adversarial, else 0)")
     parser.add_argument("--intervention-cost", type=float, default=0.0, metavar="C",
                         help="with a shield: reward cost per step the shield overrides the pilot (default 0)")
     parser.add_argument("--eval-episodes", type=int, default=50, metavar="N",
@@ -94,7 +97,7 @@ def config_from_args(args: argparse.Namespace, command: str = ""):
     key = args.pilot.strip().lower()
     preset = PRESETS.get(key) or PRESETS.get(key.removesuffix("-ppo"))
     if preset is None:
-        preset = {"reward": "task", "shield": "none", "name": args.pilot}
+        preset = {"reward": "task", "shield": "none", "name": args.pilot, "act": "mean"}
     reward = args.reward or preset["reward"]
     shield = args.shield or preset["shield"]
     name = args.name
@@ -104,7 +107,8 @@ def config_from_args(args: argparse.Namespace, command: str = ""):
             name = f"{name}-{shield}"
     if not (isinstance(args.max_time, float) and args.max_time > 0):
         raise ConfigError(f"max_time: must be a positive number of seconds, got {args.max_time!r}")
-    reward_kwargs = {}
+    # The preset's weights hold for its own reward; --reward-weight adds to or overrides them.
+    reward_kwargs = dict(preset.get("reward_kwargs", {})) if reward == preset["reward"] else {}
     for item in args.reward_weight:
         key, sep, value = item.partition("=")
         try:
@@ -120,8 +124,9 @@ def config_from_args(args: argparse.Namespace, command: str = ""):
     notes = args.notes.read_text() if args.notes is not None else ""
     return TrainConfig(
         name=name, reward=reward, shield=shield, world=args.world, steps=args.steps, seed=args.seed,
-        n_envs=args.n_envs, vec_env=args.vec_env, ent_coef=args.ent_coef, net_arch=tuple(args.net_arch),
-        n_steps=args.n_steps,
+        n_envs=args.n_envs, vec_env=args.vec_env, net_arch=tuple(args.net_arch), n_steps=args.n_steps,
+        ent_coef=preset.get("ent_coef", 0.0) if args.ent_coef is None else args.ent_coef,
+        act=args.act or preset["act"],
         max_episode_steps=max(1, round(args.max_time / 0.05)), reward_kwargs=reward_kwargs,
         eval_episodes=args.eval_episodes, eval_shields=args.eval_shields, baselines=tuple(args.baselines),
         notes=notes, out=args.out or str(Path("runs") / "train" / name), progress_bar=not args.no_progress,
@@ -175,7 +180,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"{config.name}: {record['timesteps']:,} steps in {record['train_time_s']:.0f} s "
           f"({record['steps_per_s']:.0f} steps/s); model {out / record['model_file']} "
           f"({record['model_bytes'] / 1e6:.2f} MB); card {out / (config.name + '.md')}")
-    rows = {f"{config.name} / {s}": e["summary"] for s, e in record["evaluation"].items()}
+    rows = {}
+    for s, e in record["evaluation"].items():
+        rows[f"{config.name} / {s} ({e.get('mode', 'mean')})"] = e["summary"]
+        if "other" in e:
+            rows[f"{config.name} / {s} ({e['other']['mode']})"] = e["other"]["summary"]
     rows.update(record.get("baselines") or {})
     if rows:
         print("\n".join(eval_table(rows)))

@@ -32,10 +32,12 @@ SHIELDS = ("none", "reactive", "fastslam", "oracle", "px4")
 """Shield names a training environment may carry (the environment's own list)."""
 
 PRESETS: dict[str, dict[str, Any]] = {
-    "reckless": {"reward": "reckless", "shield": "none", "name": "reckless-ppo"},
-    "adversarial": {"reward": "adversarial", "shield": "fastslam", "name": "adversarial-ppo"},
+    "reckless": {"reward": "reckless", "shield": "none", "name": "reckless-ppo", "act": "mean"},
+    "adversarial": {"reward": "adversarial", "shield": "fastslam", "name": "adversarial-ppo", "act": "sample",
+                    "reward_kwargs": {"leave_cost": 5.0}, "ent_coef": 0.005},
 }
-"""What ``safeteleop train reckless`` and ``... adversarial`` mean: reward, default shield, model name."""
+"""What ``safeteleop train reckless`` and ``... adversarial`` mean: reward and its weights, default
+shield, model name, how the pilot acts (``act``) and PPO's entropy bonus where it differs from 0."""
 
 
 @dataclass
@@ -69,6 +71,10 @@ class TrainConfig:
         so that short runs still do several updates.
     batch_size, n_epochs, learning_rate, gamma, gae_lambda, clip_range, ent_coef, log_std_init
         PPO's hyperparameters (SB3's meaning).
+    act : {"mean", "sample"}
+        How the saved pilot acts by default (:data:`agents.learned.MODE_ATTRIBUTE`): the policy's
+        mean, or a sample from it seeded by the pilot's seed (a policy whose exploration noise is
+        part of what it does).
     reward_kwargs : dict
         Weights of the reward (see its class); ``intervention_cost`` charges shield overrides.
     eval_episodes : int
@@ -106,6 +112,7 @@ class TrainConfig:
     clip_range: float = 0.2
     ent_coef: float = 0.0
     log_std_init: float = -0.5
+    act: str = "mean"
     reward_kwargs: dict[str, Any] = field(default_factory=dict)
     eval_episodes: int = 50
     eval_shields: tuple[str, ...] | None = None
@@ -136,6 +143,8 @@ class TrainConfig:
             raise ConfigError(f"seed: must be a non-negative integer, got {self.seed!r}")
         if self.n_steps is not None and not (isinstance(self.n_steps, int) and self.n_steps >= 2):
             raise ConfigError(f"n_steps: must be an integer >= 2 or None, got {self.n_steps!r}")
+        if self.act not in ("mean", "sample"):
+            raise ConfigError(f"act: must be 'mean' or 'sample', got {self.act!r}")
         if self.vec_env not in ("subproc", "dummy"):
             raise ConfigError(f"vec_env: must be 'subproc' or 'dummy', got {self.vec_env!r}")
         if not self.net_arch or not all(isinstance(h, int) and h >= 1 for h in self.net_arch):
@@ -242,8 +251,11 @@ def train(config: TrainConfig) -> dict[str, Any]:
     finally:
         env.close()
 
+    from agents.learned import MODE_ATTRIBUTE
+
     model_path = out / f"{config.name}.zip"
-    model.save(model_path)
+    setattr(model, MODE_ATTRIBUTE, config.act == "mean")
+    model.save(model_path, include=[MODE_ATTRIBUTE])
     curve_csv = write_curve(callback.rows, out / f"{config.name}-curve.csv")
     label = f"{config.reward}, shield {config.shield}"
     curve_png = plot_curves({label: callback.rows}, out / f"{config.name}-curve.png",
@@ -291,6 +303,7 @@ def finish(record: dict[str, Any], config: TrainConfig) -> dict[str, Any]:
     if config.eval_episodes:
         model_path = Path(config.out) / record["model_file"]
         record["evaluation"], record["baselines"] = evaluate_all(model_path, config)
+        record["evaluated_with"] = _versions()
         record["config"] = {**record["config"], "eval_episodes": config.eval_episodes,
                             "eval_shields": _jsonable(config.eval_shields),
                             "baselines": list(config.baselines)}
@@ -316,15 +329,18 @@ def evaluate_only(config: TrainConfig) -> dict[str, Any]:
 def evaluate_all(model_path: Path, config: TrainConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Evaluate the saved model, and the config's baseline pilots, against each evaluation shield.
 
-    Returns ``(evaluation, baselines)``: ``evaluation[shield] = {"summary": ..., "impacts": ...}`` for
-    the model and ``baselines["<pilot> / <shield>"] = summary`` for the others, all flown on the same
-    seeds (one environment per shield, reused across pilots).
+    Returns ``(evaluation, baselines)``: ``evaluation[shield] = {"mode": ..., "summary": ...,
+    "impacts": ..., "other": {...}}`` for the model as it acts by default (``mode`` ``"mean"`` or
+    ``"sample"``) and, under ``other``, the same for the other mode; and
+    ``baselines["<pilot> / <shield>"]`` (a summary with its ``impacts``) for the other pilots, all
+    flown on the same seeds (one environment per shield, reused across pilots).
     """
     from agents import make_pilot
     from agents.learned import load_pilot
     from agents.training.evaluate import describe_impacts, evaluate, make_eval_env
 
     pilot = load_pilot(model_path)
+    other = load_pilot(model_path, deterministic=not pilot.deterministic)
     evaluation: dict[str, Any] = {}
     baselines: dict[str, Any] = {}
     for shield in config.eval_shields or (config.shield,):
@@ -332,14 +348,22 @@ def evaluate_all(model_path: Path, config: TrainConfig) -> tuple[dict[str, Any],
         try:
             summary, rows = evaluate(pilot, episodes=config.eval_episodes,
                                      max_steps=config.max_episode_steps, env=env)
-            evaluation[shield] = {"summary": summary, "impacts": describe_impacts(rows)}
-            for other in config.baselines:
-                summary, rows = evaluate(make_pilot(other), episodes=config.eval_episodes,
+            evaluation[shield] = {"mode": _mode(pilot), "summary": summary, "impacts": describe_impacts(rows)}
+            summary, rows = evaluate(other, episodes=config.eval_episodes,
+                                     max_steps=config.max_episode_steps, env=env)
+            evaluation[shield]["other"] = {"mode": _mode(other), "summary": summary,
+                                           "impacts": describe_impacts(rows)}
+            for baseline in config.baselines:
+                summary, rows = evaluate(make_pilot(baseline), episodes=config.eval_episodes,
                                          max_steps=config.max_episode_steps, env=env)
-                baselines[f"{other} / {shield}"] = {**summary, "impacts": describe_impacts(rows)}
+                baselines[f"{baseline} / {shield}"] = {**summary, "impacts": describe_impacts(rows)}
         finally:
             env.close()
     return evaluation, baselines
+
+
+def _mode(pilot) -> str:
+    return "mean" if pilot.deterministic else "sample"
 
 
 def _versions() -> dict[str, str]:
