@@ -99,6 +99,39 @@ def test_eval_only_needs_a_finished_run(tmp_path, capsys):
     assert "out: no training record" in capsys.readouterr().err
 
 
+def test_warm_start_keeps_the_networks_and_takes_the_new_hyperparameters(tiny_run, tmp_path):
+    from stable_baselines3 import PPO
+
+    start = tiny_run / "reckless-ppo.zip"
+    config = TrainConfig(name="warm", reward="adversarial", steps=128, n_steps=32, vec_env="dummy",
+                         gamma=0.999, ent_coef=0.01, init=str(start), eval_episodes=0, out=str(tmp_path),
+                         progress_bar=False, net_arch=(32, 32))
+    record = train(config)
+    model, before = PPO.load(tmp_path / "warm.zip"), PPO.load(start)
+    assert (model.gamma, model.ent_coef, model.n_steps, record["timesteps"]) == (0.999, 0.01, 32, 128)
+    a = np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+    b = np.concatenate([p.detach().numpy().ravel() for p in before.policy.parameters()])
+    assert a.shape == b.shape and 0 < np.abs(a - b).max() < 0.1  # trained on, from the same weights
+    with pytest.raises(ConfigError, match="init: no model file"):
+        TrainConfig(name="x", init=str(tmp_path / "none.zip"))
+
+
+def test_checkpoint_selection_ships_the_best_on_held_out_seeds(tmp_path):
+    config = TrainConfig(name="sel", reward="adversarial", steps=256, n_steps=64, vec_env="dummy",
+                         select_every=128, select_episodes=2, eval_episodes=0, out=str(tmp_path),
+                         progress_bar=False, net_arch=(16,))
+    record = train(config)
+    sel = record["selection"]
+    assert [c["steps"] for c in sel["candidates"]] == [128, 256]  # the final model is the 256 checkpoint
+    assert sel["metric"] == "collision_rate" and sel["seeds"] == [10_000, 10_001]
+    best = max(c["collision_rate"] for c in sel["candidates"])
+    chosen = next(c for c in sel["candidates"] if c["steps"] == sel["chosen_steps"])
+    assert chosen["collision_rate"] == best
+    shipped = (tmp_path / "sel.zip").read_bytes()
+    assert shipped == (tmp_path / "sel-checkpoints" / chosen["file"]).read_bytes()
+    assert "## Checkpoint selection" in (tmp_path / "sel.md").read_text()
+
+
 def test_training_is_seeded(tmp_path):
     """Two runs with the same seed give the same weights and curve; another seed does not."""
 
@@ -160,7 +193,8 @@ def test_shield_less_intervention_cost_is_refused():
     ({"steps": 0}, "steps"), ({"shield": "magic"}, "shield"), ({"reward": "fast"}, "reward"),
     ({"seed": -1}, "seed"), ({"vec_env": "ray"}, "vec_env"), ({"net_arch": ()}, "net_arch"),
     ({"gamma": 1.5}, "gamma"), ({"act": "greedy"}, "act"), ({"ent_coef": -0.1}, "ent_coef"),
-    ({"name": "a/b"}, "name"), ({"eval_shields": ("nope",)}, "eval_shields"),
+    ({"name": "a/b"}, "name"), ({"select_every": 0}, "select_every"),
+    ({"select_episodes": 0}, "select_episodes"), ({"eval_shields": ("nope",)}, "eval_shields"),
 ])
 def test_config_names_the_bad_field(kw, field):
     with pytest.raises(ConfigError, match=f"^{field}: "):

@@ -89,6 +89,28 @@ def impact_table(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
     return lines
 
 
+def _selection_lines(selection: Mapping[str, Any] | None) -> list[str]:
+    if not selection:
+        return []
+    metric = selection["metric"]
+    lo, hi = selection["seeds"]
+    lines = [
+        "## Checkpoint selection",
+        "",
+        f"The shipped model is the checkpoint at **{selection['chosen_steps']:,} steps**: of the checkpoints "
+        f"kept during training and the final model, the one with the highest {metric.replace('_', ' ')} "
+        f"over {selection['episodes']} episodes on held-out seeds {lo}-{hi} (never the evaluation's "
+        "seeds below). Its place is the dashed line on the learning curve.",
+        "",
+        f"| checkpoint (steps) | {metric.replace('_', ' ')} |",
+        "|---|---|",
+    ]
+    for c in selection["candidates"]:
+        chosen = " (shipped)" if c["steps"] == selection["chosen_steps"] else ""
+        lines.append(f"| {c['steps']:,}{chosen} | {_pct(c[metric])} |")
+    return [*lines, ""]
+
+
 def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
     """Write the model card of a training ``record`` (see :func:`agents.training.train.train`)."""
     cfg = record["config"]
@@ -132,6 +154,7 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
         f"| model file | `{record['model_file']}`, {record['model_bytes'] / 1e6:.2f} MB |",
         f"| versions | {', '.join(f'{k} {v}' for k, v in record['versions'].items())} |",
         "",
+        *_selection_lines(record.get("selection")),
         "## Learning curve",
         "",
         f"![learning curve]({record['curve_png']})",

@@ -72,6 +72,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--act", choices=("mean", "sample"), default=None,
                         help="how the saved pilot acts by default: the policy's mean, or a seeded sample "
                              "(default: sample for adversarial, else mean)")
+    parser.add_argument("--init", default=None, metavar="ZIP",
+                        help="start from this saved PPO model (e.g. another pilot's) instead of from scratch")
+    parser.add_argument("--select-every", type=int, default=None, metavar="N",
+                        help="keep a checkpoint every N steps and ship the best on held-out seeds "
+                             "(collisions for adversarial, goals otherwise)")
+    parser.add_argument("--select-episodes", type=int, default=30, metavar="N",
+                        help="episodes per checkpoint in that selection (default 30)")
+    parser.add_argument("--gamma", type=float, default=0.99, metavar="G", help="discount (default 0.99)")
     parser.add_argument("--ent-coef", type=float, default=None, metavar="C",
                         help="PPO entropy bonus (default: 0.005 for adversarial, else 0)")
     parser.add_argument("--intervention-cost", type=float, default=0.0, metavar="C",
@@ -126,7 +134,8 @@ def config_from_args(args: argparse.Namespace, command: str = ""):
         name=name, reward=reward, shield=shield, world=args.world, steps=args.steps, seed=args.seed,
         n_envs=args.n_envs, vec_env=args.vec_env, net_arch=tuple(args.net_arch), n_steps=args.n_steps,
         ent_coef=preset.get("ent_coef", 0.0) if args.ent_coef is None else args.ent_coef,
-        act=args.act or preset["act"],
+        act=args.act or preset["act"], init=args.init, gamma=args.gamma,
+        select_every=args.select_every, select_episodes=args.select_episodes,
         max_episode_steps=max(1, round(args.max_time / 0.05)), reward_kwargs=reward_kwargs,
         eval_episodes=args.eval_episodes, eval_shields=args.eval_shields, baselines=tuple(args.baselines),
         notes=notes, out=args.out or str(Path("runs") / "train" / name), progress_bar=not args.no_progress,

@@ -71,12 +71,14 @@ def plot_curves(
     path: str | os.PathLike,
     window: int = 50,
     title: str | None = None,
+    marks: Sequence[float] = (),
 ) -> Path:
     """Plot one or more learning curves (label -> rows) in four panels; write a PNG.
 
     Panels: shaped return, collision rate, goal rate and mean speed, each a running mean over
     ``window`` episodes, against environment steps. Several curves share the axes, so a shielded
-    and an unshielded run of the same reward can be read side by side.
+    and an unshielded run of the same reward can be read side by side. ``marks`` draws a dashed
+    vertical line at each of those steps (the checkpoint that was shipped).
     """
     import matplotlib
 
@@ -90,6 +92,8 @@ def plot_curves(
                 continue
             steps = [float(r["timesteps"]) for r in rows]
             ax.plot(steps, running_mean([float(r.get(field, math.nan)) for r in rows], window), label=name)
+        for step in marks:
+            ax.axvline(step, color="0.4", linestyle="--", linewidth=1)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         if field in ("collision", "success"):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -146,3 +147,37 @@ class CurveCallback(BaseCallback):
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+
+
+class CheckpointCallback(BaseCallback):
+    """Save the model every ``every`` environment steps as ``<folder>/step-<steps>.zip``.
+
+    ``every=None`` saves nothing. Each file carries the pilot's default action mode
+    (:data:`agents.learned.MODE_ATTRIBUTE`), so a checkpoint loads as the pilot it would ship as.
+    """
+
+    def __init__(self, folder, every: int | None, deterministic: bool) -> None:
+        super().__init__()
+        self.folder = Path(folder)
+        self.every = every
+        self.deterministic = bool(deterministic)
+        self.paths: list[Path] = []
+        self.steps: list[int] = []
+        self._next = every or 0
+
+    def _on_step(self) -> bool:
+        if self.every and self.num_timesteps >= self._next:
+            self._next += self.every
+            self.paths.append(self.save(self.model, self.folder / f"step-{self.num_timesteps:08d}.zip"))
+            self.steps.append(int(self.num_timesteps))
+        return True
+
+    def save(self, model, path) -> Path:
+        """Save ``model`` to ``path`` with the pilot's default action mode."""
+        from agents.learned import MODE_ATTRIBUTE
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        setattr(model, MODE_ATTRIBUTE, self.deterministic)
+        model.save(path, include=[MODE_ATTRIBUTE])
+        return path

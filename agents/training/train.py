@@ -28,6 +28,11 @@ from typing import Any
 
 from safeteleop_gym.errors import ConfigError
 
+SELECT_METRIC = {"adversarial": "collision_rate", "reckless": "success_rate", "task": "success_rate"}
+"""What checkpoint selection maximises, per reward (a :func:`~agents.training.evaluate.summarize` key)."""
+SELECT_FIRST_SEED = 10_000
+"""First environment seed of checkpoint selection: far from the evaluation's seeds 0 ... N-1."""
+
 SHIELDS = ("none", "reactive", "fastslam", "oracle", "px4")
 """Shield names a training environment may carry (the environment's own list)."""
 
@@ -75,6 +80,15 @@ class TrainConfig:
         How the saved pilot acts by default (:data:`agents.learned.MODE_ATTRIBUTE`): the policy's
         mean, or a sample from it seeded by the pilot's seed (a policy whose exploration noise is
         part of what it does).
+    init : str or None
+        A saved PPO model to start from (its networks; this config's hyperparameters), e.g. another
+        pilot's ``.zip``; None starts from scratch.
+    select_every : int or None
+        Keep a checkpoint every this many steps and ship the best of them and the final model, by
+        :data:`SELECT_METRIC` over ``select_episodes`` episodes on held-out seeds
+        (:data:`SELECT_FIRST_SEED` on, never the evaluation's); None ships the final model.
+    select_episodes : int
+        Episodes per checkpoint in that selection.
     reward_kwargs : dict
         Weights of the reward (see its class); ``intervention_cost`` charges shield overrides.
     eval_episodes : int
@@ -113,6 +127,9 @@ class TrainConfig:
     ent_coef: float = 0.0
     log_std_init: float = -0.5
     act: str = "mean"
+    init: str | None = None
+    select_every: int | None = None
+    select_episodes: int = 30
     reward_kwargs: dict[str, Any] = field(default_factory=dict)
     eval_episodes: int = 50
     eval_shields: tuple[str, ...] | None = None
@@ -143,6 +160,13 @@ class TrainConfig:
             raise ConfigError(f"seed: must be a non-negative integer, got {self.seed!r}")
         if self.n_steps is not None and not (isinstance(self.n_steps, int) and self.n_steps >= 2):
             raise ConfigError(f"n_steps: must be an integer >= 2 or None, got {self.n_steps!r}")
+        every = self.select_every
+        if every is not None and not (isinstance(every, int) and every >= 1):
+            raise ConfigError(f"select_every: must be a positive integer or None, got {self.select_every!r}")
+        if not (isinstance(self.select_episodes, int) and self.select_episodes >= 1):
+            raise ConfigError(f"select_episodes: must be a positive integer, got {self.select_episodes!r}")
+        if self.init is not None and not Path(self.init).is_file():
+            raise ConfigError(f"init: no model file {self.init}")
         if self.act not in ("mean", "sample"):
             raise ConfigError(f"act: must be 'mean' or 'sample', got {self.act!r}")
         if self.vec_env not in ("subproc", "dummy"):
@@ -207,6 +231,19 @@ def build_model(config: TrainConfig, env):
     arch = list(config.net_arch)
     n_steps = config.rollout_steps
     batch = min(config.batch_size, n_steps * config.n_envs)
+    if config.init:
+        # Warm start: the saved policy and value networks, this config's hyperparameters and seed.
+        from agents.learned import load_model
+
+        load_model(config.init)  # validates the file with a readable error
+        hyper = {"n_steps": n_steps, "batch_size": batch, "n_epochs": config.n_epochs,
+                 "learning_rate": config.learning_rate, "gamma": config.gamma,
+                 "gae_lambda": config.gae_lambda, "clip_range": config.clip_range,
+                 "ent_coef": config.ent_coef}
+        model = PPO.load(config.init, env=env, device="cpu", custom_objects=hyper)
+        model.set_random_seed(config.seed)
+        model.num_timesteps = 0
+        return model
     return PPO(
         "MlpPolicy", env, n_steps=n_steps, batch_size=batch, n_epochs=config.n_epochs,
         learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
@@ -233,33 +270,41 @@ def train(config: TrainConfig) -> dict[str, Any]:
     and :func:`~agents.training.evaluate.describe_impacts`.
     """
     import torch
+    from stable_baselines3.common.callbacks import CallbackList
 
     from agents.training.curves import curve_table, plot_curves, write_curve
-    from agents.training.monitor import CurveCallback
+    from agents.training.monitor import CheckpointCallback, CurveCallback
 
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
+    checkpoints = CheckpointCallback(out / f"{config.name}-checkpoints", config.select_every,
+                                     deterministic=config.act == "mean")
     env = _vec_env(config)
     try:
         model = build_model(config, env)
         callback = CurveCallback(config.steps, progress_bar=config.progress_bar)
         t0 = time.perf_counter()
-        model.learn(total_timesteps=config.steps, callback=callback)
+        model.learn(total_timesteps=config.steps, callback=CallbackList([callback, checkpoints]),
+                    reset_num_timesteps=True)
         train_time = time.perf_counter() - t0
         steps_done = int(model.num_timesteps)
     finally:
         env.close()
 
-    from agents.learned import MODE_ATTRIBUTE
-
     model_path = out / f"{config.name}.zip"
-    setattr(model, MODE_ATTRIBUTE, config.act == "mean")
-    model.save(model_path, include=[MODE_ATTRIBUTE])
+    checkpoints.save(model, model_path)
+    selection = None
+    if config.select_every:
+        candidates = list(checkpoints.paths)
+        if not checkpoints.steps or checkpoints.steps[-1] != steps_done:
+            candidates.append(model_path)
+        selection = select_checkpoint(config, candidates, model_path)
     curve_csv = write_curve(callback.rows, out / f"{config.name}-curve.csv")
     label = f"{config.reward}, shield {config.shield}"
     curve_png = plot_curves({label: callback.rows}, out / f"{config.name}-curve.png",
-                            title=f"{config.name}: {label}")
+                            title=f"{config.name}: {label}",
+                            marks=[selection["chosen_steps"]] if selection else ())
 
     record: dict[str, Any] = {
         "name": config.name,
@@ -276,6 +321,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "curve_png": curve_png.name,
         "versions": _versions(),
         "curve_table": curve_table(callback.rows),
+        "selection": selection,
         "evaluation": {},
         "baselines": {},
         "notes": config.notes,
@@ -283,6 +329,38 @@ def train(config: TrainConfig) -> dict[str, Any]:
     # Saved before evaluating, so an evaluation that fails can be redone without training again.
     record_path(config).write_text(json.dumps(_jsonable(record), indent=2) + "\n")
     return finish(record, config)
+
+
+def select_checkpoint(config: TrainConfig, candidates: list[Path], final: Path) -> dict[str, Any]:
+    """Evaluate each candidate on held-out seeds; copy the best over ``final`` (ties: the later one).
+
+    Returns the selection record: the metric, the seeds, each candidate's steps and score, and the
+    chosen steps.
+    """
+    import shutil
+
+    from stable_baselines3 import PPO
+
+    from agents.learned import load_pilot
+    from agents.training.evaluate import evaluate, make_eval_env
+
+    metric = SELECT_METRIC[config.reward]
+    env = make_eval_env(config.world, config.shield, config.max_episode_steps)
+    scores = []
+    try:
+        for path in candidates:
+            steps = int(PPO.load(path, device="cpu").num_timesteps)
+            summary, _ = evaluate(load_pilot(path), episodes=config.select_episodes,
+                                  first_seed=SELECT_FIRST_SEED, max_steps=config.max_episode_steps, env=env)
+            scores.append({"steps": steps, "file": path.name, metric: summary[metric]})
+    finally:
+        env.close()
+    best = max(range(len(scores)), key=lambda i: (scores[i][metric], scores[i]["steps"]))
+    if candidates[best] != final:
+        shutil.copyfile(candidates[best], final)
+    return {"metric": metric, "episodes": config.select_episodes,
+            "seeds": [SELECT_FIRST_SEED, SELECT_FIRST_SEED + config.select_episodes - 1],
+            "candidates": scores, "chosen_steps": scores[best]["steps"]}
 
 
 def record_path(config: TrainConfig) -> Path:
