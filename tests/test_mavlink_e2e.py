@@ -22,9 +22,6 @@ if not hasattr(shields, "ShieldWrapper"):
     pytest.skip("needs shields.ShieldWrapper (issue 4)", allow_module_level=True)
 
 import safeteleop_gym  # noqa: E402,F401 - registers the environment
-from safeteleop_gym.backends.hooks import LinkMonitor  # noqa: E402
-from safeteleop_gym.backends.mavlink import MavlinkBackend  # noqa: E402
-from safeteleop_gym.envs import quadrotor  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 400  # 20 s at 20 Hz: long enough to reach the wall 20 m ahead and stop
@@ -37,12 +34,8 @@ def make_env(**kw) -> gym.Env:
 
 
 def make_mavlink_env() -> gym.Env:
-    """The env on the MAVLink backend: by name once the env registers it, else as an instance."""
-    kwargs = {"url": "udpin:127.0.0.1:0", "connect_timeout": 60.0}  # port 0: a fresh port per test
-    if "mavlink" in quadrotor.BACKENDS:
-        return make_env(backend="mavlink", backend_kwargs=kwargs)
-    env = quadrotor.QuadrotorEnv(world="paper-wall", task="free", backend=MavlinkBackend(**kwargs))
-    return shields.ShieldWrapper(LinkMonitor(env), shield="fastslam")
+    """The env on the MAVLink backend, by name; port 0 takes a fresh port per test."""
+    return make_env(backend="mavlink", backend_kwargs={"url": "udpin:127.0.0.1:0", "connect_timeout": 60.0})
 
 
 def fly(env, steps, on_step=None):

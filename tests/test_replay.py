@@ -273,12 +273,11 @@ def test_a_recorded_fastslam_episode_replays_with_every_decision_equal(tmp_path)
     assert [k for k in range(200) if not decisions_equal(replayed[k], ep.shield[k])] == []
 
 
-def test_link_monitor_truncates_when_the_log_runs_out(tmp_path):
-    from safeteleop_gym.backends.hooks import LinkMonitor
+def test_the_env_truncates_with_link_lost_when_the_log_runs_out(tmp_path):
     from safeteleop_gym.envs.quadrotor import QuadrotorEnv
 
     path, _ = fly_recorded(tmp_path, steps=5)
-    env = LinkMonitor(QuadrotorEnv(world="paper-wall", task="free", backend=ReplayBackend(path)))
+    env = QuadrotorEnv(world="paper-wall", task="free", backend=ReplayBackend(path))
     assert env.reset(seed=11)[1]["link_lost"] is False
     flags = [env.step(np.zeros(4, dtype=np.float32))[3:] for _ in range(6)]
     env.close()

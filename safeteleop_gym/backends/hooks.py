@@ -5,7 +5,6 @@
 - :func:`check_link`: after each ``read_frame``, whether the backend has lost its link (a
   backend without the notion never has); on loss it commands a hold. The environment then
   truncates the episode with ``info["link_lost"] = True`` (DESIGN section 2).
-- :class:`LinkMonitor`: the same as a wrapper, for an env that does not check by itself.
 - :func:`wrap_recorder`: ``record=PATH`` as the outermost wrapper (it must see the shield's
   decisions, so it goes outside :class:`shields.ShieldWrapper`).
 """
@@ -38,24 +37,6 @@ def check_link(backend: Any) -> bool:
         except Exception:  # a dead link may refuse even that; the backend's own hold stands
             pass
     return lost
-
-
-class LinkMonitor(gym.Wrapper):
-    """Truncate an episode on link loss, with ``info["link_lost"]`` on every reset and step.
-
-    Wrap the bare env (inside any shield wrapper, so the shield's ``info`` carries the key too).
-    """
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        info["link_lost"] = bool(info.get("link_lost", False))
-        return obs, info
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        lost = bool(info.get("link_lost", False)) or check_link(self.env.unwrapped.backend)
-        info["link_lost"] = lost
-        return obs, reward, terminated, bool(truncated or (lost and not terminated)), info
 
 
 def wrap_recorder(env: gym.Env, record: str | Path | None) -> gym.Env:
