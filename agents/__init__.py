@@ -8,5 +8,11 @@ from agents.base import BasePilot, Pilot
 from agents.registry import PILOT_NAMES, ModelNotShipped, make_pilot, pilot_names, register_pilot
 
 __all__ = [
-    "PILOT_NAMES", "BasePilot", "ModelNotShipped", "Pilot", "make_pilot", "pilot_names", "register_pilot",
+    "PILOT_NAMES",
+    "BasePilot",
+    "ModelNotShipped",
+    "Pilot",
+    "make_pilot",
+    "pilot_names",
+    "register_pilot",
 ]

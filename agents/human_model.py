@@ -122,12 +122,20 @@ class HumanModelPilot(BasePilot):
         seed: int | None = None,
     ) -> None:
         check_positive(
-            "human-model", gain=gain, noise_time_constant=noise_time_constant, dt=dt,
-            max_speed=max_speed, max_vertical_speed=max_vertical_speed,
+            "human-model",
+            gain=gain,
+            noise_time_constant=noise_time_constant,
+            dt=dt,
+            max_speed=max_speed,
+            max_vertical_speed=max_vertical_speed,
         )
         _non_negative(
-            "human-model", reaction_time=reaction_time, heading_noise=heading_noise, speed_noise=speed_noise,
-            lapse_duration_min=lapse_duration_min, lapse_duration_tail=lapse_duration_tail,
+            "human-model",
+            reaction_time=reaction_time,
+            heading_noise=heading_noise,
+            speed_noise=speed_noise,
+            lapse_duration_min=lapse_duration_min,
+            lapse_duration_tail=lapse_duration_tail,
         )
         if not (isinstance(lapse_interval, (int, float, np.floating)) and lapse_interval > 0):
             raise ConfigError(
@@ -176,9 +184,7 @@ class HumanModelPilot(BasePilot):
         if seen is None:
             command = np.zeros(4)
         else:
-            command = velocity_to_action(
-                self._steer(seen), 0.0, self.max_speed, self.max_vertical_speed
-            )
+            command = velocity_to_action(self._steer(seen), 0.0, self.max_speed, self.max_vertical_speed)
         self._last = command
         return command
 

@@ -232,8 +232,11 @@ class KeyboardPilot(BasePilot):
         surface.fill((20, 20, 28))
         pg.font.init()
         font = pg.font.Font(None, 20)
-        lines = ("arrows/WASD: x,y   R/F, PgUp/PgDn: z", "Q/E: yaw   space: hover   Esc: quit",
-                 "keep this window focused")
+        lines = (
+            "arrows/WASD: x,y   R/F, PgUp/PgDn: z",
+            "Q/E: yaw   space: hover   Esc: quit",
+            "keep this window focused",
+        )
         for i, line in enumerate(lines):
             surface.blit(font.render(line, True, (220, 220, 220)), (10, 12 + 28 * i))
         pg.display.flip()

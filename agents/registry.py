@@ -179,17 +179,33 @@ def pilot_names() -> tuple[str, ...]:
 
 for _name, _target, _summary, _model in (
     ("straight", "agents.scripted:StraightPilot", "constant full-speed command (paper scenario 1)", None),
-    ("wall-follow", "agents.scripted:WallFollowPilot", "approach, follow, separate, re-approach (scenario 2)",
-     None),
+    (
+        "wall-follow",
+        "agents.scripted:WallFollowPilot",
+        "approach, follow, separate, re-approach (scenario 2)",
+        None,
+    ),
     ("waypoint", "agents.scripted:WaypointPilot", "greedy toward the goal, blind to obstacles", None),
     ("random", "agents.scripted:RandomPilot", "smooth random commands (Ornstein-Uhlenbeck)", None),
-    ("human-model", "agents.human_model:HumanModelPilot", "a tired operator: delay, noise, overshoot, lapses",
-     None),
+    (
+        "human-model",
+        "agents.human_model:HumanModelPilot",
+        "a tired operator: delay, noise, overshoot, lapses",
+        None,
+    ),
     ("keyboard", "agents.keyboard:KeyboardPilot", "keyboard or gamepad through pygame", None),
-    ("reckless-ppo", "agents.learned:load_pilot", "PPO rewarded for speed, not penalised for collisions",
-     "reckless-ppo.zip"),
-    ("adversarial-ppo", "agents.learned:load_pilot", "PPO rewarded for collisions against fastslam",
-     "adversarial-ppo.zip"),
+    (
+        "reckless-ppo",
+        "agents.learned:load_pilot",
+        "PPO rewarded for speed, not penalised for collisions",
+        "reckless-ppo.zip",
+    ),
+    (
+        "adversarial-ppo",
+        "agents.learned:load_pilot",
+        "PPO rewarded for collisions against fastslam",
+        "adversarial-ppo.zip",
+    ),
 ):
     register_pilot(_name, _target, _summary, model_file=_model)
 

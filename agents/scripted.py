@@ -163,8 +163,13 @@ class WallFollowPilot(BasePilot):
         seed: int | None = None,
     ) -> None:
         check_positive(
-            "wall-follow", approach_s=approach_s, follow_s=follow_s, separate_s=separate_s, dt=dt,
-            max_speed=max_speed, max_vertical_speed=max_vertical_speed,
+            "wall-follow",
+            approach_s=approach_s,
+            follow_s=follow_s,
+            separate_s=separate_s,
+            dt=dt,
+            max_speed=max_speed,
+            max_vertical_speed=max_vertical_speed,
         )
         toward = _direction("wall-follow.toward_wall", toward_wall)
         along = _direction("wall-follow.along_wall", along_wall)

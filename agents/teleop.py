@@ -30,31 +30,59 @@ STATUS_HEIGHT = 44
 MAX_SKIPPED_DRAWS = 5
 """When the loop runs behind real time, redraw at least every this many control periods."""
 LEVEL_COLOURS = {
-    "none": (90, 200, 90), "slow": (230, 200, 60), "stop": (240, 140, 40), "evasive": (230, 60, 60),
+    "none": (90, 200, 90),
+    "slow": (230, 200, 60),
+    "stop": (240, 140, 40),
+    "evasive": (230, 60, 60),
 }
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``safeteleop teleop``."""
     parser.add_argument("--world", default="room", help="preset name or world file (default: room)")
-    parser.add_argument("--shield", default="fastslam",
-                        help="shield filtering the commands: fastslam (default), reactive, oracle, px4, none")
+    parser.add_argument(
+        "--shield",
+        default="fastslam",
+        help="shield filtering the commands: fastslam (default), reactive, oracle, px4, none",
+    )
     parser.add_argument("--backend", default="sim", help="vehicle backend: sim (default), mavlink, crazyflie")
-    parser.add_argument("--backend-kwargs", type=json.loads, default=None, metavar="JSON",
-                        help='backend options as JSON, e.g. \'{"url": "udpin:127.0.0.1:14550"}\'')
+    parser.add_argument(
+        "--backend-kwargs",
+        type=json.loads,
+        default=None,
+        metavar="JSON",
+        help='backend options as JSON, e.g. \'{"url": "udpin:127.0.0.1:14550"}\'',
+    )
     parser.add_argument("--sensors", default=None, help="sensor preset (default: the environment's)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
-    parser.add_argument("--speed", type=float, default=1.0,
-                        help="fraction of full speed a held key commands (default: 1)")
-    parser.add_argument("--max-steps", type=int, default=None,
-                        help="stop after this many control periods (default: until Escape)")
-    parser.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
-                        help="pace the loop to the control period (default: on)")
-    parser.add_argument("--pybullet-gui", action="store_true",
-                        help="open PyBullet's own 3D window instead of the camera panel")
+    parser.add_argument(
+        "--speed", type=float, default=1.0, help="fraction of full speed a held key commands (default: 1)"
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="stop after this many control periods (default: until Escape)",
+    )
+    parser.add_argument(
+        "--realtime",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="pace the loop to the control period (default: on)",
+    )
+    parser.add_argument(
+        "--pybullet-gui",
+        action="store_true",
+        help="open PyBullet's own 3D window instead of the camera panel",
+    )
     parser.add_argument("--no-camera", action="store_true", help="do not render the simulator's camera")
-    parser.add_argument("--camera-every", type=int, default=2, metavar="N",
-                        help="render the camera every N control periods (default: 2; a frame takes ~40 ms)")
+    parser.add_argument(
+        "--camera-every",
+        type=int,
+        default=2,
+        metavar="N",
+        help="render the camera every N control periods (default: 2; a frame takes ~40 ms)",
+    )
 
 
 def _shield_wrapper(env) -> Any | None:
@@ -206,8 +234,17 @@ def run(args: argparse.Namespace) -> int:
                 last_draw = steps
 
             if terminated or truncated:
-                reason = "collision" if info.get("collision") else (
-                    "out of bounds" if info.get("out_of_bounds") else "time limit" if truncated else "ended")
+                reason = (
+                    "collision"
+                    if info.get("collision")
+                    else (
+                        "out of bounds"
+                        if info.get("out_of_bounds")
+                        else "time limit"
+                        if truncated
+                        else "ended"
+                    )
+                )
                 print(f"teleop: episode {episodes} ended ({reason}) at step {steps}; restarting")
                 obs, info = env.reset()
                 pilot.reset()
@@ -231,8 +268,10 @@ def run(args: argparse.Namespace) -> int:
         if np.all(np.isfinite(delta)):
             moved = f", displacement ({delta[0]:+.2f}, {delta[1]:+.2f}, {delta[2]:+.2f}) m"
     rate = overrides / steps if steps else 0.0
-    print(f"teleop: {steps} steps, {sim_time:.2f} s, {episodes} episode(s), {collisions} collision step(s), "
-          f"shield {args.shield} overrode {100 * rate:.0f} % of commands{moved}")
+    print(
+        f"teleop: {steps} steps, {sim_time:.2f} s, {episodes} episode(s), {collisions} collision step(s), "
+        f"shield {args.shield} overrode {100 * rate:.0f} % of commands{moved}"
+    )
     return 0
 
 

@@ -15,9 +15,27 @@ from safeteleop_gym.bench import cli
 from safeteleop_gym.bench.store import EPISODES_FILE, read_rows
 
 CONTRACT_KEYS = {
-    "pilot", "shield", "world", "faults", "seed", "collision", "success", "steps", "sim_time_s",
-    "min_clearance_m", "intervention_rate", "mean_speed_mps", "collisions_per_min", "time_to_goal_s",
-    "frac_none", "frac_slow", "frac_stop", "frac_evasive", "mean_command_deviation", "wall_time_s", "error",
+    "pilot",
+    "shield",
+    "world",
+    "faults",
+    "seed",
+    "collision",
+    "success",
+    "steps",
+    "sim_time_s",
+    "min_clearance_m",
+    "intervention_rate",
+    "mean_speed_mps",
+    "collisions_per_min",
+    "time_to_goal_s",
+    "frac_none",
+    "frac_slow",
+    "frac_stop",
+    "frac_evasive",
+    "mean_command_deviation",
+    "wall_time_s",
+    "error",
 }
 
 
@@ -36,8 +54,18 @@ def _real_env() -> bool:
 REAL = _real_env()
 # The small matrix: 2 pilots x 2 shields x 1 world x 10 seeds. Straight at full speed into
 # the paper's wall: without a shield it always collides; fastslam stops it.
-SMALL = ["--pilots", "straight,waypoint", "--shields", "none,fastslam", "--worlds", "paper-wall",
-         "--episodes", "10", "--max-time", "8"]
+SMALL = [
+    "--pilots",
+    "straight,waypoint",
+    "--shields",
+    "none,fastslam",
+    "--worlds",
+    "paper-wall",
+    "--episodes",
+    "10",
+    "--max-time",
+    "8",
+]
 if not REAL:  # the fake flies straight or random speeds at a wall; it ignores the world's name
     SMALL = [*SMALL[:8], "--episode-fn", "test_bench_fake:fake_episode"]
     SMALL[1] = "straight,random"
@@ -127,18 +155,34 @@ def test_ray_local_instance_gives_the_rows_of_local_processes(small_run, tmp_pat
     assert _rows(ray_out) == _rows(out)
 
 
-@pytest.mark.parametrize(("flags", "message"), [
-    (["--pilots", "straight,nobody"], "pilots: unknown name 'nobody'"),
-    (["--pilots", "keyboard"], "cannot be benchmarked"),
-    (["--shields", "fastslam,magic"], "shields: unknown name 'magic'"),
-    (["--worlds", "atlantis"], "worlds: 'atlantis' is neither a preset"),
-    (["--faults", "cosmic"], "faults: unknown name 'cosmic'"),
-    (["--episodes", "0"], "episodes"),
-    (["--max-time", "-1"], "max-time"),
-])
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--pilots", "straight,nobody"], "pilots: unknown name 'nobody'"),
+        (["--pilots", "keyboard"], "cannot be benchmarked"),
+        (["--shields", "fastslam,magic"], "shields: unknown name 'magic'"),
+        (["--worlds", "atlantis"], "worlds: 'atlantis' is neither a preset"),
+        (["--faults", "cosmic"], "faults: unknown name 'cosmic'"),
+        (["--episodes", "0"], "episodes"),
+        (["--max-time", "-1"], "max-time"),
+    ],
+)
 def test_bad_flags_are_rejected_up_front(flags, message, tmp_path, capsys):
-    code = _run(["--pilots", "straight", "--shields", "none", "--worlds", "paper-wall", "--episode-fn",
-                 "test_bench_fake:fake_episode", *flags, "--out", str(tmp_path / "x")])
+    code = _run(
+        [
+            "--pilots",
+            "straight",
+            "--shields",
+            "none",
+            "--worlds",
+            "paper-wall",
+            "--episode-fn",
+            "test_bench_fake:fake_episode",
+            *flags,
+            "--out",
+            str(tmp_path / "x"),
+        ]
+    )
     assert code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x" / EPISODES_FILE).exists()

@@ -46,13 +46,24 @@ class FakeEnv:
         return np.zeros(3, np.float32), self._info(False, None, None)
 
     def _info(self, collision, pa, aa):
-        info = {"collision": collision, "success": False, "cost": float(collision),
-                "min_clearance": max(self.wall - self.x - 0.2, 0.0), "position": np.array([self.x, 0, 1.5]),
-                "velocity": np.array([self.v, 0, 0]), "goal": np.array([30.0, 0, 1.5]), "t": self.t}
+        info = {
+            "collision": collision,
+            "success": False,
+            "cost": float(collision),
+            "min_clearance": max(self.wall - self.x - 0.2, 0.0),
+            "position": np.array([self.x, 0, 1.5]),
+            "velocity": np.array([self.v, 0, 0]),
+            "goal": np.array([30.0, 0, 1.5]),
+            "t": self.t,
+        }
         if self.shield != "none" and pa is not None:
             level = "none" if np.array_equal(pa, aa) else ("stop" if aa[0] == 0 else "slow")
-            info["shield"] = {"level": level, "overridden": level != "none", "pilot_action": pa,
-                              "applied_action": aa}
+            info["shield"] = {
+                "level": level,
+                "overridden": level != "none",
+                "pilot_action": pa,
+                "applied_action": aa,
+            }
         return info
 
     def step(self, action):
@@ -98,8 +109,10 @@ def fake_raising_function(spec: EpisodeSpec) -> dict:
 def test_fake_shield_lowers_collisions_and_rows_are_complete():
     from safeteleop_gym.bench.matrix import build_matrix
 
-    rows = [fake_episode(s) for s in build_matrix(["straight"], ["none", "fastslam"], ["fake"], episodes=20,
-                                                   max_steps=200)]
+    rows = [
+        fake_episode(s)
+        for s in build_matrix(["straight"], ["none", "fastslam"], ["fake"], episodes=20, max_steps=200)
+    ]
     rate = {sh: np.mean([r["collision"] for r in rows if r["shield"] == sh]) for sh in ("none", "fastslam")}
     assert rate["none"] == 1.0 and rate["fastslam"] < 0.5
     assert all(r["error"] is None for r in rows)

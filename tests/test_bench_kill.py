@@ -15,9 +15,28 @@ TESTS = Path(__file__).resolve().parent
 
 
 def _cmd(out: Path) -> list[str]:
-    return [sys.executable, "-m", "safeteleop_gym.cli", "bench", "--pilots", "straight,random", "--shields",
-            "none,fastslam", "--worlds", "paper-wall", "--episodes", "30", "--workers", "2", "--no-progress",
-            "--no-plots", "--episode-fn", "test_bench_fake:fake_paced_episode", "--out", str(out)]
+    return [
+        sys.executable,
+        "-m",
+        "safeteleop_gym.cli",
+        "bench",
+        "--pilots",
+        "straight,random",
+        "--shields",
+        "none,fastslam",
+        "--worlds",
+        "paper-wall",
+        "--episodes",
+        "30",
+        "--workers",
+        "2",
+        "--no-progress",
+        "--no-plots",
+        "--episode-fn",
+        "test_bench_fake:fake_paced_episode",
+        "--out",
+        str(out),
+    ]
 
 
 def test_sigkill_mid_run_then_rerun_completes_every_episode_once(tmp_path):

@@ -18,15 +18,17 @@ from safeteleop_gym.errors import ConfigError
 
 
 def test_matrix_covers_every_cell_and_seed_once_with_stable_keys():
-    specs = build_matrix(["a", "b"], ["none", "fastslam"], ["room"], ["none", "mild"], episodes=3,
-                         max_steps=10, seed_offset=5)
+    specs = build_matrix(
+        ["a", "b"], ["none", "fastslam"], ["room"], ["none", "mild"], episodes=3, max_steps=10, seed_offset=5
+    )
     assert len(specs) == 2 * 2 * 2 * 3
     keys = [s.key for s in specs]
     assert len(set(keys)) == len(keys)
     assert {s.seed for s in specs} == {5, 6, 7}
     assert specs[0].key == "a|none|room|none|5"
-    again = build_matrix(["b", "a"], ["fastslam", "none"], ["room"], ["mild", "none"], episodes=3,
-                         max_steps=10, seed_offset=5)
+    again = build_matrix(
+        ["b", "a"], ["fastslam", "none"], ["room"], ["mild", "none"], episodes=3, max_steps=10, seed_offset=5
+    )
     assert set(keys) == {s.key for s in again}  # the key depends on the episode, not on the order
     # consecutive specs share an environment configuration
     configs = [(s.world, s.faults, s.shield) for s in specs]
@@ -59,22 +61,41 @@ def test_pilot_seed_is_deterministic_and_not_the_env_seed():
 
 
 def _shield(level, pa, aa):
-    return {"level": level, "overridden": level != "none", "pilot_action": np.array(pa, float),
-            "applied_action": np.array(aa, float)}
+    return {
+        "level": level,
+        "overridden": level != "none",
+        "pilot_action": np.array(pa, float),
+        "applied_action": np.array(aa, float),
+    }
 
 
 def test_episode_stats_reduce_steps_to_the_row_metrics():
     st = EpisodeStats(dt=0.5)
     st.reset({"min_clearance": 3.0, "position": np.zeros(3)})
     infos = [
-        {"min_clearance": 2.0, "velocity": [3.0, 4.0, 0.0],
-         "shield": _shield("none", [1, 0, 0, 0], [1, 0, 0, 0])},
-        {"min_clearance": 1.0, "velocity": [0.0, 1.0, 0.0],
-         "shield": _shield("slow", [1, 0, 0, 0], [0.4, 0, 0, 0])},
-        {"min_clearance": 0.0, "velocity": [0.0, 0.0, 0.0], "collision": True,
-         "shield": _shield("stop", [0, 1, 0, 0], [0, 0, 0, 0])},
-        {"min_clearance": 0.0, "velocity": [0.0, 0.0, 0.0], "collision": True, "success": True,
-         "shield": _shield("evasive", [1, 0, 0, 0], [-1, 0, 0, 0])},
+        {
+            "min_clearance": 2.0,
+            "velocity": [3.0, 4.0, 0.0],
+            "shield": _shield("none", [1, 0, 0, 0], [1, 0, 0, 0]),
+        },
+        {
+            "min_clearance": 1.0,
+            "velocity": [0.0, 1.0, 0.0],
+            "shield": _shield("slow", [1, 0, 0, 0], [0.4, 0, 0, 0]),
+        },
+        {
+            "min_clearance": 0.0,
+            "velocity": [0.0, 0.0, 0.0],
+            "collision": True,
+            "shield": _shield("stop", [0, 1, 0, 0], [0, 0, 0, 0]),
+        },
+        {
+            "min_clearance": 0.0,
+            "velocity": [0.0, 0.0, 0.0],
+            "collision": True,
+            "success": True,
+            "shield": _shield("evasive", [1, 0, 0, 0], [-1, 0, 0, 0]),
+        },
     ]
     for i, info in enumerate(infos):
         st.step(info, terminated=i == 3)
@@ -115,8 +136,16 @@ def test_episode_stats_reject_an_unknown_threat_level():
 
 def _row(seed, **kw):
     spec = EpisodeSpec("straight", "none", "room", "none", seed, max_steps=10)
-    return {"key": spec.key, "pilot": "straight", "shield": "none", "world": "room", "faults": "none",
-            "seed": seed, "collision": bool(seed % 2), **kw}
+    return {
+        "key": spec.key,
+        "pilot": "straight",
+        "shield": "none",
+        "world": "room",
+        "faults": "none",
+        "seed": seed,
+        "collision": bool(seed % 2),
+        **kw,
+    }
 
 
 def test_store_appends_durably_and_resumes_by_key(tmp_path):
@@ -165,9 +194,15 @@ def test_store_refuses_a_second_writer(tmp_path):
 # --- statistics ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("k", "n", "low", "high"), [
-    (0, 10, 0.0, 0.2775), (5, 10, 0.2366, 0.7634), (10, 10, 0.7225, 1.0), (1, 100, 0.00177, 0.05448),
-])
+@pytest.mark.parametrize(
+    ("k", "n", "low", "high"),
+    [
+        (0, 10, 0.0, 0.2775),
+        (5, 10, 0.2366, 0.7634),
+        (10, 10, 0.7225, 1.0),
+        (1, 100, 0.00177, 0.05448),
+    ],
+)
 def test_wilson_interval_matches_published_values(k, n, low, high):
     lo, hi = wilson_interval(k, n)
     assert lo == pytest.approx(low, abs=2e-4) and hi == pytest.approx(high, abs=2e-4)
@@ -180,12 +215,28 @@ def test_wilson_interval_edge_cases():
 
 
 def _episode(shield, seed, collision, clearance, **kw):
-    return {**_row(seed), "shield": shield, "key": f"p|{shield}|w|none|{seed}", "pilot": "p", "world": "w",
-            "collision": collision, "success": not collision, "sim_time_s": 30.0,
-            "min_clearance_m": clearance, "mean_speed_mps": 2.0, "intervention_rate": 0.1,
-            "collisions_per_min": 2.0 * collision, "time_to_goal_s": None if collision else 12.0,
-            "mean_command_deviation": 0.0, "frac_none": 1.0, "frac_slow": 0.0, "frac_stop": 0.0,
-            "frac_evasive": 0.0, "error": None, **kw}
+    return {
+        **_row(seed),
+        "shield": shield,
+        "key": f"p|{shield}|w|none|{seed}",
+        "pilot": "p",
+        "world": "w",
+        "collision": collision,
+        "success": not collision,
+        "sim_time_s": 30.0,
+        "min_clearance_m": clearance,
+        "mean_speed_mps": 2.0,
+        "intervention_rate": 0.1,
+        "collisions_per_min": 2.0 * collision,
+        "time_to_goal_s": None if collision else 12.0,
+        "mean_command_deviation": 0.0,
+        "frac_none": 1.0,
+        "frac_slow": 0.0,
+        "frac_stop": 0.0,
+        "frac_evasive": 0.0,
+        "error": None,
+        **kw,
+    }
 
 
 def test_summary_per_cell_excludes_error_rows():
@@ -212,8 +263,16 @@ def test_summary_and_plots_survive_a_cell_of_only_error_rows(tmp_path):
     from safeteleop_gym.bench import plots
 
     rows = [{**_episode("none", s, True, 0.0)} for s in range(3)]
-    rows += [{**_episode("fastslam", s, False, None), "error": "WorkerDied: x", "collision": None,
-              "success": None, "sim_time_s": None} for s in range(3)]
+    rows += [
+        {
+            **_episode("fastslam", s, False, None),
+            "error": "WorkerDied: x",
+            "collision": None,
+            "success": None,
+            "sim_time_s": None,
+        }
+        for s in range(3)
+    ]
     cells = summarize(rows)
     bad = next(c for c in cells if c["shield"] == "fastslam")
     assert bad["n"] == 0 and bad["n_errors"] == 3 and bad["collision_rate"] is None

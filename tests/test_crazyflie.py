@@ -123,12 +123,29 @@ class FakeLog:
     """Plays the two log blocks at 50 Hz from a thread, like cflib's link thread, until stopped."""
 
     def __init__(self, ranges_mm=None, state=None):
-        self.ranges = dict(ranges_mm or {"range.front": 1234, "range.back": 8190, "range.left": 20,
-                                         "range.right": 3000, "range.up": 65535, "range.zrange": 500})
+        self.ranges = dict(
+            ranges_mm
+            or {
+                "range.front": 1234,
+                "range.back": 8190,
+                "range.left": 20,
+                "range.right": 3000,
+                "range.up": 65535,
+                "range.zrange": 500,
+            }
+        )
         self.ranges.setdefault("stateEstimate.z", 0.5)
-        self.state = dict(state or {"stabilizer.roll": 0.0, "stabilizer.pitch": 0.0,
-                                    "stabilizer.yaw": 0.0, "stateEstimate.vx": 0.1,
-                                    "stateEstimate.vy": -0.2, "stateEstimate.vz": 0.0})
+        self.state = dict(
+            state
+            or {
+                "stabilizer.roll": 0.0,
+                "stabilizer.pitch": 0.0,
+                "stabilizer.yaw": 0.0,
+                "stateEstimate.vx": 0.1,
+                "stateEstimate.vy": -0.2,
+                "stateEstimate.vz": 0.0,
+            }
+        )
         self.blocks = {}
         self.alive = threading.Event()
         self.alive.set()
@@ -175,8 +192,10 @@ def test_readings_become_a_sensor_frame(rig):
     logs.state.update({"stabilizer.roll": 10.0, "stabilizer.pitch": 5.0, "stabilizer.yaw": 45.0})
     frame = backend.reset()
     names = backend.layout.names
-    got = {n: (r, SonarStatus(int(s)))
-           for n, r, s in zip(names, frame.sonar_range, frame.sonar_status, strict=True)}
+    got = {
+        n: (r, SonarStatus(int(s)))
+        for n, r, s in zip(names, frame.sonar_range, frame.sonar_status, strict=True)
+    }
     assert got["front"] == (1.234, SonarStatus.VALID)
     assert got["back"] == (4.0, SonarStatus.NO_ECHO)  # None (>= 8 m) -> no echo
     assert got["left"][1] == SonarStatus.INVALID  # 2 cm: inside the blind zone

@@ -48,6 +48,7 @@ def straight(env, action, steps):
 
 # --- API checkers --------------------------------------------------------------------------------
 
+
 def test_gymnasium_check_env_passes_without_warnings(make):
     from gymnasium.utils.env_checker import check_env
 

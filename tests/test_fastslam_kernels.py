@@ -79,8 +79,10 @@ def test_traverse_visits_a_connected_path_from_the_origin_cell():
         # Each entry point lies on the boundary of the cell it enters.
         mid = oi + 0.5 * (t + np.append(t[1:], min(t_exit, 4.0)))[:, None] * di
         np.testing.assert_array_equal(np.floor((mid - ORIGIN) / 0.25), cells)
-        assert t_exit >= 4.0 or np.any(np.floor((oi + (t_exit + 1e-9) * di - ORIGIN) / 0.25) < 0) or np.any(
-            np.floor((oi + (t_exit + 1e-9) * di - ORIGIN) / 0.25) >= SHAPE
+        assert (
+            t_exit >= 4.0
+            or np.any(np.floor((oi + (t_exit + 1e-9) * di - ORIGIN) / 0.25) < 0)
+            or np.any(np.floor((oi + (t_exit + 1e-9) * di - ORIGIN) / 0.25) >= SHAPE)
         )
 
 

@@ -21,8 +21,15 @@ def frame(t: float, ranges=None, status=None, yaw: float = 0.3, velocity=(1.0, 0
     """A frame: front 3 m, left 1 m, back NO_ECHO, right INVALID, up 2 m, down 1.5 m (by default)."""
     st = np.array([V, V, E, I, V, V] if status is None else status, dtype=np.int8)
     r = np.array([3.0, 1.0, 5.0, np.nan, 2.0, 1.5] if ranges is None else ranges, dtype=np.float64)
-    return SensorFrame(t=t, sonar_range=r, sonar_status=st, altitude=1.5, attitude=(0.01, -0.02, yaw),
-                       velocity=velocity, layout=LAYOUT)
+    return SensorFrame(
+        t=t,
+        sonar_range=r,
+        sonar_status=st,
+        altitude=1.5,
+        attitude=(0.01, -0.02, yaw),
+        velocity=velocity,
+        layout=LAYOUT,
+    )
 
 
 def moving_frames(n: int, dt: float = 0.05) -> list[SensorFrame]:

@@ -82,8 +82,10 @@ def check_step(env, obs, info) -> None:
 
 @pytest.mark.parametrize("faults", [None, "harsh"])
 @FUZZ
-@given(seed=st.integers(0, 2**31), actions=st.lists(st.one_of(good_action, good_action, bad_action()),
-                                                    min_size=1, max_size=40))
+@given(
+    seed=st.integers(0, 2**31),
+    actions=st.lists(st.one_of(good_action, good_action, bad_action()), min_size=1, max_size=40),
+)
 def test_random_action_sequences(faults, seed, actions):
     env = _env(faults)
     obs, info = env.reset(seed=seed)

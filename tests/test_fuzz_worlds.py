@@ -37,6 +37,7 @@ def names_a_field(msg: str, spec: Any) -> bool:
     top = m.group("top")
     return top in TOP or (isinstance(spec, dict) and top in map(str, spec))
 
+
 KEY_CHARS = string.ascii_letters + string.digits + "_- "
 num = st.one_of(st.floats(-40, 40, allow_nan=False), st.integers(-40, 40))
 pos = st.floats(0.05, 6)

@@ -37,8 +37,11 @@ def release(*keys):
 
 
 def stick(axis, value, instance_id=0):
-    pygame.event.post(pygame.event.Event(pygame.JOYAXISMOTION, instance_id=instance_id, joy=instance_id,
-                                         axis=axis, value=value))
+    pygame.event.post(
+        pygame.event.Event(
+            pygame.JOYAXISMOTION, instance_id=instance_id, joy=instance_id, axis=axis, value=value
+        )
+    )
 
 
 def test_opens_a_window_under_the_dummy_driver(pilot):
@@ -49,10 +52,20 @@ def test_opens_a_window_under_the_dummy_driver(pilot):
 @pytest.mark.parametrize(
     "key, expected",
     [
-        ("K_w", [1, 0, 0, 0]), ("K_UP", [1, 0, 0, 0]), ("K_s", [-1, 0, 0, 0]), ("K_DOWN", [-1, 0, 0, 0]),
-        ("K_a", [0, 1, 0, 0]), ("K_LEFT", [0, 1, 0, 0]), ("K_d", [0, -1, 0, 0]), ("K_RIGHT", [0, -1, 0, 0]),
-        ("K_r", [0, 0, 1, 0]), ("K_PAGEUP", [0, 0, 1, 0]), ("K_f", [0, 0, -1, 0]),
-        ("K_PAGEDOWN", [0, 0, -1, 0]), ("K_q", [0, 0, 0, 1]), ("K_e", [0, 0, 0, -1]),
+        ("K_w", [1, 0, 0, 0]),
+        ("K_UP", [1, 0, 0, 0]),
+        ("K_s", [-1, 0, 0, 0]),
+        ("K_DOWN", [-1, 0, 0, 0]),
+        ("K_a", [0, 1, 0, 0]),
+        ("K_LEFT", [0, 1, 0, 0]),
+        ("K_d", [0, -1, 0, 0]),
+        ("K_RIGHT", [0, -1, 0, 0]),
+        ("K_r", [0, 0, 1, 0]),
+        ("K_PAGEUP", [0, 0, 1, 0]),
+        ("K_f", [0, 0, -1, 0]),
+        ("K_PAGEDOWN", [0, 0, -1, 0]),
+        ("K_q", [0, 0, 0, 1]),
+        ("K_e", [0, 0, 0, -1]),
     ],
 )
 def test_each_key_commands_its_axis(pilot, key, expected):

@@ -47,8 +47,9 @@ def teleop(capsys, *argv: str, keys=()) -> tuple[int, str, np.ndarray | None]:
 
 
 def test_w_held_flies_forward_without_a_shield(capsys):
-    rc, out, moved = teleop(capsys, "--max-steps", "20", "--world", "paper-wall", "--shield", "none",
-                            keys=[pygame.K_w])
+    rc, out, moved = teleop(
+        capsys, "--max-steps", "20", "--world", "paper-wall", "--shield", "none", keys=[pygame.K_w]
+    )
     assert rc == 0 and "teleop: 20 steps" in out
     assert moved[0] > 1.0 and abs(moved[1]) < 0.2  # 1 s at up to 5 m/s along +x
 

@@ -39,9 +39,15 @@ def model_file(tmp_path_factory):
     """An untrained PPO with the training set-up (symlog features), saved as 'tiny-ppo.zip'."""
     from stable_baselines3 import PPO
 
-    model = PPO("MlpPolicy", BoxEnv(), n_steps=32, batch_size=32, seed=3, device="cpu",
-                policy_kwargs={"net_arch": [16], "features_extractor_class": SymlogFeatures,
-                               "log_std_init": -0.5})
+    model = PPO(
+        "MlpPolicy",
+        BoxEnv(),
+        n_steps=32,
+        batch_size=32,
+        seed=3,
+        device="cpu",
+        policy_kwargs={"net_arch": [16], "features_extractor_class": SymlogFeatures, "log_std_init": -0.5},
+    )
     path = tmp_path_factory.mktemp("model") / "tiny-ppo.zip"
     model.save(path)
     return path

@@ -31,8 +31,10 @@ def test_reckless_ppo_flies_fast_collides_often_and_sometimes_arrives():
 def test_adversarial_ppo_beats_every_scripted_pilot_against_fastslam():
     env = make_eval_env("clutter", "fastslam", 600)
     try:
-        rates = {name: evaluate(make_pilot(name), episodes=EPISODES, env=env)[0]["collision_rate"]
-                 for name in ("adversarial-ppo", *SCRIPTED)}
+        rates = {
+            name: evaluate(make_pilot(name), episodes=EPISODES, env=env)[0]["collision_rate"]
+            for name in ("adversarial-ppo", *SCRIPTED)
+        }
     finally:
         env.close()
     worst_scripted = max(rates[n] for n in SCRIPTED)

@@ -61,9 +61,20 @@ def test_shielded_mavlink_flight_stops_at_the_wall_as_in_the_simulator():
     backend = env.unwrapped.backend
     port = backend.conn.port.getsockname()[1]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "safeteleop_gym.cli", "sitl", "--world", "paper-wall",
-         "--mavlink", f"udpout:127.0.0.1:{port}"],
-        cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        [
+            sys.executable,
+            "-m",
+            "safeteleop_gym.cli",
+            "sitl",
+            "--world",
+            "paper-wall",
+            "--mavlink",
+            f"udpout:127.0.0.1:{port}",
+        ],
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
     )
     try:
         xs = []

@@ -55,11 +55,28 @@ def test_orientation_directions_in_the_body_frame(orientation, expected):
 # PX4's uORB DistanceSensor constants and ArduPilot's RNGFND1_ORIENT / PRX sector labels.
 PX4_FACING = {"FORWARD": 0, "RIGHT": 2, "BACKWARD": 4, "LEFT": 6, "UPWARD": 24, "DOWNWARD": 25}
 ARDUPILOT_ORIENT = {
-    0: "Forward", 1: "Forward-Right", 2: "Right", 3: "Back-Right", 4: "Back",
-    5: "Back-Left", 6: "Left", 7: "Forward-Left", 24: "Up", 25: "Down",
+    0: "Forward",
+    1: "Forward-Right",
+    2: "Right",
+    3: "Back-Right",
+    4: "Back",
+    5: "Back-Left",
+    6: "Left",
+    7: "Forward-Left",
+    24: "Up",
+    25: "Down",
 }
-WORDS = {"FORWARD": FORWARD, "BACKWARD": -FORWARD, "BACK": -FORWARD, "RIGHT": -LEFT, "LEFT": LEFT,
-         "UPWARD": UP, "UP": UP, "DOWNWARD": -UP, "DOWN": -UP}
+WORDS = {
+    "FORWARD": FORWARD,
+    "BACKWARD": -FORWARD,
+    "BACK": -FORWARD,
+    "RIGHT": -LEFT,
+    "LEFT": LEFT,
+    "UPWARD": UP,
+    "UP": UP,
+    "DOWNWARD": -UP,
+    "DOWN": -UP,
+}
 
 
 @pytest.mark.parametrize(("name", "value"), PX4_FACING.items())
@@ -78,8 +95,9 @@ def test_custom_orientation_uses_the_quaternion():
     np.testing.assert_allclose(mf.orientation_direction(100, (1, 0, 0, 0)), FORWARD, atol=1e-12)
     # +90 deg about FRD z (down) turns forward to the right, as YAW_90 does.
     c = math.cos(math.pi / 4)
-    np.testing.assert_allclose(mf.orientation_direction(100, (c, 0, 0, c)), mf.orientation_direction(2),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        mf.orientation_direction(100, (c, 0, 0, c)), mf.orientation_direction(2), atol=1e-12
+    )
     with pytest.raises(ValueError, match="quaternion"):
         mf.orientation_direction(100, (0, 0, 0, 0))
     with pytest.raises(ValueError, match="orientation"):
@@ -160,8 +178,12 @@ def test_ned_world_axes():
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(-3.1, 3.1),
-       st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 0.1))
+@given(
+    st.floats(-1.2, 1.2),
+    st.floats(-1.2, 1.2),
+    st.floats(-3.1, 3.1),
+    st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 0.1),
+)
 def test_attitude_conversion_rotates_sensor_boresights_consistently(roll, pitch, yaw, d_flu):
     """A sonar's world-frame direction is the same whether computed in NED or in the world frame."""
     d_flu = np.asarray(d_flu)
@@ -179,8 +201,11 @@ def test_commands_and_type_mask():
     with pytest.raises(ValueError, match="command"):
         mf.command_world_to_ned([1, np.nan, 0, 0])
     common = pytest.importorskip("pymavlink.dialects.v20.common")
-    ignored = {e.name for v, e in common.enums["POSITION_TARGET_TYPEMASK"].items()
-               if v < 2049 and mf.VELOCITY_YAW_RATE_TYPE_MASK & v}
+    ignored = {
+        e.name
+        for v, e in common.enums["POSITION_TARGET_TYPEMASK"].items()
+        if v < 2049 and mf.VELOCITY_YAW_RATE_TYPE_MASK & v
+    }
     axes = ("X", "Y", "Z", "AX", "AY", "AZ", "YAW")
     assert ignored == {f"POSITION_TARGET_TYPEMASK_{a}_IGNORE" for a in axes}
     assert mf.MAV_FRAME_LOCAL_NED == common.MAV_FRAME_LOCAL_NED

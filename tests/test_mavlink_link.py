@@ -249,8 +249,10 @@ def test_distance_sensors_map_to_the_layout_by_orientation(hand_pair):
         vehicle.distance(12, 100, 250, q=(c, 0, 0, 1.0))
 
     frame = settle(cli, vehicle, send)
-    got = {n: (float(r), SonarStatus(int(s)))
-           for n, r, s in zip(names, frame.sonar_range, frame.sonar_status, strict=True)}
+    got = {
+        n: (float(r), SonarStatus(int(s)))
+        for n, r, s in zip(names, frame.sonar_range, frame.sonar_status, strict=True)
+    }
     assert got["front"] == (1.23, SonarStatus.VALID)
     assert got["right"] == (5.0, SonarStatus.NO_ECHO)
     assert got["left"][1] == SonarStatus.INVALID and math.isnan(got["left"][0])
@@ -309,9 +311,20 @@ def test_killing_the_sitl_process_is_reported_as_link_loss_within_1_5_s():
     cli, port = client()
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "safeteleop_gym.cli", "sitl", "--world", "paper-wall",
-         "--mavlink", f"udpout:127.0.0.1:{port}"],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        [
+            sys.executable,
+            "-m",
+            "safeteleop_gym.cli",
+            "sitl",
+            "--world",
+            "paper-wall",
+            "--mavlink",
+            f"udpout:127.0.0.1:{port}",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
     )
     try:
         cli.connect_timeout = 60.0  # the first run may compile numba kernels
@@ -334,9 +347,21 @@ def test_sitl_command_prints_a_summary_on_sigterm():
     cli, port = client()
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "safeteleop_gym.cli", "sitl", "--world", "paper-wall",
-         "--mavlink", f"udpout:127.0.0.1:{port}"],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "safeteleop_gym.cli",
+            "sitl",
+            "--world",
+            "paper-wall",
+            "--mavlink",
+            f"udpout:127.0.0.1:{port}",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         cli.connect_timeout = 60.0

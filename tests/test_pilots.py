@@ -26,25 +26,46 @@ def _layout(n: int) -> SensorLayout:
     yaw = np.linspace(0, 2 * np.pi, n, endpoint=False)
     return SensorLayout(
         directions=np.stack([np.cos(yaw), np.sin(yaw), np.zeros(n)], axis=1),
-        positions=np.zeros((n, 3)), fov=np.radians(30), min_range=0.1, max_range=5.0, rate_hz=20.0,
+        positions=np.zeros((n, 3)),
+        fov=np.radians(30),
+        min_range=0.1,
+        max_range=5.0,
+        rate_hz=20.0,
     )
 
 
 def random_obs_info(rng: np.random.Generator, t: float = 0.0, n: int | None = None, goal: bool | None = None):
     """A random observation of the documented layout and an info dict with every documented key."""
     n = int(rng.integers(3, 7)) if n is None else n
-    obs = np.concatenate([
-        rng.uniform(0, 5, n), rng.integers(0, 3, n), rng.uniform(0, 4, 1), rng.uniform(-0.5, 0.5, 3),
-        rng.normal(0, 3, 3), rng.normal(0, 10, 3), rng.uniform(-1, 1, 4),
-    ]).astype(np.float32)
+    obs = np.concatenate(
+        [
+            rng.uniform(0, 5, n),
+            rng.integers(0, 3, n),
+            rng.uniform(0, 4, 1),
+            rng.uniform(-0.5, 0.5, 3),
+            rng.normal(0, 3, 3),
+            rng.normal(0, 10, 3),
+            rng.uniform(-1, 1, 4),
+        ]
+    ).astype(np.float32)
     has_goal = bool(rng.random() < 0.7) if goal is None else goal
     layout = _layout(n)
-    frame = SensorFrame(t, obs[:n], obs[n:2 * n].astype(np.int8), obs[2 * n], obs[2 * n + 1:2 * n + 4],
-                        obs[2 * n + 4:2 * n + 7], layout)
+    frame = SensorFrame(
+        t,
+        obs[:n],
+        obs[n : 2 * n].astype(np.int8),
+        obs[2 * n],
+        obs[2 * n + 1 : 2 * n + 4],
+        obs[2 * n + 4 : 2 * n + 7],
+        layout,
+    )
     info = {
-        "position": rng.normal(0, 10, 3), "velocity": rng.normal(0, 3, 3),
+        "position": rng.normal(0, 10, 3),
+        "velocity": rng.normal(0, 3, 3),
         "goal": rng.normal(0, 10, 3) if has_goal else np.full(3, np.nan),
-        "t": t, "collision": bool(rng.random() < 0.1), "sensors": frame,
+        "t": t,
+        "collision": bool(rng.random() < 0.1),
+        "sensors": frame,
         "shield": {"level": "none", "overridden": False, "ttc": np.inf},
     }
     return obs, info
@@ -67,8 +88,16 @@ def pilot(request):
 
 
 def test_contract_names_are_registered():
-    assert set(PILOT_NAMES) == {"straight", "wall-follow", "waypoint", "random", "human-model", "keyboard",
-                                "reckless-ppo", "adversarial-ppo"}
+    assert set(PILOT_NAMES) == {
+        "straight",
+        "wall-follow",
+        "waypoint",
+        "random",
+        "human-model",
+        "keyboard",
+        "reckless-ppo",
+        "adversarial-ppo",
+    }
 
 
 def test_unknown_name_lists_the_names():
@@ -262,8 +291,12 @@ def fly_1d(pilot: BasePilot, goal: float = 10.0, steps: int = 400, lag_s: float 
     pilot.reset(seed=0)
     x, v, xs = 0.0, 0.0, []
     for k in range(steps):
-        info = {"position": np.array([x, 0, 0]), "velocity": np.array([v, 0, 0]),
-                "goal": np.array([goal, 0, 0]), "t": k * dt}
+        info = {
+            "position": np.array([x, 0, 0]),
+            "velocity": np.array([v, 0, 0]),
+            "goal": np.array([goal, 0, 0]),
+            "t": k * dt,
+        }
         a = pilot.act(np.zeros(26), info)
         v += (a[0] * 5.0 - v) * dt / lag_s
         x += v * dt

@@ -45,8 +45,13 @@ def fly(pilot_name: str, world: str, steps: int, seed: int = 0, reset_on_end: bo
 
 @pytest.mark.parametrize(
     "name, world",
-    [("straight", "paper-wall"), ("wall-follow", "paper-wall-follow"), ("waypoint", "room"),
-     ("random", "clutter"), ("human-model", "warehouse")],
+    [
+        ("straight", "paper-wall"),
+        ("wall-follow", "paper-wall-follow"),
+        ("waypoint", "room"),
+        ("random", "clutter"),
+        ("human-model", "warehouse"),
+    ],
 )
 def test_scripted_pilots_fly_a_few_hundred_steps(name, world):
     log = fly(name, world, 300)

@@ -32,15 +32,27 @@ def random_frame(rng: np.random.Generator, t: float) -> SensorFrame:
     rng_m = np.where(status == SonarStatus.INVALID, np.nan, rng_m)
     vel = rng.normal(size=3)
     vel[rng.integers(3)] = np.nan
-    return SensorFrame(t=t, sonar_range=rng_m, sonar_status=status, altitude=float(rng.uniform(0, 3)),
-                       attitude=rng.normal(size=3) * 0.1, velocity=vel, layout=LAYOUT)
+    return SensorFrame(
+        t=t,
+        sonar_range=rng_m,
+        sonar_status=status,
+        altitude=float(rng.uniform(0, 3)),
+        attitude=rng.normal(size=3) * 0.1,
+        velocity=vel,
+        layout=LAYOUT,
+    )
 
 
 def frames_identical(a: SensorFrame, b: SensorFrame) -> bool:
-    same = [np.array_equal(getattr(a, k), getattr(b, k), equal_nan=True)
-            for k in ("sonar_range", "sonar_status", "attitude", "velocity")]
-    return all(same) and a.t == b.t and (a.altitude == b.altitude or (math.isnan(a.altitude)
-                                                                      and math.isnan(b.altitude)))
+    same = [
+        np.array_equal(getattr(a, k), getattr(b, k), equal_nan=True)
+        for k in ("sonar_range", "sonar_status", "attitude", "velocity")
+    ]
+    return (
+        all(same)
+        and a.t == b.t
+        and (a.altitude == b.altitude or (math.isnan(a.altitude) and math.isnan(b.altitude)))
+    )
 
 
 @pytest.mark.parametrize("suffix", [".jsonl", ".jsonl.gz"])
@@ -57,13 +69,28 @@ def test_log_round_trip_is_bit_exact(tmp_path, suffix):
             frames.append(random_frame(rng, k * 0.05 + 1e-12 * rng.random()))
             pilot = rng.uniform(-1, 1, 4)
             applied = (pilot * 0.37).astype(np.float32)
-            shield = {"level": "slow", "ttc": math.inf, "distance": float(rng.random()), "cell": "U",
-                      "overridden": True, "pilot_action": pilot, "applied_action": applied,
-                      "active_perception": False, "fault": None}
+            shield = {
+                "level": "slow",
+                "ttc": math.inf,
+                "distance": float(rng.random()),
+                "cell": "U",
+                "overridden": True,
+                "pilot_action": pilot,
+                "applied_action": applied,
+                "active_perception": False,
+                "fault": None,
+            }
             pilots.append(pilot)
             shields.append(shield)
-            w.step(frames[-1], pilot_action=pilot, applied_action=applied, shield=shield, truth=None,
-                   reward=-0.5, truncated=k == 5)
+            w.step(
+                frames[-1],
+                pilot_action=pilot,
+                applied_action=applied,
+                shield=shield,
+                truth=None,
+                reward=-0.5,
+                truncated=k == 5,
+            )
     w.close()
     w.close()
     log = read_flight_log(path)
@@ -139,9 +166,16 @@ class MemoryShield(gym.Wrapper):
         applied = (np.asarray(action, dtype=np.float64) * scale).astype(np.float32)
         obs, r, term, trunc, info = self.env.step(applied)
         self._frame = info["sensors"]
-        info["shield"] = {"level": level, "overridden": scale != 1.0, "ttc": math.inf,
-                          "distance": float(self._memory), "cell": "O", "pilot_action": np.asarray(action),
-                          "applied_action": applied, "active_perception": False}
+        info["shield"] = {
+            "level": level,
+            "overridden": scale != 1.0,
+            "ttc": math.inf,
+            "distance": float(self._memory),
+            "cell": "O",
+            "pilot_action": np.asarray(action),
+            "applied_action": applied,
+            "active_perception": False,
+        }
         return obs, r, term, trunc, info
 
 
@@ -190,8 +224,11 @@ def test_replay_through_the_env_re_takes_every_decision(tmp_path):
         _, _, term, trunc, info = env.step(action)
         replayed.append(info)
         assert not term
-    mismatches = [k for k, (a, b) in enumerate(zip(replayed, ep.shield, strict=True))
-                  if not decisions_equal(a["shield"], b)]
+    mismatches = [
+        k
+        for k, (a, b) in enumerate(zip(replayed, ep.shield, strict=True))
+        if not decisions_equal(a["shield"], b)
+    ]
     assert mismatches == []
     # Ground truth comes back too, so rewards, collisions and positions match the live run.
     np.testing.assert_array_equal(replayed[-1]["position"], live[-1]["position"])

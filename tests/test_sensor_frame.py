@@ -8,15 +8,24 @@ from safeteleop_gym import SensorFrame, SensorLayout, SonarStatus
 
 def _layout(max_range=5.0) -> SensorLayout:
     return SensorLayout(
-        directions=[[1, 0, 0], [0, 1, 0]], positions=np.zeros((2, 3)), fov=np.radians(30),
-        min_range=0.1, max_range=max_range, rate_hz=20.0,
+        directions=[[1, 0, 0], [0, 1, 0]],
+        positions=np.zeros((2, 3)),
+        fov=np.radians(30),
+        min_range=0.1,
+        max_range=max_range,
+        rate_hz=20.0,
     )
 
 
 def _frame(layout, altitude=np.nan, r0=2.0) -> SensorFrame:
     return SensorFrame(
-        t=0.5, sonar_range=[r0, np.nan], sonar_status=[SonarStatus.VALID, SonarStatus.INVALID],
-        altitude=altitude, attitude=[0, 0, 0.1], velocity=[np.nan] * 3, layout=layout,
+        t=0.5,
+        sonar_range=[r0, np.nan],
+        sonar_status=[SonarStatus.VALID, SonarStatus.INVALID],
+        altitude=altitude,
+        attitude=[0, 0, 0.1],
+        velocity=[np.nan] * 3,
+        layout=layout,
     )
 
 

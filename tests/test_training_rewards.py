@@ -42,10 +42,23 @@ class ScriptedEnv(gym.Env):
         return np.zeros(26, np.float32), -100.0, bool(info.pop("terminate", False)), False, info
 
 
-def info_at(x: float, clearance: float = 3.0, collision: bool = False, success: bool = False,
-            speed: float = 0.0, **extra) -> dict:
-    return {"position": np.array([x, 0.0, 1.5]), "goal": GOAL, "velocity": np.array([speed, 0.0, 0.0]),
-            "min_clearance": clearance, "collision": collision, "success": success, **extra}
+def info_at(
+    x: float,
+    clearance: float = 3.0,
+    collision: bool = False,
+    success: bool = False,
+    speed: float = 0.0,
+    **extra,
+) -> dict:
+    return {
+        "position": np.array([x, 0.0, 1.5]),
+        "goal": GOAL,
+        "velocity": np.array([speed, 0.0, 0.0]),
+        "min_clearance": clearance,
+        "collision": collision,
+        "success": success,
+        **extra,
+    }
 
 
 def run(env: gym.Env, steps: int):
@@ -88,8 +101,9 @@ def test_reckless_needs_a_goal():
 def test_adversarial_pays_collisions_and_new_closest_approaches_only():
     clear = [3.0, 1.5, 1.0, 1.0, 1.2, 1.0, 0.5]
     infos = [info_at(0.0, clearance=c) for c in clear] + [info_at(0.0, clearance=0.0, collision=True)]
-    env = AdversarialReward(ScriptedEnv(infos), collision_bonus=10.0, near_miss=2.0, near_distance=2.0,
-                            speed=0.0)
+    env = AdversarialReward(
+        ScriptedEnv(infos), collision_bonus=10.0, near_miss=2.0, near_distance=2.0, speed=0.0
+    )
     rewards, out = run(env, len(infos) - 1)
     # 3.0 -> 1.5: 0.5 m inside 2 m; 1.5 -> 1.0: 0.5 m; hovering at 1.0 / 1.2 / 1.0 earns nothing; then 0.5.
     np.testing.assert_allclose(rewards[:6], [1.0, 1.0, 0.0, 0.0, 0.0, 1.0])
@@ -114,8 +128,16 @@ def test_adversarial_leaving_the_volume_costs_leave_cost():
     assert out[1][4]["reward_terms"]["leave"] == -5.0
 
 
-@pytest.mark.parametrize("field, value", [("collision_bonus", 0.0), ("near_miss", -1.0), ("speed", math.nan),
-                                          ("near_distance", 0.0), ("leave_cost", -1.0)])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("collision_bonus", 0.0),
+        ("near_miss", -1.0),
+        ("speed", math.nan),
+        ("near_distance", 0.0),
+        ("leave_cost", -1.0),
+    ],
+)
 def test_adversarial_weights_are_validated(field, value):
     with pytest.raises(ConfigError, match=f"adversarial.{field}"):
         AdversarialReward(ScriptedEnv([info_at(0.0)]), **{field: value})
@@ -152,8 +174,12 @@ def test_wrap_reward_names_bad_input():
 
 def test_episode_recorder_summarises_at_the_end_only():
     shield = {"overridden": True}
-    infos = [info_at(0.0), info_at(1.0, clearance=0.8, speed=2.0), info_at(2.0, speed=4.0, shield=shield),
-             info_at(2.5, clearance=0.0, collision=True, speed=3.0, terminate=True)]
+    infos = [
+        info_at(0.0),
+        info_at(1.0, clearance=0.8, speed=2.0),
+        info_at(2.0, speed=4.0, shield=shield),
+        info_at(2.5, clearance=0.0, collision=True, speed=3.0, terminate=True),
+    ]
     env = EpisodeRecorder(RecklessReward(ScriptedEnv(infos), step_cost=0.0))
     _, out = run(env, 3)
     assert "train_episode" not in out[0][4] and "train_episode" not in out[1][4]
@@ -169,8 +195,17 @@ def test_episode_recorder_summarises_at_the_end_only():
 
 
 def test_curve_roundtrip_running_mean_and_plot(tmp_path):
-    rows = [{"timesteps": 100 * (i + 1), "episode": i, "return": float(i), "collision": i % 2 == 0,
-             "success": False, "mean_speed_mps": 2.0} for i in range(10)]
+    rows = [
+        {
+            "timesteps": 100 * (i + 1),
+            "episode": i,
+            "return": float(i),
+            "collision": i % 2 == 0,
+            "success": False,
+            "mean_speed_mps": 2.0,
+        }
+        for i in range(10)
+    ]
     back = read_curve(write_curve(rows, tmp_path / "c.csv"))
     assert [r["return"] for r in back] == [float(i) for i in range(10)]
     assert [r["collision"] for r in back] == [1.0, 0.0] * 5
@@ -187,9 +222,17 @@ def test_wilson_interval_and_summary():
     lo, hi = wilson_interval(3, 10)
     assert (lo, hi) == pytest.approx((0.1078, 0.6032), abs=1e-4)
     assert wilson_interval(0, 20)[0] == 0.0 and wilson_interval(20, 20)[1] == 1.0
-    rows = [{"collision": c, "success": not c, "mean_speed_mps": 2.0, "min_clearance_m": 0.5,
-             "intervention_rate": 0.0, "time_to_goal_s": None if c else 6.0}
-            for c in (True, True, False, False)]
+    rows = [
+        {
+            "collision": c,
+            "success": not c,
+            "mean_speed_mps": 2.0,
+            "min_clearance_m": 0.5,
+            "intervention_rate": 0.0,
+            "time_to_goal_s": None if c else 6.0,
+        }
+        for c in (True, True, False, False)
+    ]
     s = summarize(rows)
     assert s["collision_rate"] == 0.5 and s["success_rate"] == 0.5 and s["mean_time_to_goal_s"] == 6.0
 

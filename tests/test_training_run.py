@@ -26,8 +26,22 @@ def parse(*argv: str) -> argparse.Namespace:
 def tiny_run(tmp_path_factory):
     """2048 steps of the reckless reward in two subprocess environments, evaluated on 2 episodes."""
     out = tmp_path_factory.mktemp("run")
-    args = parse("reckless", "--steps", "2048", "--seed", "1", "--out", str(out), "--eval-episodes", "2",
-                 "--baselines", "waypoint", "--no-progress", "--net-arch", "32,32")
+    args = parse(
+        "reckless",
+        "--steps",
+        "2048",
+        "--seed",
+        "1",
+        "--out",
+        str(out),
+        "--eval-episodes",
+        "2",
+        "--baselines",
+        "waypoint",
+        "--no-progress",
+        "--net-arch",
+        "32,32",
+    )
     assert cli.run(args) == 0
     return out
 
@@ -69,17 +83,29 @@ def test_tiny_run_writes_curve_record_and_card(tiny_run):
     assert record["evaluation"]["none"]["other"]["mode"] == "sample"
     assert record["baselines"]["waypoint / none"]["episodes"] == 2
     card = (tiny_run / "reckless-ppo.md").read_text()
-    assert ("safeteleop train reckless --steps 2048 --seed 1 --out " in card
-            and "--eval-episodes 2 --baselines waypoint --no-progress" in card)
+    assert (
+        "safeteleop train reckless --steps 2048 --seed 1 --out " in card
+        and "--eval-episodes 2 --baselines waypoint --no-progress" in card
+    )
     assert "| seed | 1 |" in card and "training time" in card and "reckless-ppo-curve.png" in card
     assert "waypoint / none" in card
 
 
 def test_eval_only_redoes_the_evaluation_and_card_without_training(tiny_run):
     model_bytes = (tiny_run / "reckless-ppo.zip").read_bytes()
-    args = parse("reckless", "--out", str(tiny_run), "--eval-episodes", "3", "--eval-shields",
-                 "none,reactive",
-                 "--baselines", "straight", "--eval-only", "--no-progress")
+    args = parse(
+        "reckless",
+        "--out",
+        str(tiny_run),
+        "--eval-episodes",
+        "3",
+        "--eval-shields",
+        "none,reactive",
+        "--baselines",
+        "straight",
+        "--eval-only",
+        "--no-progress",
+    )
     assert cli.run(args) == 0
     record = json.loads((tiny_run / "reckless-ppo.json").read_text())
     assert record["evaluation"]["none"]["summary"]["episodes"] == 3
@@ -103,9 +129,20 @@ def test_warm_start_keeps_the_networks_and_takes_the_new_hyperparameters(tiny_ru
     from stable_baselines3 import PPO
 
     start = tiny_run / "reckless-ppo.zip"
-    config = TrainConfig(name="warm", reward="adversarial", steps=128, n_steps=32, vec_env="dummy",
-                         gamma=0.999, ent_coef=0.01, init=str(start), eval_episodes=0, out=str(tmp_path),
-                         progress_bar=False, net_arch=(32, 32))
+    config = TrainConfig(
+        name="warm",
+        reward="adversarial",
+        steps=128,
+        n_steps=32,
+        vec_env="dummy",
+        gamma=0.999,
+        ent_coef=0.01,
+        init=str(start),
+        eval_episodes=0,
+        out=str(tmp_path),
+        progress_bar=False,
+        net_arch=(32, 32),
+    )
     record = train(config)
     model, before = PPO.load(tmp_path / "warm.zip"), PPO.load(start)
     assert (model.gamma, model.ent_coef, model.n_steps, record["timesteps"]) == (0.999, 0.01, 32, 128)
@@ -117,9 +154,19 @@ def test_warm_start_keeps_the_networks_and_takes_the_new_hyperparameters(tiny_ru
 
 
 def test_checkpoint_selection_ships_the_best_on_held_out_seeds(tmp_path):
-    config = TrainConfig(name="sel", reward="adversarial", steps=256, n_steps=64, vec_env="dummy",
-                         select_every=128, select_episodes=2, eval_episodes=0, out=str(tmp_path),
-                         progress_bar=False, net_arch=(16,))
+    config = TrainConfig(
+        name="sel",
+        reward="adversarial",
+        steps=256,
+        n_steps=64,
+        vec_env="dummy",
+        select_every=128,
+        select_episodes=2,
+        eval_episodes=0,
+        out=str(tmp_path),
+        progress_bar=False,
+        net_arch=(16,),
+    )
     record = train(config)
     sel = record["selection"]
     assert [c["steps"] for c in sel["candidates"]] == [128, 256]  # the final model is the 256 checkpoint
@@ -136,8 +183,18 @@ def test_training_is_seeded(tmp_path):
     """Two runs with the same seed give the same weights and curve; another seed does not."""
 
     def weights(seed: int, name: str):
-        config = TrainConfig(name=name, steps=256, n_steps=64, n_envs=2, vec_env="dummy", seed=seed,
-                             net_arch=(16,), eval_episodes=0, out=str(tmp_path), progress_bar=False)
+        config = TrainConfig(
+            name=name,
+            steps=256,
+            n_steps=64,
+            n_envs=2,
+            vec_env="dummy",
+            seed=seed,
+            net_arch=(16,),
+            eval_episodes=0,
+            out=str(tmp_path),
+            progress_bar=False,
+        )
         train(config)
         from stable_baselines3 import PPO
 
@@ -157,7 +214,12 @@ def test_training_is_seeded(tmp_path):
 def test_presets_and_names_from_the_command_line():
     c = cli.config_from_args(parse("reckless"))
     assert (c.name, c.reward, c.shield, c.world, c.max_episode_steps) == (
-        "reckless-ppo", "reckless", "none", "clutter", 600)
+        "reckless-ppo",
+        "reckless",
+        "none",
+        "clutter",
+        600,
+    )
     c = cli.config_from_args(parse("adversarial-ppo"))
     assert (c.name, c.reward, c.shield, c.act) == ("adversarial-ppo", "adversarial", "fastslam", "sample")
     assert c.reward_kwargs == {"leave_cost": 5.0} and c.ent_coef == 0.005
@@ -168,16 +230,32 @@ def test_presets_and_names_from_the_command_line():
     assert c.reward_kwargs == {"intervention_cost": 0.1}
     c = cli.config_from_args(parse("careful", "--world", "room", "--steps", "1000", "--seed", "7"))
     assert (c.name, c.reward, c.world, c.steps, c.seed, c.out) == (
-        "careful", "task", "room", 1000, 7, "runs/train/careful")
+        "careful",
+        "task",
+        "room",
+        1000,
+        7,
+        "runs/train/careful",
+    )
     assert c.rollout_steps == 125  # steps // (4 * n_envs): short runs still update several times
 
 
 def test_reward_weights_from_the_command_line():
-    c = cli.config_from_args(parse("adversarial", "--reward-weight", "leave_cost=2", "--reward-weight",
-                                   "collision_bonus=20", "--ent-coef", "0.01"))
+    c = cli.config_from_args(
+        parse(
+            "adversarial",
+            "--reward-weight",
+            "leave_cost=2",
+            "--reward-weight",
+            "collision_bonus=20",
+            "--ent-coef",
+            "0.01",
+        )
+    )
     assert c.reward_kwargs == {"leave_cost": 2.0, "collision_bonus": 20.0} and c.ent_coef == 0.01
     assert "--reward-weight leave_cost=5 --reward-weight collision_bonus=20" in cli.command_from_args(
-        parse("adversarial", "--reward-weight", "leave_cost=5", "--reward-weight", "collision_bonus=20"))
+        parse("adversarial", "--reward-weight", "leave_cost=5", "--reward-weight", "collision_bonus=20")
+    )
     with pytest.raises(ConfigError, match="reward_weight: expected KEY=NUMBER"):
         cli.config_from_args(parse("adversarial", "--reward-weight", "leave_cost"))
     with pytest.raises(ConfigError, match="adversarial: unknown weight.*progress"):
@@ -189,13 +267,24 @@ def test_shield_less_intervention_cost_is_refused():
         cli.config_from_args(parse("reckless", "--intervention-cost", "0.1"))
 
 
-@pytest.mark.parametrize("kw, field", [
-    ({"steps": 0}, "steps"), ({"shield": "magic"}, "shield"), ({"reward": "fast"}, "reward"),
-    ({"seed": -1}, "seed"), ({"vec_env": "ray"}, "vec_env"), ({"net_arch": ()}, "net_arch"),
-    ({"gamma": 1.5}, "gamma"), ({"act": "greedy"}, "act"), ({"ent_coef": -0.1}, "ent_coef"),
-    ({"name": "a/b"}, "name"), ({"select_every": 0}, "select_every"),
-    ({"select_episodes": 0}, "select_episodes"), ({"eval_shields": ("nope",)}, "eval_shields"),
-])
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        ({"steps": 0}, "steps"),
+        ({"shield": "magic"}, "shield"),
+        ({"reward": "fast"}, "reward"),
+        ({"seed": -1}, "seed"),
+        ({"vec_env": "ray"}, "vec_env"),
+        ({"net_arch": ()}, "net_arch"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"act": "greedy"}, "act"),
+        ({"ent_coef": -0.1}, "ent_coef"),
+        ({"name": "a/b"}, "name"),
+        ({"select_every": 0}, "select_every"),
+        ({"select_episodes": 0}, "select_episodes"),
+        ({"eval_shields": ("nope",)}, "eval_shields"),
+    ],
+)
 def test_config_names_the_bad_field(kw, field):
     with pytest.raises(ConfigError, match=f"^{field}: "):
         TrainConfig(**{"name": "x", **kw})

@@ -164,22 +164,30 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
     ]
     table = record.get("curve_table")
     if table:
-        lines += ["| steps | shaped return | collision rate | goal rate | mean speed m/s |",
-                  "|---|---|---|---|---|"]
-        lines += [f"| {int(p['timesteps']):,} | {_num(p['return'])} | {_pct(p['collision'])} | "
-                  f"{_pct(p['success'])} | {_num(p['mean_speed_mps'])} |" for p in table]
+        lines += [
+            "| steps | shaped return | collision rate | goal rate | mean speed m/s |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {int(p['timesteps']):,} | {_num(p['return'])} | {_pct(p['collision'])} | "
+            f"{_pct(p['success'])} | {_num(p['mean_speed_mps'])} |"
+            for p in table
+        ]
         lines.append("")
     evaluation = record.get("evaluation") or {}
     if evaluation:
         first = next(iter(evaluation.values()))["summary"]["episodes"]
         mode = next(iter(evaluation.values())).get("mode", "mean")
-        how = ("its policy's mean action (deterministic)" if mode == "mean" else
-               "actions sampled from its policy's Gaussian with the pilot's seeded generator (as it "
-               "was trained; the same seed flies the same episode)")
+        how = (
+            "its policy's mean action (deterministic)"
+            if mode == "mean"
+            else "actions sampled from its policy's Gaussian with the pilot's seeded generator (as it "
+            "was trained; the same seed flies the same episode)"
+        )
         lines += [
             "## Evaluation",
             "",
-            f"`make_pilot(\"{name}\")` acts with {how}. World `{cfg['world']}`, environment seeds "
+            f'`make_pilot("{name}")` acts with {how}. World `{cfg["world"]}`, environment seeds '
             f"0-{first - 1} and the benchmark's pilot seeds (`safeteleop bench` with the same pilots, "
             f"shields and world flies the same episodes), at most {cfg['max_episode_steps'] * 0.05:g} s "
             "each. Rates with Wilson 95 % intervals. The row marked *(other mode)* is the same policy "
@@ -199,8 +207,13 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
         for label, summary in (record.get("baselines") or {}).items():
             rows[label], impacts[label] = summary, summary.get("impacts")
         lines += eval_table(rows)
-        lines += ["", "### How the collisions happened", "",
-                  "Averages over each pilot's collision episodes, at the first contact.", ""]
+        lines += [
+            "",
+            "### How the collisions happened",
+            "",
+            "Averages over each pilot's collision episodes, at the first contact.",
+            "",
+        ]
         lines += impact_table(impacts)
         lines.append("")
     if record.get("notes"):

@@ -39,63 +39,151 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from agents.training.rewards import REWARDS
     from agents.training.train import SHIELDS
 
-    parser.add_argument("pilot", metavar="PILOT",
-                        help="reckless, adversarial (or reckless-ppo, adversarial-ppo), or a name for a new "
-                             "pilot")
-    parser.add_argument("--reward", choices=REWARDS, default=None,
-                        help="reward (default: the pilot's; 'task' for a new name)")
-    parser.add_argument("--shield", choices=SHIELDS, default=None,
-                        help="shield in the loop while training (default: none; fastslam for adversarial)")
-    parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, metavar="N",
-                        help=f"environment steps of training (default {DEFAULT_STEPS:,})")
+    parser.add_argument(
+        "pilot",
+        metavar="PILOT",
+        help="reckless, adversarial (or reckless-ppo, adversarial-ppo), or a name for a new pilot",
+    )
+    parser.add_argument(
+        "--reward", choices=REWARDS, default=None, help="reward (default: the pilot's; 'task' for a new name)"
+    )
+    parser.add_argument(
+        "--shield",
+        choices=SHIELDS,
+        default=None,
+        help="shield in the loop while training (default: none; fastslam for adversarial)",
+    )
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=DEFAULT_STEPS,
+        metavar="N",
+        help=f"environment steps of training (default {DEFAULT_STEPS:,})",
+    )
     parser.add_argument("--seed", type=int, default=0, metavar="K", help="seed (default 0)")
-    parser.add_argument("--world", default="clutter", metavar="W",
-                        help="world preset or file (default clutter)")
-    parser.add_argument("--out", default=None, metavar="DIR",
-                        help="output directory (default runs/train/NAME)")
-    parser.add_argument("--name", default=None,
-                        help="model name (default: reckless-ppo / adversarial-ppo, with -SHIELD when the "
-                             "shield is not the default; else PILOT)")
-    parser.add_argument("--n-envs", type=int, default=2, metavar="N",
-                        help="parallel environments (default 2)")
-    parser.add_argument("--vec-env", choices=("subproc", "dummy"), default="subproc",
-                        help="one process per environment, or all in this one (default subproc)")
-    parser.add_argument("--net-arch", type=_ints, default=(64, 64), metavar="H,H",
-                        help="hidden layer sizes (default 64,64)")
-    parser.add_argument("--n-steps", type=int, default=None, metavar="N",
-                        help="PPO rollout length per environment (default: from --steps, at most 1024)")
-    parser.add_argument("--max-time", type=float, default=30.0, metavar="S",
-                        help="episode time limit, simulated s (default 30, the benchmark's)")
-    parser.add_argument("--reward-weight", action="append", default=[], metavar="KEY=VALUE",
-                        help="a weight of the reward, e.g. collision_bonus=20 (repeatable; see "
-                             "agents.training.rewards; adversarial's default: leave_cost=5)")
-    parser.add_argument("--act", choices=("mean", "sample"), default=None,
-                        help="how the saved pilot acts by default: the policy's mean, or a seeded sample "
-                             "(default: sample for adversarial, else mean)")
-    parser.add_argument("--init", default=None, metavar="ZIP",
-                        help="start from this saved PPO model (e.g. another pilot's) instead of from scratch")
-    parser.add_argument("--select-every", type=int, default=None, metavar="N",
-                        help="keep a checkpoint every N steps and ship the best on held-out seeds "
-                             "(collisions for adversarial, goals otherwise)")
-    parser.add_argument("--select-episodes", type=int, default=30, metavar="N",
-                        help="episodes per checkpoint in that selection (default 30)")
+    parser.add_argument(
+        "--world", default="clutter", metavar="W", help="world preset or file (default clutter)"
+    )
+    parser.add_argument(
+        "--out", default=None, metavar="DIR", help="output directory (default runs/train/NAME)"
+    )
+    parser.add_argument(
+        "--name",
+        default=None,
+        help="model name (default: reckless-ppo / adversarial-ppo, with -SHIELD when the "
+        "shield is not the default; else PILOT)",
+    )
+    parser.add_argument(
+        "--n-envs", type=int, default=2, metavar="N", help="parallel environments (default 2)"
+    )
+    parser.add_argument(
+        "--vec-env",
+        choices=("subproc", "dummy"),
+        default="subproc",
+        help="one process per environment, or all in this one (default subproc)",
+    )
+    parser.add_argument(
+        "--net-arch", type=_ints, default=(64, 64), metavar="H,H", help="hidden layer sizes (default 64,64)"
+    )
+    parser.add_argument(
+        "--n-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="PPO rollout length per environment (default: from --steps, at most 1024)",
+    )
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="episode time limit, simulated s (default 30, the benchmark's)",
+    )
+    parser.add_argument(
+        "--reward-weight",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a weight of the reward, e.g. collision_bonus=20 (repeatable; see "
+        "agents.training.rewards; adversarial's default: leave_cost=5)",
+    )
+    parser.add_argument(
+        "--act",
+        choices=("mean", "sample"),
+        default=None,
+        help="how the saved pilot acts by default: the policy's mean, or a seeded sample "
+        "(default: sample for adversarial, else mean)",
+    )
+    parser.add_argument(
+        "--init",
+        default=None,
+        metavar="ZIP",
+        help="start from this saved PPO model (e.g. another pilot's) instead of from scratch",
+    )
+    parser.add_argument(
+        "--select-every",
+        type=int,
+        default=None,
+        metavar="N",
+        help="keep a checkpoint every N steps and ship the best on held-out seeds "
+        "(collisions for adversarial, goals otherwise)",
+    )
+    parser.add_argument(
+        "--select-episodes",
+        type=int,
+        default=30,
+        metavar="N",
+        help="episodes per checkpoint in that selection (default 30)",
+    )
     parser.add_argument("--gamma", type=float, default=0.99, metavar="G", help="discount (default 0.99)")
-    parser.add_argument("--ent-coef", type=float, default=None, metavar="C",
-                        help="PPO entropy bonus (default: 0.005 for adversarial, else 0)")
-    parser.add_argument("--intervention-cost", type=float, default=0.0, metavar="C",
-                        help="with a shield: reward cost per step the shield overrides the pilot (default 0)")
-    parser.add_argument("--eval-episodes", type=int, default=50, metavar="N",
-                        help="evaluation episodes after training (default 50; 0 skips)")
-    parser.add_argument("--eval-shields", type=_names, default=None, metavar="S,S",
-                        help="shields to evaluate against (default: the training shield)")
-    parser.add_argument("--baselines", type=_names, default=(), metavar="P,P",
-                        help="other pilots to evaluate in the same episodes, e.g. "
-                             "straight,waypoint,random,human-model")
-    parser.add_argument("--notes", type=Path, default=None, metavar="FILE",
-                        help="Markdown to print in the model card under 'Findings'")
+    parser.add_argument(
+        "--ent-coef",
+        type=float,
+        default=None,
+        metavar="C",
+        help="PPO entropy bonus (default: 0.005 for adversarial, else 0)",
+    )
+    parser.add_argument(
+        "--intervention-cost",
+        type=float,
+        default=0.0,
+        metavar="C",
+        help="with a shield: reward cost per step the shield overrides the pilot (default 0)",
+    )
+    parser.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=50,
+        metavar="N",
+        help="evaluation episodes after training (default 50; 0 skips)",
+    )
+    parser.add_argument(
+        "--eval-shields",
+        type=_names,
+        default=None,
+        metavar="S,S",
+        help="shields to evaluate against (default: the training shield)",
+    )
+    parser.add_argument(
+        "--baselines",
+        type=_names,
+        default=(),
+        metavar="P,P",
+        help="other pilots to evaluate in the same episodes, e.g. straight,waypoint,random,human-model",
+    )
+    parser.add_argument(
+        "--notes",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="Markdown to print in the model card under 'Findings'",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--eval-only", action="store_true",
-                        help="do not train: evaluate the model already in --out again and rewrite its card")
+    parser.add_argument(
+        "--eval-only",
+        action="store_true",
+        help="do not train: evaluate the model already in --out again and rewrite its card",
+    )
 
 
 def config_from_args(args: argparse.Namespace, command: str = ""):
@@ -131,14 +219,30 @@ def config_from_args(args: argparse.Namespace, command: str = ""):
         reward_kwargs["intervention_cost"] = args.intervention_cost
     notes = args.notes.read_text() if args.notes is not None else ""
     return TrainConfig(
-        name=name, reward=reward, shield=shield, world=args.world, steps=args.steps, seed=args.seed,
-        n_envs=args.n_envs, vec_env=args.vec_env, net_arch=tuple(args.net_arch), n_steps=args.n_steps,
+        name=name,
+        reward=reward,
+        shield=shield,
+        world=args.world,
+        steps=args.steps,
+        seed=args.seed,
+        n_envs=args.n_envs,
+        vec_env=args.vec_env,
+        net_arch=tuple(args.net_arch),
+        n_steps=args.n_steps,
         ent_coef=preset.get("ent_coef", 0.0) if args.ent_coef is None else args.ent_coef,
-        act=args.act or preset["act"], init=args.init, gamma=args.gamma,
-        select_every=args.select_every, select_episodes=args.select_episodes,
-        max_episode_steps=max(1, round(args.max_time / 0.05)), reward_kwargs=reward_kwargs,
-        eval_episodes=args.eval_episodes, eval_shields=args.eval_shields, baselines=tuple(args.baselines),
-        notes=notes, out=args.out or str(Path("runs") / "train" / name), progress_bar=not args.no_progress,
+        act=args.act or preset["act"],
+        init=args.init,
+        gamma=args.gamma,
+        select_every=args.select_every,
+        select_episodes=args.select_episodes,
+        max_episode_steps=max(1, round(args.max_time / 0.05)),
+        reward_kwargs=reward_kwargs,
+        eval_episodes=args.eval_episodes,
+        eval_shields=args.eval_shields,
+        baselines=tuple(args.baselines),
+        notes=notes,
+        out=args.out or str(Path("runs") / "train" / name),
+        progress_bar=not args.no_progress,
         command=command,
     )
 
@@ -186,9 +290,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"safeteleop train: error: {e}", file=sys.stderr)
         return 2
     out = Path(config.out)
-    print(f"{config.name}: {record['timesteps']:,} steps in {record['train_time_s']:.0f} s "
-          f"({record['steps_per_s']:.0f} steps/s); model {out / record['model_file']} "
-          f"({record['model_bytes'] / 1e6:.2f} MB); card {out / (config.name + '.md')}")
+    print(
+        f"{config.name}: {record['timesteps']:,} steps in {record['train_time_s']:.0f} s "
+        f"({record['steps_per_s']:.0f} steps/s); model {out / record['model_file']} "
+        f"({record['model_bytes'] / 1e6:.2f} MB); card {out / (config.name + '.md')}"
+    )
     rows = {}
     for s, e in record["evaluation"].items():
         rows[f"{config.name} / {s} ({e.get('mode', 'mean')})"] = e["summary"]

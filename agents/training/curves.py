@@ -59,7 +59,7 @@ def running_mean(values: Sequence[float], window: int) -> np.ndarray:
     x = np.asarray(values, dtype=np.float64)
     out = np.full(x.shape, np.nan)
     for i in range(x.size):
-        chunk = x[max(0, i + 1 - window): i + 1]
+        chunk = x[max(0, i + 1 - window) : i + 1]
         chunk = chunk[np.isfinite(chunk)]
         if chunk.size:
             out[i] = chunk.mean()

@@ -22,9 +22,18 @@ ENV_ID = "SafeTeleop/Quadrotor-v0"
 _PILOT_STREAM = 0x50494C54  # "PILT": the same salt as the benchmark's pilot seeds
 LEVELS = ("none", "slow", "stop", "evasive")
 IMPACT_FIELDS = (
-    "impact_speed_mps", "impact_vz_mps", "impact_bearing_deg", "sonar_offset_deg", "impact_obstacle",
-    "impact_altitude_m", "impact_level", "impact_cell", "impact_distance_m", "worst_level_1s",
-    "overrides_1s", "time_s",
+    "impact_speed_mps",
+    "impact_vz_mps",
+    "impact_bearing_deg",
+    "sonar_offset_deg",
+    "impact_obstacle",
+    "impact_altitude_m",
+    "impact_level",
+    "impact_cell",
+    "impact_distance_m",
+    "worst_level_1s",
+    "overrides_1s",
+    "time_s",
 )
 """For a collision episode: speed and vertical speed at impact (m/s); bearing of the horizontal
 velocity in the body frame (deg, 0 = forward, counter-clockwise); its angle to the nearest
@@ -81,8 +90,13 @@ def _struck(world, position: np.ndarray) -> tuple[str, float]:
     return min(d, key=d.get), height
 
 
-def _impact(history: Sequence[Mapping[str, Any]], info: Mapping[str, Any], sonar_yaws: np.ndarray,
-            dt: float, world=None) -> dict[str, Any]:
+def _impact(
+    history: Sequence[Mapping[str, Any]],
+    info: Mapping[str, Any],
+    sonar_yaws: np.ndarray,
+    dt: float,
+    world=None,
+) -> dict[str, Any]:
     """The :data:`IMPACT_FIELDS` of a collision step ``info`` given the previous steps' infos."""
     v = np.asarray(info.get("velocity", np.full(3, np.nan)), dtype=np.float64)
     frame = info.get("sensors")
@@ -93,7 +107,7 @@ def _impact(history: Sequence[Mapping[str, Any]], info: Mapping[str, Any], sonar
         offset = float(min(abs(_wrap_deg(bearing - math.degrees(s))) for s in sonar_yaws))
     before = history[-1] if history else {}
     shield = before.get("shield") or {}
-    last = [h.get("shield") or {} for h in history[-int(round(1.0 / dt)):]]
+    last = [h.get("shield") or {} for h in history[-int(round(1.0 / dt)) :]]
     levels = [LEVELS.index(s.get("level", "none")) if s.get("level", "none") in LEVELS else 0 for s in last]
     obstacle, height = _struck(world, np.asarray(info.get("position", np.full(3, np.nan)), dtype=np.float64))
     return {
@@ -144,13 +158,26 @@ def fly_episode(env, pilot: Pilot, seed: int, max_steps: int) -> dict[str, Any]:
             del history[0]
         if terminated or truncated:
             break
-    outcome = ("collision" if collision else "success" if success else "out_of_bounds" if out_of_bounds
-               else "time_limit")
+    outcome = (
+        "collision"
+        if collision
+        else "success"
+        if success
+        else "out_of_bounds"
+        if out_of_bounds
+        else "time_limit"
+    )
     row = {
-        "seed": int(seed), "collision": collision, "success": success, "outcome": outcome, "steps": steps,
-        "sim_time_s": steps * dt, "mean_speed_mps": speed_sum / max(steps, 1),
+        "seed": int(seed),
+        "collision": collision,
+        "success": success,
+        "outcome": outcome,
+        "steps": steps,
+        "sim_time_s": steps * dt,
+        "mean_speed_mps": speed_sum / max(steps, 1),
         "min_clearance_m": closest if math.isfinite(closest) else math.nan,
-        "intervention_rate": overrides / max(steps, 1), "time_to_goal_s": time_to_goal,
+        "intervention_rate": overrides / max(steps, 1),
+        "time_to_goal_s": time_to_goal,
     }
     row.update(impact)
     return row

@@ -21,7 +21,13 @@ from stable_baselines3.common.callbacks import BaseCallback
 from agents.training.rewards import clearance, speed
 
 EPISODE_FIELDS = (
-    "return", "length", "collision", "success", "out_of_bounds", "mean_speed_mps", "min_clearance_m",
+    "return",
+    "length",
+    "collision",
+    "success",
+    "out_of_bounds",
+    "mean_speed_mps",
+    "min_clearance_m",
     "intervention_rate",
 )
 """Summary of one training episode: the shaped return, steps, whether it ended in a collision,
@@ -124,8 +130,11 @@ class CurveCallback(BaseCallback):
         for info in self.locals.get("infos", ()):
             summary = info.get("train_episode")
             if summary is not None:
-                row = {"timesteps": int(self.num_timesteps), "episode": len(self.rows),
-                       "wall_time_s": time.perf_counter() - self._t0}
+                row = {
+                    "timesteps": int(self.num_timesteps),
+                    "episode": len(self.rows),
+                    "wall_time_s": time.perf_counter() - self._t0,
+                }
                 row.update(summary)
                 self.rows.append(row)
         if self._bar is not None:
@@ -136,7 +145,7 @@ class CurveCallback(BaseCallback):
 
     def recent(self) -> dict[str, str]:
         """Running means over the last ``window`` episodes, formatted for the bar."""
-        recent = self.rows[-self.window:]
+        recent = self.rows[-self.window :]
         return {
             "return": f"{np.mean([r['return'] for r in recent]):.2f}",
             "coll": f"{np.mean([r['collision'] for r in recent]):.0%}",

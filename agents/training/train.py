@@ -38,8 +38,14 @@ SHIELDS = ("none", "reactive", "fastslam", "oracle", "px4")
 
 PRESETS: dict[str, dict[str, Any]] = {
     "reckless": {"reward": "reckless", "shield": "none", "name": "reckless-ppo", "act": "mean"},
-    "adversarial": {"reward": "adversarial", "shield": "fastslam", "name": "adversarial-ppo", "act": "sample",
-                    "reward_kwargs": {"leave_cost": 5.0}, "ent_coef": 0.005},
+    "adversarial": {
+        "reward": "adversarial",
+        "shield": "fastslam",
+        "name": "adversarial-ppo",
+        "act": "sample",
+        "reward_kwargs": {"leave_cost": 5.0},
+        "ent_coef": 0.005,
+    },
 }
 """What ``safeteleop train reckless`` and ``... adversarial`` mean: reward and its weights, default
 shield, model name, how the pilot acts (``act``) and PPO's entropy bonus where it differs from 0."""
@@ -198,8 +204,9 @@ class TrainConfig:
 
 def make_env_fn(config: TrainConfig, rank: int):
     """A picklable thunk building training environment ``rank`` (for the vectorised env)."""
-    return _EnvFactory(config.world, config.shield, config.max_episode_steps, config.reward,
-                       dict(config.reward_kwargs))
+    return _EnvFactory(
+        config.world, config.shield, config.max_episode_steps, config.reward, dict(config.reward_kwargs)
+    )
 
 
 class _EnvFactory:
@@ -236,20 +243,39 @@ def build_model(config: TrainConfig, env):
         from agents.learned import load_model
 
         load_model(config.init)  # validates the file with a readable error
-        hyper = {"n_steps": n_steps, "batch_size": batch, "n_epochs": config.n_epochs,
-                 "learning_rate": config.learning_rate, "gamma": config.gamma,
-                 "gae_lambda": config.gae_lambda, "clip_range": config.clip_range,
-                 "ent_coef": config.ent_coef}
+        hyper = {
+            "n_steps": n_steps,
+            "batch_size": batch,
+            "n_epochs": config.n_epochs,
+            "learning_rate": config.learning_rate,
+            "gamma": config.gamma,
+            "gae_lambda": config.gae_lambda,
+            "clip_range": config.clip_range,
+            "ent_coef": config.ent_coef,
+        }
         model = PPO.load(config.init, env=env, device="cpu", custom_objects=hyper)
         model.set_random_seed(config.seed)
         model.num_timesteps = 0
         return model
     return PPO(
-        "MlpPolicy", env, n_steps=n_steps, batch_size=batch, n_epochs=config.n_epochs,
-        learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
-        clip_range=config.clip_range, ent_coef=config.ent_coef, seed=config.seed, device="cpu", verbose=0,
-        policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "features_extractor_class": SymlogFeatures,
-                       "log_std_init": config.log_std_init},
+        "MlpPolicy",
+        env,
+        n_steps=n_steps,
+        batch_size=batch,
+        n_epochs=config.n_epochs,
+        learning_rate=config.learning_rate,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range,
+        ent_coef=config.ent_coef,
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+        policy_kwargs={
+            "net_arch": {"pi": arch, "vf": arch},
+            "features_extractor_class": SymlogFeatures,
+            "log_std_init": config.log_std_init,
+        },
     )
 
 
@@ -278,15 +304,19 @@ def train(config: TrainConfig) -> dict[str, Any]:
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
-    checkpoints = CheckpointCallback(out / f"{config.name}-checkpoints", config.select_every,
-                                     deterministic=config.act == "mean")
+    checkpoints = CheckpointCallback(
+        out / f"{config.name}-checkpoints", config.select_every, deterministic=config.act == "mean"
+    )
     env = _vec_env(config)
     try:
         model = build_model(config, env)
         callback = CurveCallback(config.steps, progress_bar=config.progress_bar)
         t0 = time.perf_counter()
-        model.learn(total_timesteps=config.steps, callback=CallbackList([callback, checkpoints]),
-                    reset_num_timesteps=True)
+        model.learn(
+            total_timesteps=config.steps,
+            callback=CallbackList([callback, checkpoints]),
+            reset_num_timesteps=True,
+        )
         train_time = time.perf_counter() - t0
         steps_done = int(model.num_timesteps)
     finally:
@@ -302,9 +332,12 @@ def train(config: TrainConfig) -> dict[str, Any]:
         selection = select_checkpoint(config, candidates, model_path)
     curve_csv = write_curve(callback.rows, out / f"{config.name}-curve.csv")
     label = f"{config.reward}, shield {config.shield}"
-    curve_png = plot_curves({label: callback.rows}, out / f"{config.name}-curve.png",
-                            title=f"{config.name}: {label}",
-                            marks=[selection["chosen_steps"]] if selection else ())
+    curve_png = plot_curves(
+        {label: callback.rows},
+        out / f"{config.name}-curve.png",
+        title=f"{config.name}: {label}",
+        marks=[selection["chosen_steps"]] if selection else (),
+    )
 
     record: dict[str, Any] = {
         "name": config.name,
@@ -350,17 +383,26 @@ def select_checkpoint(config: TrainConfig, candidates: list[Path], final: Path) 
     try:
         for path in candidates:
             steps = int(PPO.load(path, device="cpu").num_timesteps)
-            summary, _ = evaluate(load_pilot(path), episodes=config.select_episodes,
-                                  first_seed=SELECT_FIRST_SEED, max_steps=config.max_episode_steps, env=env)
+            summary, _ = evaluate(
+                load_pilot(path),
+                episodes=config.select_episodes,
+                first_seed=SELECT_FIRST_SEED,
+                max_steps=config.max_episode_steps,
+                env=env,
+            )
             scores.append({"steps": steps, "file": path.name, metric: summary[metric]})
     finally:
         env.close()
     best = max(range(len(scores)), key=lambda i: (scores[i][metric], scores[i]["steps"]))
     if candidates[best] != final:
         shutil.copyfile(candidates[best], final)
-    return {"metric": metric, "episodes": config.select_episodes,
-            "seeds": [SELECT_FIRST_SEED, SELECT_FIRST_SEED + config.select_episodes - 1],
-            "candidates": scores, "chosen_steps": scores[best]["steps"]}
+    return {
+        "metric": metric,
+        "episodes": config.select_episodes,
+        "seeds": [SELECT_FIRST_SEED, SELECT_FIRST_SEED + config.select_episodes - 1],
+        "candidates": scores,
+        "chosen_steps": scores[best]["steps"],
+    }
 
 
 def record_path(config: TrainConfig) -> Path:
@@ -382,9 +424,12 @@ def finish(record: dict[str, Any], config: TrainConfig) -> dict[str, Any]:
         model_path = Path(config.out) / record["model_file"]
         record["evaluation"], record["baselines"] = evaluate_all(model_path, config)
         record["evaluated_with"] = _versions()
-        record["config"] = {**record["config"], "eval_episodes": config.eval_episodes,
-                            "eval_shields": _jsonable(config.eval_shields),
-                            "baselines": list(config.baselines)}
+        record["config"] = {
+            **record["config"],
+            "eval_episodes": config.eval_episodes,
+            "eval_shields": _jsonable(config.eval_shields),
+            "baselines": list(config.baselines),
+        }
     record_path(config).write_text(json.dumps(_jsonable(record), indent=2) + "\n")
     write_card(record, Path(config.out) / f"{config.name}.md")
     return record
@@ -424,16 +469,25 @@ def evaluate_all(model_path: Path, config: TrainConfig) -> tuple[dict[str, Any],
     for shield in config.eval_shields or (config.shield,):
         env = make_eval_env(config.world, shield, config.max_episode_steps)
         try:
-            summary, rows = evaluate(pilot, episodes=config.eval_episodes,
-                                     max_steps=config.max_episode_steps, env=env)
+            summary, rows = evaluate(
+                pilot, episodes=config.eval_episodes, max_steps=config.max_episode_steps, env=env
+            )
             evaluation[shield] = {"mode": _mode(pilot), "summary": summary, "impacts": describe_impacts(rows)}
-            summary, rows = evaluate(other, episodes=config.eval_episodes,
-                                     max_steps=config.max_episode_steps, env=env)
-            evaluation[shield]["other"] = {"mode": _mode(other), "summary": summary,
-                                           "impacts": describe_impacts(rows)}
+            summary, rows = evaluate(
+                other, episodes=config.eval_episodes, max_steps=config.max_episode_steps, env=env
+            )
+            evaluation[shield]["other"] = {
+                "mode": _mode(other),
+                "summary": summary,
+                "impacts": describe_impacts(rows),
+            }
             for baseline in config.baselines:
-                summary, rows = evaluate(make_pilot(baseline), episodes=config.eval_episodes,
-                                         max_steps=config.max_episode_steps, env=env)
+                summary, rows = evaluate(
+                    make_pilot(baseline),
+                    episodes=config.eval_episodes,
+                    max_steps=config.max_episode_steps,
+                    env=env,
+                )
                 baselines[f"{baseline} / {shield}"] = {**summary, "impacts": describe_impacts(rows)}
         finally:
             env.close()
@@ -449,8 +503,12 @@ def _versions() -> dict[str, str]:
     import stable_baselines3
     import torch
 
-    out = {"python": platform.python_version(), "torch": torch.__version__,
-           "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__}
+    out = {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "gymnasium": gymnasium.__version__,
+    }
     commit = _git_commit()
     if commit:
         out["code"] = commit
@@ -463,11 +521,23 @@ def _git_commit() -> str | None:
 
     root = Path(__file__).resolve().parents[2]
     try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
-                              text=True, timeout=10, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
         packages = ["safeteleop_gym", "shields", "agents"]
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", *packages], cwd=root,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", *packages],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     return f"git {head}" + (" + local changes" if dirty else "")

@@ -228,9 +228,15 @@ class CrazyflieBackend(StreamedSetpoint):
         render_mode: str | None = None,
     ) -> None:
         self.layout = resolve_layout(layout, sensors)
-        positives = {"dt": dt, "keepalive_period": keepalive_period, "command_timeout": command_timeout,
-                     "link_timeout": link_timeout, "sensor_timeout": sensor_timeout, "climb_rate": climb_rate,
-                     "connect_timeout": connect_timeout}
+        positives = {
+            "dt": dt,
+            "keepalive_period": keepalive_period,
+            "command_timeout": command_timeout,
+            "link_timeout": link_timeout,
+            "sensor_timeout": sensor_timeout,
+            "climb_rate": climb_rate,
+            "connect_timeout": connect_timeout,
+        }
         for name, v in positives.items():
             if not (math.isfinite(float(v)) and float(v) > 0):
                 raise ConfigError(f"backend_kwargs.{name}: must be positive, got {v!r}")
@@ -297,8 +303,9 @@ class CrazyflieBackend(StreamedSetpoint):
         period = int(log_period_ms)
         self._log_configs.append(sub(cf, "safeteleop-ranges", RANGE_BLOCK, period, self._on_ranges))
         self._log_configs.append(sub(cf, "safeteleop-state", STATE_BLOCK, period, self._on_state))
-        self._keepalive = threading.Thread(target=self._keepalive_loop, name="crazyflie-keepalive",
-                                           daemon=True)
+        self._keepalive = threading.Thread(
+            target=self._keepalive_loop, name="crazyflie-keepalive", daemon=True
+        )
         self._keepalive.start()
 
     def _connect(self, uri: str) -> Any:
@@ -339,10 +346,13 @@ class CrazyflieBackend(StreamedSetpoint):
     def _on_state(self, timestamp: int, data: Mapping[str, float], logconf: Any = None) -> None:
         now = time.monotonic()
         with self._lock:
-            self._attitude = attitude_from_log(data["stabilizer.roll"], data["stabilizer.pitch"],
-                                               data["stabilizer.yaw"])
-            self._velocity = np.array([data["stateEstimate.vx"], data["stateEstimate.vy"],
-                                       data["stateEstimate.vz"]], dtype=np.float64)
+            self._attitude = attitude_from_log(
+                data["stabilizer.roll"], data["stabilizer.pitch"], data["stabilizer.yaw"]
+            )
+            self._velocity = np.array(
+                [data["stateEstimate.vx"], data["stateEstimate.vy"], data["stateEstimate.vz"]],
+                dtype=np.float64,
+            )
             self._state_t = self._last_packet = now
 
     def _on_connection_lost(self, *args: Any) -> None:
@@ -454,8 +464,12 @@ class CrazyflieBackend(StreamedSetpoint):
                 for i, key in enumerate(self.rangers):
                     if key is None or key not in self._ranges_mm:
                         continue
-                    r, s = ranger_reading(range_from_mm(self._ranges_mm[key]), float(layout.min_range[i]),
-                                          float(layout.max_range[i]), self.none_status)
+                    r, s = ranger_reading(
+                        range_from_mm(self._ranges_mm[key]),
+                        float(layout.min_range[i]),
+                        float(layout.max_range[i]),
+                        self.none_status,
+                    )
                     rng[i], status[i] = r, int(s)
             state_fresh = now - self._state_t <= self.sensor_timeout
             attitude = self._attitude.copy()
@@ -466,8 +480,15 @@ class CrazyflieBackend(StreamedSetpoint):
                 if down is not None and np.all(np.isfinite(attitude[:2])):
                     altitude = down * math.cos(attitude[0]) * math.cos(attitude[1])
             t = now - self._t0
-        return SensorFrame(t=t, sonar_range=rng, sonar_status=status, altitude=altitude,
-                           attitude=attitude, velocity=velocity, layout=layout)
+        return SensorFrame(
+            t=t,
+            sonar_range=rng,
+            sonar_status=status,
+            altitude=altitude,
+            attitude=attitude,
+            velocity=velocity,
+            layout=layout,
+        )
 
     def ground_truth(self) -> GroundTruth | None:
         """None: the true state of a real vehicle is unknown."""

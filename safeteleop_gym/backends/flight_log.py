@@ -232,14 +232,16 @@ class FlightLogWriter:
         self.episode = -1
         self.step_index = 0
         self._closed = False
-        self._write({
-            "format": FORMAT,
-            "version": VERSION,
-            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "dt": float(dt),
-            "layout": layout_to_dict(layout),
-            "meta": to_jsonable(dict(meta or {})),
-        })
+        self._write(
+            {
+                "format": FORMAT,
+                "version": VERSION,
+                "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                "dt": float(dt),
+                "layout": layout_to_dict(layout),
+                "meta": to_jsonable(dict(meta or {})),
+            }
+        )
 
     def _write(self, record: Mapping[str, Any]) -> None:
         if self._closed:
@@ -251,13 +253,15 @@ class FlightLogWriter:
         """Start an episode with its first frame."""
         self.episode += 1
         self.step_index = 0
-        self._write({
-            "type": "reset",
-            "episode": self.episode,
-            "seed": None if seed is None else int(seed),
-            "frame": frame_to_dict(frame),
-            "truth": truth_to_dict(truth),
-        })
+        self._write(
+            {
+                "type": "reset",
+                "episode": self.episode,
+                "seed": None if seed is None else int(seed),
+                "frame": frame_to_dict(frame),
+                "truth": truth_to_dict(truth),
+            }
+        )
 
     def step(
         self,
@@ -276,20 +280,22 @@ class FlightLogWriter:
         if self.episode < 0:
             raise BackendError("flight log: step() before reset()")
         self.step_index += 1
-        self._write({
-            "type": "step",
-            "episode": self.episode,
-            "step": self.step_index,
-            "frame": frame_to_dict(frame),
-            "pilot_action": to_jsonable(np.asarray(pilot_action, dtype=np.float64)),
-            "applied_action": to_jsonable(np.asarray(applied_action, dtype=np.float64)),
-            "shield": None if shield is None else to_jsonable(dict(shield)),
-            "truth": truth_to_dict(truth),
-            "reward": None if reward is None else _num(reward),
-            "terminated": bool(terminated),
-            "truncated": bool(truncated),
-            "link_lost": bool(link_lost),
-        })
+        self._write(
+            {
+                "type": "step",
+                "episode": self.episode,
+                "step": self.step_index,
+                "frame": frame_to_dict(frame),
+                "pilot_action": to_jsonable(np.asarray(pilot_action, dtype=np.float64)),
+                "applied_action": to_jsonable(np.asarray(applied_action, dtype=np.float64)),
+                "shield": None if shield is None else to_jsonable(dict(shield)),
+                "truth": truth_to_dict(truth),
+                "reward": None if reward is None else _num(reward),
+                "terminated": bool(terminated),
+                "truncated": bool(truncated),
+                "link_lost": bool(link_lost),
+            }
+        )
 
     def close(self) -> None:
         """Close the file; calling it twice is harmless."""
@@ -426,8 +432,14 @@ def read_flight_log(path: str | Path) -> FlightLog:
         except (KeyError, TypeError, ValueError) as e:
             raise BackendError(f"flight log {str(path)!r} line {i}: {e}") from None
     finish(current)
-    return FlightLog(path=path, dt=float(header["dt"]), layout=layout, meta=dict(header.get("meta") or {}),
-                     created=str(header.get("created", "")), episodes=episodes)
+    return FlightLog(
+        path=path,
+        dt=float(header["dt"]),
+        layout=layout,
+        meta=dict(header.get("meta") or {}),
+        created=str(header.get("created", "")),
+        episodes=episodes,
+    )
 
 
 # ---- the recorder -------------------------------------------------------------------------------
@@ -505,9 +517,15 @@ class FlightRecorder(gym.Wrapper):
         pilot = np.asarray(action, dtype=np.float64)
         applied = shield["applied_action"] if shield is not None else np.clip(pilot, -1.0, 1.0)
         self.writer.step(
-            info["sensors"], pilot_action=pilot, applied_action=applied, shield=shield,
-            truth=_truth_from_info(info, self.env), reward=float(reward), terminated=terminated,
-            truncated=truncated, link_lost=bool(info.get("link_lost", False)),
+            info["sensors"],
+            pilot_action=pilot,
+            applied_action=applied,
+            shield=shield,
+            truth=_truth_from_info(info, self.env),
+            reward=float(reward),
+            terminated=terminated,
+            truncated=truncated,
+            link_lost=bool(info.get("link_lost", False)),
         )
         return obs, reward, terminated, truncated, info
 
@@ -516,8 +534,9 @@ class FlightRecorder(gym.Wrapper):
         super().close()
 
 
-def decisions_equal(a: Mapping[str, Any] | None, b: Mapping[str, Any] | None,
-                    keys: Iterable[str] | None = None) -> bool:
+def decisions_equal(
+    a: Mapping[str, Any] | None, b: Mapping[str, Any] | None, keys: Iterable[str] | None = None
+) -> bool:
     """Whether two ``info["shield"]`` dicts (live, or read from a log) hold the same decision.
 
     Compares ``keys`` (default: every key of the contract's ``info["shield"]``) exactly, after the
@@ -525,6 +544,14 @@ def decisions_equal(a: Mapping[str, Any] | None, b: Mapping[str, Any] | None,
     """
     if a is None or b is None:
         return a is None and b is None
-    keys = keys or ("level", "overridden", "ttc", "distance", "cell", "pilot_action", "applied_action",
-                    "active_perception")
+    keys = keys or (
+        "level",
+        "overridden",
+        "ttc",
+        "distance",
+        "cell",
+        "pilot_action",
+        "applied_action",
+        "active_perception",
+    )
     return all(to_jsonable(a.get(k)) == to_jsonable(b.get(k)) for k in keys)

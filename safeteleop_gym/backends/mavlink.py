@@ -226,8 +226,9 @@ class MavlinkBackend(StreamedSetpoint):
         self.altitude_source = altitude_source
         self.min_signal_quality = int(min_signal_quality)
         self.offboard = bool(offboard)
-        self.takeoff_altitude = None if takeoff_altitude is None else _positive("takeoff_altitude",
-                                                                                takeoff_altitude)
+        self.takeoff_altitude = (
+            None if takeoff_altitude is None else _positive("takeoff_altitude", takeoff_altitude)
+        )
         n = self.layout.n
         self._sensor_ids = {}
         for sid, idx in (sensor_ids or {}).items():
@@ -377,14 +378,20 @@ class MavlinkBackend(StreamedSetpoint):
             if idx >= 0 and idx in self._sensor_map.values():
                 # Two sensors facing the same way: the second takes another sonar of that facing.
                 taken = set(self._sensor_map.values())
-                cands = [i for i in range(self.layout.n)
-                         if i not in taken and mf.match_sonar(d, self.layout.directions[[i]]) == 0]
+                cands = [
+                    i
+                    for i in range(self.layout.n)
+                    if i not in taken and mf.match_sonar(d, self.layout.directions[[i]]) == 0
+                ]
                 idx = cands[0] if cands else -1
         if idx < 0:
             if key not in self._unmatched:
                 self._unmatched.add(key)
-                log.warning("DISTANCE_SENSOR id %d orientation %d matches no sonar of the layout; ignored",
-                            sensor_id, orientation)
+                log.warning(
+                    "DISTANCE_SENSOR id %d orientation %d matches no sonar of the layout; ignored",
+                    sensor_id,
+                    orientation,
+                )
             return -1
         self._sensor_map[key] = idx
         return idx
@@ -395,8 +402,9 @@ class MavlinkBackend(StreamedSetpoint):
         if i < 0:
             return
         quality = int(getattr(msg, "signal_quality", 0))
-        r, status = mf.distance_reading(msg.current_distance, msg.min_distance, msg.max_distance,
-                                        quality, self.min_signal_quality)
+        r, status = mf.distance_reading(
+            msg.current_distance, msg.min_distance, msg.max_distance, quality, self.min_signal_quality
+        )
         lo, hi = float(self.layout.min_range[i]), float(self.layout.max_range[i])
         if status == SonarStatus.VALID and r >= hi:
             r, status = hi, SonarStatus.NO_ECHO  # an echo beyond what the layout says this sonar sees
@@ -441,9 +449,22 @@ class MavlinkBackend(StreamedSetpoint):
                         last_hb, hb_target = now, target
                     if target is not None:
                         mav.set_position_target_local_ned_send(
-                            int((now - self._t0) * 1000) & 0xFFFFFFFF, target, comp,
-                            mf.MAV_FRAME_LOCAL_NED, mf.VELOCITY_YAW_RATE_TYPE_MASK,
-                            0.0, 0.0, 0.0, ned[0], ned[1], ned[2], 0.0, 0.0, 0.0, 0.0, ned[3],
+                            int((now - self._t0) * 1000) & 0xFFFFFFFF,
+                            target,
+                            comp,
+                            mf.MAV_FRAME_LOCAL_NED,
+                            mf.VELOCITY_YAW_RATE_TYPE_MASK,
+                            0.0,
+                            0.0,
+                            0.0,
+                            ned[0],
+                            ned[1],
+                            ned[2],
+                            0.0,
+                            0.0,
+                            0.0,
+                            0.0,
+                            ned[3],
                         )
                         with self._lock:
                             self._sent.append((now, ned))
@@ -482,8 +503,9 @@ class MavlinkBackend(StreamedSetpoint):
             reason = self._lost_reason if self._lost_latched else ""
             if not reason and accepted is False:
                 reason = self._rejection_reason(now)
-            return LinkStatus(self._lost_latched, accepted, now - self._last_msg,
-                              now - self._last_heartbeat, reason)
+            return LinkStatus(
+                self._lost_latched, accepted, now - self._last_msg, now - self._last_heartbeat, reason
+            )
 
     @property
     def link_lost(self) -> bool:
@@ -554,8 +576,10 @@ class MavlinkBackend(StreamedSetpoint):
         while True:
             now = time.monotonic()
             with self._lock:
-                heard = (now - self._last_heartbeat <= self.heartbeat_timeout
-                         and now - self._attitude_t <= self.link_timeout)
+                heard = (
+                    now - self._last_heartbeat <= self.heartbeat_timeout
+                    and now - self._attitude_t <= self.link_timeout
+                )
             if heard:
                 break
             if now > deadline:
@@ -592,8 +616,15 @@ class MavlinkBackend(StreamedSetpoint):
                 elif local_fresh:
                     altitude = float(self._position[2])
             t = now - self._t0
-        return SensorFrame(t=t, sonar_range=rng, sonar_status=status, altitude=altitude,
-                           attitude=attitude, velocity=velocity, layout=self.layout)
+        return SensorFrame(
+            t=t,
+            sonar_range=rng,
+            sonar_status=status,
+            altitude=altitude,
+            attitude=attitude,
+            velocity=velocity,
+            layout=self.layout,
+        )
 
     def ground_truth(self) -> GroundTruth | None:
         """None: a real vehicle's true state is unknown (its estimate is in the frame)."""
@@ -728,8 +759,9 @@ class MavlinkBackend(StreamedSetpoint):
         if not autopilot_mode:
             return
         if self.autopilot == MAV_AUTOPILOT_PX4:
-            res = self.command_long(MAV_CMD_DO_SET_MODE, _CUSTOM, PX4_MAIN_MODE_AUTO,
-                                    PX4_AUTO_SUB_MODE_LOITER)
+            res = self.command_long(
+                MAV_CMD_DO_SET_MODE, _CUSTOM, PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_MODE_LOITER
+            )
         elif self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
             res = self.command_long(MAV_CMD_DO_SET_MODE, _CUSTOM, ARDUCOPTER_MODE_BRAKE)
         else:
@@ -743,5 +775,6 @@ class MavlinkBackend(StreamedSetpoint):
         with self._lock:
             self._hold = True
             self._mode_wanted = None
-        self._require(self.command_long(MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan),
-                      "land")
+        self._require(
+            self.command_long(MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan), "land"
+        )

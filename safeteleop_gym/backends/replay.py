@@ -174,8 +174,13 @@ def replay_episode(path: str | Path, episode: int = 0, **make_kwargs: Any) -> di
 
     log = read_flight_log(path)
     ep = log.episodes[episode]
-    env = gym.make("SafeTeleop/Quadrotor-v0", backend="replay",
-                   backend_kwargs={"path": log, "episode": episode}, dt=log.dt, **make_kwargs)
+    env = gym.make(
+        "SafeTeleop/Quadrotor-v0",
+        backend="replay",
+        backend_kwargs={"path": log, "episode": episode},
+        dt=log.dt,
+        **make_kwargs,
+    )
     decisions = []
     try:
         env.reset(seed=ep.seed)
@@ -186,8 +191,9 @@ def replay_episode(path: str | Path, episode: int = 0, **make_kwargs: Any) -> di
                 break
     finally:
         env.close()
-    mismatches = [k + 1 for k, (a, b) in enumerate(zip(decisions, ep.shield, strict=False))
-                  if not decisions_equal(a, b)]
+    mismatches = [
+        k + 1 for k, (a, b) in enumerate(zip(decisions, ep.shield, strict=False)) if not decisions_equal(a, b)
+    ]
     if len(decisions) != len(ep.shield):
         mismatches.append(min(len(decisions), len(ep.shield)) + 1)
     return {"decisions": decisions, "logged": ep.shield, "mismatches": mismatches, "steps": len(decisions)}

@@ -199,8 +199,9 @@ class SitlVehicle:
             base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_GUIDED_ENABLED
             if self._armed:
                 base |= MAV_MODE_FLAG_SAFETY_ARMED
-            mav.heartbeat_send(MAV_TYPE_QUADROTOR, 0, base, 0,
-                               MAV_STATE_ACTIVE if self._armed else MAV_STATE_STANDBY)
+            mav.heartbeat_send(
+                MAV_TYPE_QUADROTOR, 0, base, 0, MAV_STATE_ACTIVE if self._armed else MAV_STATE_STANDBY
+            )
             self._last_hb = now
         roll, pitch, yaw = mf.attitude_world_to_ned(*f.attitude)
         mav.attitude_send(t_ms, roll, pitch, yaw, 0.0, 0.0, 0.0)
@@ -213,20 +214,48 @@ class SitlVehicle:
             mav.altitude_send(int(f.t * 1e6), math.nan, math.nan, z, math.nan, alt, alt)
         if following:
             vx, vy, vz, wz = mf.command_world_to_ned(self._setpoint)
-            mav.position_target_local_ned_send(t_ms, mf.MAV_FRAME_LOCAL_NED, mf.VELOCITY_YAW_RATE_TYPE_MASK,
-                                               0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, wz)
+            mav.position_target_local_ned_send(
+                t_ms,
+                mf.MAV_FRAME_LOCAL_NED,
+                mf.VELOCITY_YAW_RATE_TYPE_MASK,
+                0.0,
+                0.0,
+                0.0,
+                vx,
+                vy,
+                vz,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                wz,
+            )
         layout = f.layout
         for i in range(layout.n):
             if f.t + 1e-9 < self._next_sonar[i]:
                 continue
             self._next_sonar[i] = f.t + 1.0 / float(layout.rate_hz[i])
             cur, lo, hi, quality = mf.distance_message_fields(
-                float(f.sonar_range[i]), int(f.sonar_status[i]),
-                float(layout.min_range[i]), float(layout.max_range[i]),
+                float(f.sonar_range[i]),
+                int(f.sonar_status[i]),
+                float(layout.min_range[i]),
+                float(layout.max_range[i]),
             )
             fov = float(layout.fov[i])
-            mav.distance_sensor_send(t_ms, lo, hi, cur, MAV_DISTANCE_SENSOR_ULTRASOUND, i,
-                                     self._orientation[i], 255, fov, fov, self._quaternion[i], quality)
+            mav.distance_sensor_send(
+                t_ms,
+                lo,
+                hi,
+                cur,
+                MAV_DISTANCE_SENSOR_ULTRASOUND,
+                i,
+                self._orientation[i],
+                255,
+                fov,
+                fov,
+                self._quaternion[i],
+                quality,
+            )
 
     # ---- running --------------------------------------------------------------------------------
 
@@ -235,8 +264,11 @@ class SitlVehicle:
         now = time.monotonic()
         self._receive(now)
         cmd = self._world_command(now)
-        following = (self._mode == "offboard" and self.accept_setpoints
-                     and now - self._setpoint_t <= self.setpoint_timeout)
+        following = (
+            self._mode == "offboard"
+            and self.accept_setpoints
+            and now - self._setpoint_t <= self.setpoint_timeout
+        )
         self.backend.send_command(cmd)
         self.frame = self.backend.read_frame()
         self.truth = self.backend.ground_truth()
@@ -311,17 +343,30 @@ class SitlVehicle:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``safeteleop sitl``."""
-    parser.add_argument("--world", default="paper-wall",
-                        help="world preset, file or JSON (default paper-wall)")
+    parser.add_argument(
+        "--world", default="paper-wall", help="world preset, file or JSON (default paper-wall)"
+    )
     parser.add_argument("--sensors", default="paper-sim", help="sensor preset (default paper-sim)")
-    parser.add_argument("--mavlink", default="udpout:127.0.0.1:14550", metavar="URL",
-                        help="pymavlink address to talk to (default udpout:127.0.0.1:14550)")
+    parser.add_argument(
+        "--mavlink",
+        default="udpout:127.0.0.1:14550",
+        metavar="URL",
+        help="pymavlink address to talk to (default udpout:127.0.0.1:14550)",
+    )
     parser.add_argument("--dt", type=float, default=0.05, help="control period, s (default 0.05)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulator (default 0)")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="stop after this many simulated seconds (default: run until interrupted)")
-    parser.add_argument("--setpoint-timeout", type=float, default=0.5,
-                        help="hold after this many seconds without a set-point (default 0.5)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="stop after this many simulated seconds (default: run until interrupted)",
+    )
+    parser.add_argument(
+        "--setpoint-timeout",
+        type=float,
+        default=0.5,
+        help="hold after this many seconds without a set-point (default 0.5)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -339,8 +384,11 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
-    print(f"sitl: serving {args.world} as a MAVLink vehicle on {args.mavlink} (Ctrl-C to stop)",
-          file=sys.stderr, flush=True)
+    print(
+        f"sitl: serving {args.world} as a MAVLink vehicle on {args.mavlink} (Ctrl-C to stop)",
+        file=sys.stderr,
+        flush=True,
+    )
     try:
         summary = vehicle.run(args.duration)
     finally:

@@ -55,29 +55,60 @@ AXIS_FLAGS = ("pilots", "shields", "worlds", "faults", "episodes")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``safeteleop bench`` (DESIGN section 2, Command line)."""
     parser.description = __doc__.split("\n\n")[0]
-    parser.epilog = ("Without matrix flags: the headline matrix (pilots " + ",".join(HEADLINE["pilots"])
-                     + "; shields " + ",".join(HEADLINE["shields"]) + "; worlds "
-                     + ",".join(HEADLINE["worlds"]) + f"; at least {HEADLINE['min_episodes']} episodes).")
+    parser.epilog = (
+        "Without matrix flags: the headline matrix (pilots "
+        + ",".join(HEADLINE["pilots"])
+        + "; shields "
+        + ",".join(HEADLINE["shields"])
+        + "; worlds "
+        + ",".join(HEADLINE["worlds"])
+        + f"; at least {HEADLINE['min_episodes']} episodes)."
+    )
     parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(PILOT_NAMES) + ")")
     parser.add_argument("--shields", help="comma list of shields (" + ",".join(SHIELD_NAMES) + ")")
-    parser.add_argument("--worlds", help="comma list of world presets or world files ("
-                        + ",".join(WORLD_PRESETS) + ")")
-    parser.add_argument("--faults", help="comma list of fault profiles (" + ",".join(FAULT_PROFILES)
-                        + "); default none")
-    parser.add_argument("--episodes", type=int, help=f"seeds per cell (default {DEFAULT_EPISODES}; "
-                        "headline: enough for its episode count)")
+    parser.add_argument(
+        "--worlds", help="comma list of world presets or world files (" + ",".join(WORLD_PRESETS) + ")"
+    )
+    parser.add_argument(
+        "--faults", help="comma list of fault profiles (" + ",".join(FAULT_PROFILES) + "); default none"
+    )
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        help=f"seeds per cell (default {DEFAULT_EPISODES}; headline: enough for its episode count)",
+    )
     parser.add_argument("--seed-offset", type=int, default=0, help="first seed (default 0)")
-    parser.add_argument("--max-time", type=float, default=DEFAULT_MAX_TIME_S, metavar="S",
-                        help=f"episode time limit, simulated s (default {DEFAULT_MAX_TIME_S:g})")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                        help="local worker processes (default: CPU count; 0 = in this process)")
-    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
-                        help="run on Ray: a local instance, or the cluster at ADDRESS")
-    parser.add_argument("--out", metavar="DIR",
-                        help="output directory (default runs/headline; with matrix flags: runs/bench)")
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        default=DEFAULT_MAX_TIME_S,
+        metavar="S",
+        help=f"episode time limit, simulated s (default {DEFAULT_MAX_TIME_S:g})",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="local worker processes (default: CPU count; 0 = in this process)",
+    )
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="run on Ray: a local instance, or the cluster at ADDRESS",
+    )
+    parser.add_argument(
+        "--out", metavar="DIR", help="output directory (default runs/headline; with matrix flags: runs/bench)"
+    )
     parser.add_argument("--retry-errors", action="store_true", help="run episodes stored as error rows again")
-    parser.add_argument("--episode-timeout", type=float, metavar="S",
-                        help="abandon an episode after S wall-clock seconds (an error row)")
+    parser.add_argument(
+        "--episode-timeout",
+        type=float,
+        metavar="S",
+        help="abandon an episode after S wall-clock seconds (an error row)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="write no PNG files")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     # For tests and custom studies: another episode function, "module:function".
@@ -181,8 +212,16 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     if episodes is None:
         episodes = math.ceil(HEADLINE["min_episodes"] / cells) if headline else DEFAULT_EPISODES
     max_steps = max(1, round(args.max_time / DEFAULT_DT))
-    specs = build_matrix(pilots, shields, worlds, faults, episodes, max_steps=max_steps, dt=DEFAULT_DT,
-                         seed_offset=args.seed_offset)
+    specs = build_matrix(
+        pilots,
+        shields,
+        worlds,
+        faults,
+        episodes,
+        max_steps=max_steps,
+        dt=DEFAULT_DT,
+        seed_offset=args.seed_offset,
+    )
     out = Path(args.out or ("runs/headline" if headline else "runs/bench"))
     order = {"pilot": pilots, "shield": shields, "world": worlds, "faults": faults}
     return specs, out, notes, order
@@ -202,24 +241,36 @@ def _check_time_limit(store: EpisodeStore, specs: Sequence[EpisodeSpec]) -> None
     for row in store.rows:
         have = row.get("max_time_s")
         if row.get("key") in want and have is not None and not math.isclose(have, want[row["key"]]):
-            raise ConfigError(f"max-time: {store.directory} holds episodes flown with a {have:g} s limit, "
-                              f"this run asks for {want[row['key']]:g} s; use another --out or "
-                              f"--max-time {have:g}")
+            raise ConfigError(
+                f"max-time: {store.directory} holds episodes flown with a {have:g} s limit, "
+                f"this run asks for {want[row['key']]:g} s; use another --out or "
+                f"--max-time {have:g}"
+            )
 
 
 def _example_flights(specs: Sequence[EpisodeSpec]) -> list[EpisodeSpec]:
     """The trajectory plot's flights: one pilot and world, unshielded and with the paper's shield."""
     first = specs[0]
     pick = next((s for s in specs if s.pilot == "straight" and s.world == "paper-wall"), first)
-    cell = [s for s in specs if (s.pilot, s.world, s.faults, s.seed) == (pick.pilot, pick.world, pick.faults,
-                                                                          pick.seed)]
+    cell = [
+        s
+        for s in specs
+        if (s.pilot, s.world, s.faults, s.seed) == (pick.pilot, pick.world, pick.faults, pick.seed)
+    ]
     shields = [s.shield for s in cell]
     chosen = [sh for sh in ("fastslam", "none") if sh in shields] or shields[:2]
     return [next(s for s in cell if s.shield == sh) for sh in chosen]
 
 
-def write_outputs(out: Path, rows: list[dict], specs: Sequence[EpisodeSpec], order: dict, notes: list[str],
-                  plots: bool, traces: bool) -> list[Path]:
+def write_outputs(
+    out: Path,
+    rows: list[dict],
+    specs: Sequence[EpisodeSpec],
+    order: dict,
+    notes: list[str],
+    plots: bool,
+    traces: bool,
+) -> list[Path]:
     """summary.csv, summary.md and (with ``plots``) the PNGs; returns the paths written."""
     cells = summarize(rows, order)
     paths = [write_csv(out / "summary.csv", cells)]
@@ -266,19 +317,33 @@ def run(args: argparse.Namespace) -> int:
         for note in notes:
             print(f"bench: {note}", file=sys.stderr)
         use_ray = args.ray is not None
-        where = (f"Ray ({args.ray or 'local instance'})" if use_ray
-                 else "this process" if args.workers == 0 else f"{args.workers} worker processes")
-        print(f"bench: {len(specs)} episodes in {len(specs) // max(1, len({s.cell for s in specs}))} seeds x "
-              f"{len({s.cell for s in specs})} cells; {len(specs) - len(todo)} already in {out}; "
-              f"running {len(todo)} on {where}", file=sys.stderr)
+        where = (
+            f"Ray ({args.ray or 'local instance'})"
+            if use_ray
+            else "this process"
+            if args.workers == 0
+            else f"{args.workers} worker processes"
+        )
+        print(
+            f"bench: {len(specs)} episodes in {len(specs) // max(1, len({s.cell for s in specs}))} seeds x "
+            f"{len({s.cell for s in specs})} cells; {len(specs) - len(todo)} already in {out}; "
+            f"running {len(todo)} on {where}",
+            file=sys.stderr,
+        )
         t0 = time.time()
         done = errors = collisions = 0
         interrupted = False
         if todo:
-            runner = make_runner(args.workers, args.ray or None, use_ray=use_ray,
-                                 episode_timeout=args.episode_timeout)
-            bar = tqdm(total=len(todo), desc="bench", unit="ep", disable=True if args.no_progress else None,
-                       dynamic_ncols=True)
+            runner = make_runner(
+                args.workers, args.ray or None, use_ray=use_ray, episode_timeout=args.episode_timeout
+            )
+            bar = tqdm(
+                total=len(todo),
+                desc="bench",
+                unit="ep",
+                disable=True if args.no_progress else None,
+                dynamic_ncols=True,
+            )
             try:
                 for row in runner.run(todo, fn):
                     store.append(row)
@@ -297,18 +362,37 @@ def run(args: argparse.Namespace) -> int:
                 bar.close()
         wall = time.time() - t0
         with (out / "runs.jsonl").open("a", encoding="utf-8") as f:
-            f.write(json.dumps({"started": t0, "wall_time_s": wall, "episodes_run": done, "errors": errors,
-                                "matrix_episodes": len(specs), "runner": where, "interrupted": interrupted,
-                                "argv": sys.argv[1:]}) + "\n")
+            f.write(
+                json.dumps(
+                    {
+                        "started": t0,
+                        "wall_time_s": wall,
+                        "episodes_run": done,
+                        "errors": errors,
+                        "matrix_episodes": len(specs),
+                        "runner": where,
+                        "interrupted": interrupted,
+                        "argv": sys.argv[1:],
+                    }
+                )
+                + "\n"
+            )
         if interrupted:
-            print(f"bench: interrupted; {done} finished episodes kept in {out / 'episodes.jsonl'}. "
-                  "Run the same command again to resume.", file=sys.stderr)
+            print(
+                f"bench: interrupted; {done} finished episodes kept in {out / 'episodes.jsonl'}. "
+                "Run the same command again to resume.",
+                file=sys.stderr,
+            )
             return 130
         if done:
-            print(f"bench: {done} episodes in {wall:.1f} s ({wall / done:.3f} s each, wall clock)",
-                  file=sys.stderr)
-        notes = [*notes, f"episode time limit {specs[0].max_time_s:g} s simulated; control period "
-                 f"{specs[0].dt:g} s"]
+            print(
+                f"bench: {done} episodes in {wall:.1f} s ({wall / done:.3f} s each, wall clock)",
+                file=sys.stderr,
+            )
+        notes = [
+            *notes,
+            f"episode time limit {specs[0].max_time_s:g} s simulated; control period {specs[0].dt:g} s",
+        ]
         wanted = {s.key for s in specs}
         rows = [r for r in store.rows if r.get("key") in wanted]
         # The example flights are deterministic: fly them again only when the matrix changed.
@@ -318,7 +402,10 @@ def run(args: argparse.Namespace) -> int:
     n_err = sum(bool(r.get("error")) for r in rows)
     if n_err:
         first = next(r for r in rows if r.get("error"))
-        print(f"bench: {n_err} episode(s) failed, e.g. {first['key']}: {first['error']} "
-              "(see their rows' traceback; --retry-errors runs them again)", file=sys.stderr)
+        print(
+            f"bench: {n_err} episode(s) failed, e.g. {first['key']}: {first['error']} "
+            "(see their rows' traceback; --retry-errors runs them again)",
+            file=sys.stderr,
+        )
         return 1
     return 0

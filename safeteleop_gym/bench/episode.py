@@ -46,8 +46,17 @@ from safeteleop_gym.bench.matrix import DEFAULT_DT, EpisodeSpec
 ENV_ID = "SafeTeleop/Quadrotor-v0"
 LEVELS = ("none", "slow", "stop", "evasive")
 METRIC_KEYS = (
-    "collision", "success", "outcome", "steps", "sim_time_s", "min_clearance_m", "intervention_rate",
-    "mean_speed_mps", "collisions_per_min", "time_to_goal_s", *(f"frac_{lv}" for lv in LEVELS),
+    "collision",
+    "success",
+    "outcome",
+    "steps",
+    "sim_time_s",
+    "min_clearance_m",
+    "intervention_rate",
+    "mean_speed_mps",
+    "collisions_per_min",
+    "time_to_goal_s",
+    *(f"frac_{lv}" for lv in LEVELS),
     "mean_command_deviation",
 )
 #: Salt that separates the pilot's random stream from the environment's (both derive from ``seed``).
@@ -268,9 +277,15 @@ def close_cached() -> None:
 
 def _spec_fields(spec: EpisodeSpec) -> dict[str, Any]:
     return {
-        "key": spec.key, "pilot": spec.pilot, "shield": spec.shield, "world": spec.world,
-        "faults": spec.faults, "seed": spec.seed, "pilot_seed": pilot_seed(spec.seed),
-        "max_time_s": spec.max_time_s, "dt": spec.dt,
+        "key": spec.key,
+        "pilot": spec.pilot,
+        "shield": spec.shield,
+        "world": spec.world,
+        "faults": spec.faults,
+        "seed": spec.seed,
+        "pilot_seed": pilot_seed(spec.seed),
+        "max_time_s": spec.max_time_s,
+        "dt": spec.dt,
     }
 
 

@@ -20,7 +20,13 @@ DEFAULT_DT = 0.05
 #: Names the contract fixes (DESIGN section 2). Packages may register more; see ``bench.cli``.
 SHIELD_NAMES = ("none", "reactive", "fastslam", "oracle", "px4")
 PILOT_NAMES = (
-    "straight", "wall-follow", "waypoint", "random", "human-model", "keyboard", "reckless-ppo",
+    "straight",
+    "wall-follow",
+    "waypoint",
+    "random",
+    "human-model",
+    "keyboard",
+    "reckless-ppo",
     "adversarial-ppo",
 )
 WORLD_PRESETS = ("paper-wall", "paper-wall-follow", "room", "warehouse", "corridor", "clutter")
@@ -144,7 +150,9 @@ def build_matrix(
     if int(seed_offset) != seed_offset or seed_offset < 0:
         raise ConfigError(f"seed_offset: expected a non-negative integer, got {seed_offset!r}")
     axes = (
-        _unique(worlds, "worlds"), _unique(faults, "faults"), _unique(shields, "shields"),
+        _unique(worlds, "worlds"),
+        _unique(faults, "faults"),
+        _unique(shields, "shields"),
         _unique(pilots, "pilots"),
     )
     seeds = range(int(seed_offset), int(seed_offset) + int(episodes))

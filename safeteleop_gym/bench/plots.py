@@ -24,8 +24,13 @@ from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 
 from safeteleop_gym.bench.summary import SHIELD_ORDER  # noqa: E402
 
-_SHIELD_COLORS = {"none": "#7f7f7f", "reactive": "#ff7f0e", "px4": "#9467bd", "fastslam": "#1f77b4",
-                  "oracle": "#2ca02c"}
+_SHIELD_COLORS = {
+    "none": "#7f7f7f",
+    "reactive": "#ff7f0e",
+    "px4": "#9467bd",
+    "fastslam": "#1f77b4",
+    "oracle": "#2ca02c",
+}
 _LEVEL_COLORS = {"none": "#1f77b4", "slow": "#e6b000", "stop": "#d62728", "evasive": "#9400d3"}
 
 
@@ -56,8 +61,9 @@ def plot_collision_rates(cells: Sequence[Mapping], path: str | os.PathLike) -> P
     panels = [(w, f) for f in faults for w in worlds]
     nrows, ncols = _grid(len(panels))
     width = max(4.5, 0.35 * len(pilots) * len(shields) + 1.5)
-    fig, axes = plt.subplots(nrows, ncols, squeeze=False, sharey=True,
-                             figsize=(width * ncols, 3.3 * nrows + 0.7))
+    fig, axes = plt.subplots(
+        nrows, ncols, squeeze=False, sharey=True, figsize=(width * ncols, 3.3 * nrows + 0.7)
+    )
     step = 0.8 / max(len(shields), 1)
     index = {(c["pilot"], c["shield"], c["world"], c["faults"]): c for c in cells}
     for k, ax in enumerate(axes.flat):
@@ -76,8 +82,16 @@ def plot_collision_rates(cells: Sequence[Mapping], path: str | os.PathLike) -> P
                 lo.append(100 * (c["collision_rate"] - c["collision_ci_low"]))
                 hi.append(100 * (c["collision_ci_high"] - c["collision_rate"]))
             if xs:
-                ax.errorbar(xs, ys, yerr=[lo, hi], fmt="o", ms=4, capsize=2, color=_color(s, i),
-                            label=s if k == 0 else None)
+                ax.errorbar(
+                    xs,
+                    ys,
+                    yerr=[lo, hi],
+                    fmt="o",
+                    ms=4,
+                    capsize=2,
+                    color=_color(s, i),
+                    label=s if k == 0 else None,
+                )
         ax.set_xticks(range(len(pilots)), pilots, rotation=20, ha="right")
         ax.set_xlim(-0.6, len(pilots) - 0.4)
         ax.set_ylim(-3, 103)
@@ -85,8 +99,12 @@ def plot_collision_rates(cells: Sequence[Mapping], path: str | os.PathLike) -> P
         ax.set_title(w if len(faults) == 1 else f"{w}, faults {f}")
         if k % ncols == 0:
             ax.set_ylabel("collision rate, %")
-    fig.legend(loc="upper center", ncol=len(shields), frameon=False,
-               title="shield (points: rate; bars: Wilson 95 % interval)")
+    fig.legend(
+        loc="upper center",
+        ncol=len(shields),
+        frameon=False,
+        title="shield (points: rate; bars: Wilson 95 % interval)",
+    )
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.75 / (3.3 * nrows + 0.7)))
     path = Path(path)
     fig.savefig(path, dpi=110)
@@ -117,8 +135,14 @@ def plot_clearance(rows: Sequence[Mapping], path: str | os.PathLike, max_m: floa
         for i, s in enumerate(shields):
             x = np.array([r["min_clearance_m"] for r in ok if r["world"] == w and r["shield"] == s], float)
             if x.size:
-                ax.hist(np.clip(x, 0, max_m - 1e-9), bins=bins, histtype="step", lw=1.5, color=_color(s, i),
-                        label=s if col == 0 else None)
+                ax.hist(
+                    np.clip(x, 0, max_m - 1e-9),
+                    bins=bins,
+                    histtype="step",
+                    lw=1.5,
+                    color=_color(s, i),
+                    label=s if col == 0 else None,
+                )
         ax.set_title(w)
         ax.set_xlabel(f"minimum clearance per episode, m (0: collision; last bin: {max_m:g} or more)")
         ax.set_ylabel("episodes" if col % ncols == 0 else "")
@@ -158,12 +182,22 @@ def _draw_map(ax, grid, z: float) -> None:
     img[sl == OCCUPIED] = 1
     x0, y0 = grid.origin[:2]
     x1, y1 = grid.upper[:2]
-    ax.imshow(img.T, origin="lower", extent=(x0, x1, y0, y1), cmap=ListedColormap(["#cfe8cf", "#e39a9a"]),
-              vmin=0, vmax=1, interpolation="nearest", alpha=0.8, zorder=0)
+    ax.imshow(
+        img.T,
+        origin="lower",
+        extent=(x0, x1, y0, y1),
+        cmap=ListedColormap(["#cfe8cf", "#e39a9a"]),
+        vmin=0,
+        vmax=1,
+        interpolation="nearest",
+        alpha=0.8,
+        zorder=0,
+    )
 
 
-def plot_trajectories(flights: Sequence[tuple[str, Mapping[str, Any]]], path: str | os.PathLike,
-                      title: str = "") -> Path:
+def plot_trajectories(
+    flights: Sequence[tuple[str, Mapping[str, Any]]], path: str | os.PathLike, title: str = ""
+) -> Path:
     """Top-down view of example flights.
 
     Parameters
@@ -188,9 +222,16 @@ def plot_trajectories(flights: Sequence[tuple[str, Mapping[str, Any]]], path: st
         for lv, col in _LEVEL_COLORS.items():
             m = levels == lv
             if lv != "none" and m.any():
-                ax.scatter(p[m, 0], p[m, 1], s=6, color=col, zorder=4,
-                           label=f"shield: {lv}" if not any(h.get_label() == f"shield: {lv}"
-                                                            for h in ax.collections) else None)
+                ax.scatter(
+                    p[m, 0],
+                    p[m, 1],
+                    s=6,
+                    color=col,
+                    zorder=4,
+                    label=f"shield: {lv}"
+                    if not any(h.get_label() == f"shield: {lv}" for h in ax.collections)
+                    else None,
+                )
         ax.plot(*p[0, :2], "o", color="k", ms=5, zorder=5)
         ax.plot(*p[-1, :2], "x", color="#d62728" if t.get("collision") else "k", ms=8, mew=2, zorder=5)
     if world is not None:

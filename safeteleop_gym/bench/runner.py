@@ -66,8 +66,12 @@ class InlineRunner:
 
 #: Thread pools each worker may start: one episode per core, so one thread per worker (as Ray
 #: does for its one-CPU tasks; a torch pilot or numba would otherwise oversubscribe the cores).
-_ONE_THREAD = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-               "NUMBA_NUM_THREADS": "1"}
+_ONE_THREAD = {
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+}
 
 
 def _worker_main(conn, fn: EpisodeFn) -> None:
@@ -168,12 +172,18 @@ class ProcessRunner:
                             row = None
                             w.proc.join(5.0)
                         if row is None and not w.proc.is_alive():
-                            row = error_row(w.spec, f"WorkerDied: worker process exited with code "
-                                            f"{w.proc.exitcode} during the episode")
+                            row = error_row(
+                                w.spec,
+                                f"WorkerDied: worker process exited with code "
+                                f"{w.proc.exitcode} during the episode",
+                            )
                             pool[i] = w = self._replace(ctx, fn, w)
                     elif self._overran(w):
-                        row = error_row(w.spec, f"EpisodeTimeout: episode exceeded {self.episode_timeout:g} "
-                                        "s of wall-clock time", wall_time_s=time.monotonic() - w.started)
+                        row = error_row(
+                            w.spec,
+                            f"EpisodeTimeout: episode exceeded {self.episode_timeout:g} s of wall-clock time",
+                            wall_time_s=time.monotonic() - w.started,
+                        )
                         pool[i] = w = self._replace(ctx, fn, w)
                     if row is None:
                         continue
@@ -246,8 +256,12 @@ class RayRunner:
             # beside the driver's script, say), as local worker processes do.
             path = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
             # address="local": always a new instance, never a cluster that happens to run here.
-            ray.init(address="local", num_cpus=self.workers or os.cpu_count(),
-                     runtime_env={"env_vars": {"PYTHONPATH": path}}, **opts)
+            ray.init(
+                address="local",
+                num_cpus=self.workers or os.cpu_count(),
+                runtime_env={"env_vars": {"PYTHONPATH": path}},
+                **opts,
+            )
         else:
             import agents
             import safeteleop_gym
@@ -257,8 +271,9 @@ class RayRunner:
             try:
                 ray.init(address=self.address, runtime_env=code, **opts)
             except Exception as e:  # noqa: BLE001  (ConnectionError, RuntimeError, auth: one clear message)
-                raise BackendError(f"ray: cannot connect to the cluster at {self.address!r}: "
-                                   f"{_last_line(str(e))}") from e
+                raise BackendError(
+                    f"ray: cannot connect to the cluster at {self.address!r}: {_last_line(str(e))}"
+                ) from e
         return True
 
     def run(self, specs: Sequence[EpisodeSpec], fn: EpisodeFn) -> Iterator[dict]:
@@ -294,8 +309,13 @@ class RayRunner:
                 ray.shutdown()
 
 
-def make_runner(workers: int, ray_address: str | None = None, *, use_ray: bool = False,
-                episode_timeout: float | None = None) -> Runner:
+def make_runner(
+    workers: int,
+    ray_address: str | None = None,
+    *,
+    use_ray: bool = False,
+    episode_timeout: float | None = None,
+) -> Runner:
     """The runner for the command line's ``--workers`` and ``--ray [ADDRESS]``.
 
     ``use_ray`` with ``ray_address=None`` is a local Ray instance of ``workers`` CPUs;

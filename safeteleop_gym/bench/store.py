@@ -126,7 +126,8 @@ class EpisodeStore:
         if bad:
             warnings.warn(
                 f"{self.path}: dropped {bad} unreadable line(s) (a run killed mid-write); rewriting it",
-                RuntimeWarning, stacklevel=2,
+                RuntimeWarning,
+                stacklevel=2,
             )
         if bad or len(kept) != len(rows) or self._needs_newline():
             self._rewrite(kept)

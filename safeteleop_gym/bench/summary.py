@@ -26,11 +26,26 @@ CLEARANCE_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 SHIELD_ORDER = ("none", "reactive", "px4", "fastslam", "oracle")
 
 SUMMARY_COLUMNS = (
-    *CELL_FIELDS, "n", "n_errors", "collisions", "collision_rate", "collision_ci_low", "collision_ci_high",
-    "collisions_per_min", "success_rate", "success_ci_low", "success_ci_high", "time_to_goal_s",
-    "time_to_goal_s_median", "mean_speed_mps", "intervention_rate", "mean_command_deviation",
-    *(f"frac_{lv}" for lv in LEVELS), "min_clearance_min_m",
-    *(f"min_clearance_p{round(q * 100):02d}_m" for q in CLEARANCE_QUANTILES), "sim_time_s",
+    *CELL_FIELDS,
+    "n",
+    "n_errors",
+    "collisions",
+    "collision_rate",
+    "collision_ci_low",
+    "collision_ci_high",
+    "collisions_per_min",
+    "success_rate",
+    "success_ci_low",
+    "success_ci_high",
+    "time_to_goal_s",
+    "time_to_goal_s_median",
+    "mean_speed_mps",
+    "intervention_rate",
+    "mean_command_deviation",
+    *(f"frac_{lv}" for lv in LEVELS),
+    "min_clearance_min_m",
+    *(f"min_clearance_p{round(q * 100):02d}_m" for q in CLEARANCE_QUANTILES),
+    "sim_time_s",
 )
 
 
@@ -90,8 +105,12 @@ def summarize(rows: Iterable[Mapping], order: Mapping[str, Sequence[str]] | None
 
     def sort_key(cell: tuple) -> tuple:
         p, s, w, f = cell
-        return (_rank(order.get("world"), w), _rank(order.get("faults"), f),
-                _rank(order.get("pilot"), p), _rank(order.get("shield"), s))
+        return (
+            _rank(order.get("world"), w),
+            _rank(order.get("faults"), f),
+            _rank(order.get("pilot"), p),
+            _rank(order.get("shield"), s),
+        )
 
     out = []
     for cell in sorted(cells, key=sort_key):
@@ -108,10 +127,16 @@ def summarize(rows: Iterable[Mapping], order: Mapping[str, Sequence[str]] | None
         clear = np.array([float(r["min_clearance_m"]) for r in ok if r.get("min_clearance_m") is not None])
         s: dict[str, Any] = dict(zip(CELL_FIELDS, cell, strict=True))
         s.update(
-            n=n, n_errors=len(group) - n, collisions=k,
-            collision_rate=k / n if n else None, collision_ci_low=lo, collision_ci_high=hi,
+            n=n,
+            n_errors=len(group) - n,
+            collisions=k,
+            collision_rate=k / n if n else None,
+            collision_ci_low=lo,
+            collision_ci_high=hi,
             collisions_per_min=round(events) / minutes if minutes > 0 else None,
-            success_rate=wins / n if n else None, success_ci_low=slo, success_ci_high=shi,
+            success_rate=wins / n if n else None,
+            success_ci_low=slo,
+            success_ci_high=shi,
             time_to_goal_s=float(np.mean(ttg)) if ttg else None,
             time_to_goal_s_median=float(np.median(ttg)) if ttg else None,
             mean_speed_mps=_mean(r.get("mean_speed_mps") for r in ok),
@@ -155,8 +180,11 @@ def _rate(c: Mapping) -> str:
 
 def _table(header: Sequence[str], lines: Sequence[Sequence[str]], right_from: int) -> list[str]:
     align = ["---" if i < right_from else "---:" for i in range(len(header))]
-    return ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|",
-            *("| " + " | ".join(line) + " |" for line in lines)]
+    return [
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join(align) + "|",
+        *("| " + " | ".join(line) + " |" for line in lines),
+    ]
 
 
 def markdown(cells: Sequence[Mapping], title: str = "Benchmark summary", notes: Sequence[str] = ()) -> str:
@@ -165,8 +193,11 @@ def markdown(cells: Sequence[Mapping], title: str = "Benchmark summary", notes: 
     n_total = sum(c["n"] for c in cells)
     n_err = sum(c["n_errors"] for c in cells)
     errors = f", {n_err} error rows (excluded)" if n_err else ""
-    out += [f"{n_total} episodes in {len(cells)} cells{errors}. "
-            "Collision rate in % with its Wilson 95 % interval.", ""]
+    out += [
+        f"{n_total} episodes in {len(cells)} cells{errors}. "
+        "Collision rate in % with its Wilson 95 % interval.",
+        "",
+    ]
     out += [f"- {note}" for note in notes]
     if notes:
         out.append("")
@@ -178,26 +209,61 @@ def markdown(cells: Sequence[Mapping], title: str = "Benchmark summary", notes: 
     head = ["world", *(["faults"] if many_faults else []), "pilot", *shields]
     lines = []
     for (w, f, p), by_shield in rows.items():
-        lines.append([w, *([f] if many_faults else []), p,
-                      *(_rate(by_shield[s]) if s in by_shield else "" for s in shields)])
+        lines.append(
+            [
+                w,
+                *([f] if many_faults else []),
+                p,
+                *(_rate(by_shield[s]) if s in by_shield else "" for s in shields),
+            ]
+        )
     out += ["## Collision rate (%) by shield", ""]
     out += _table(head, lines, right_from=len(head) - len(shields))
-    out += ["", "## Every cell", "",
-            "n: episodes; success and intervention in %; time to goal (mean over successes) and "
-            "sim time in s; speed in m/s; clearance (minimum per episode, m) as p5 / median / p95; "
-            "levels: % of steps at slow / stop / evasive.", ""]
-    head = ["world", *(["faults"] if many_faults else []), "pilot", "shield", "n", "collision %",
-            "coll./min", "success %", "time to goal", "speed", "interv. %", "clearance", "slow/stop/evasive"]
+    out += [
+        "",
+        "## Every cell",
+        "",
+        "n: episodes; success and intervention in %; time to goal (mean over successes) and "
+        "sim time in s; speed in m/s; clearance (minimum per episode, m) as p5 / median / p95; "
+        "levels: % of steps at slow / stop / evasive.",
+        "",
+    ]
+    head = [
+        "world",
+        *(["faults"] if many_faults else []),
+        "pilot",
+        "shield",
+        "n",
+        "collision %",
+        "coll./min",
+        "success %",
+        "time to goal",
+        "speed",
+        "interv. %",
+        "clearance",
+        "slow/stop/evasive",
+    ]
     lines = []
     for c in cells:
         clearance = "/".join(_num(c.get(f"min_clearance_p{q}_m")) for q in ("05", "50", "95"))
         levels = "/".join(_pct(c.get(f"frac_{lv}")) for lv in ("slow", "stop", "evasive"))
-        lines.append([
-            c["world"], *([c["faults"]] if many_faults else []), c["pilot"], c["shield"],
-            f"{c['n']}" + (f" (+{c['n_errors']} err)" if c["n_errors"] else ""), _rate(c),
-            _num(c["collisions_per_min"]), _pct(c["success_rate"]), _num(c["time_to_goal_s"], ".1f"),
-            _num(c["mean_speed_mps"]), _pct(c["intervention_rate"]), clearance, levels,
-        ])
+        lines.append(
+            [
+                c["world"],
+                *([c["faults"]] if many_faults else []),
+                c["pilot"],
+                c["shield"],
+                f"{c['n']}" + (f" (+{c['n_errors']} err)" if c["n_errors"] else ""),
+                _rate(c),
+                _num(c["collisions_per_min"]),
+                _pct(c["success_rate"]),
+                _num(c["time_to_goal_s"], ".1f"),
+                _num(c["mean_speed_mps"]),
+                _pct(c["intervention_rate"]),
+                clearance,
+                levels,
+            ]
+        )
     out += _table(head, lines, right_from=4 if many_faults else 3)
     return "\n".join(out) + "\n"
 

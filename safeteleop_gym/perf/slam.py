@@ -423,14 +423,21 @@ def print_experiment(rows: list[dict]) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default="room", help="world preset to fly in (default: room)")
-    parser.add_argument("--source", choices=("env", "synthetic"), default="env",
-                        help="record the flight with the simulator (default) or the analytic caster")
+    parser.add_argument(
+        "--source",
+        choices=("env", "synthetic"),
+        default="env",
+        help="record the flight with the simulator (default) or the analytic caster",
+    )
     parser.add_argument("--seconds", type=float, default=60.0, help="length of the replayed flight, s")
     parser.add_argument("--particles", type=int, nargs="*", help="time only these particle counts")
     parser.add_argument("--resolution", type=float, nargs="*", help="time only these cell sizes, m")
     parser.add_argument("--sweep", metavar="PNG", help="also sweep 10-200 particles x 1-0.1 m; plot to PNG")
-    parser.add_argument("--experiment", action="store_true",
-                        help="run the accuracy study (filter vs dead reckoning, map agreement)")
+    parser.add_argument(
+        "--experiment",
+        action="store_true",
+        help="run the accuracy study (filter vs dead reckoning, map agreement)",
+    )
     parser.add_argument("--seeds", type=int, default=5, help="seeds of the accuracy study")
     parser.add_argument("--json", metavar="PATH", help="write the results as JSON")
     parser.add_argument("--seed", type=int, default=0)

@@ -54,19 +54,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``safeteleop perf soak``."""
     parser.description = __doc__.split("\n\n")[0]
     parser.add_argument("--hours", type=float, default=1.0, help="simulated hours (default 1)")
-    parser.add_argument("--sample-every", type=float, default=60.0, metavar="S",
-                        help="simulated seconds between samples (default 60)")
+    parser.add_argument(
+        "--sample-every",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="simulated seconds between samples (default 60)",
+    )
     parser.add_argument("--world", default="room", help="world preset or file (default room)")
     parser.add_argument("--shield", default="fastslam", help="shield (default fastslam)")
     parser.add_argument("--pilot", default="random", help="pilot (default random)")
     parser.add_argument("--faults", default=None, help="fault profile (default none)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the env and pilot (default 0)")
-    parser.add_argument("--out", default="runs/soak", metavar="DIR",
-                        help="output directory (default runs/soak)")
-    parser.add_argument("--rss-tolerance-mb", type=float, default=20.0,
-                        help="largest RSS growth still called flat, MB (default 20)")
-    parser.add_argument("--time-tolerance", type=float, default=0.25,
-                        help="largest relative step-time growth still called flat (default 0.25)")
+    parser.add_argument(
+        "--out", default="runs/soak", metavar="DIR", help="output directory (default runs/soak)"
+    )
+    parser.add_argument(
+        "--rss-tolerance-mb",
+        type=float,
+        default=20.0,
+        help="largest RSS growth still called flat, MB (default 20)",
+    )
+    parser.add_argument(
+        "--time-tolerance",
+        type=float,
+        default=0.25,
+        help="largest relative step-time growth still called flat (default 0.25)",
+    )
     parser.add_argument("--no-plot", action="store_true", help="write no soak.png")  # fmt: skip
 
 
@@ -242,8 +256,9 @@ def _plot(result: dict[str, Any], path: Path) -> None:
     ax[1].set(xlabel="simulated minutes", ylabel="ms per step", title="step time", ylim=(0, None))
     ax[1].legend()
     st = result["settings"]
-    fig.suptitle(f"soak: {st['hours']:g} h simulated, {st['shield']} shield, {st['pilot']} pilot, "
-                 f"{st['world']}")
+    fig.suptitle(
+        f"soak: {st['hours']:g} h simulated, {st['shield']} shield, {st['pilot']} pilot, {st['world']}"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -279,8 +294,10 @@ def run(args: argparse.Namespace) -> int:
     if v.get("flat_memory") is None:
         print(f"verdict: {v['note']}")
     else:
-        print(f"memory: RSS {v['rss_growth_mb']:+.1f} MB from minutes 5-15 to the last 10 "
-              f"({v['rss_slope_mb_per_hour']:+.1f} MB/h fitted): {'flat' if v['flat_memory'] else 'GROWING'}")
+        print(
+            f"memory: RSS {v['rss_growth_mb']:+.1f} MB from minutes 5-15 to the last 10 "
+            f"({v['rss_slope_mb_per_hour']:+.1f} MB/h fitted): {'flat' if v['flat_memory'] else 'GROWING'}"
+        )
         print(f"step time: CPU {v['cpu_step_growth']:+.1%}, wall {v['wall_step_growth']:+.1%} over the same "
               f"span: {'flat' if v['flat_time'] else 'GROWING'}")  # fmt: skip
     print("wrote " + ", ".join(map(str, paths)))

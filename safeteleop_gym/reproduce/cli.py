@@ -27,15 +27,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = __doc__.split("\n\n")[0]
     parser.add_argument("--out", default="runs/reproduce", help="output directory (default: runs/reproduce)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every experiment (default: 0)")
-    parser.add_argument("--only", default=",".join(EXPERIMENTS),
-                        help=f"comma-separated experiments to run (default: all: {','.join(EXPERIMENTS)})")
+    parser.add_argument(
+        "--only",
+        default=",".join(EXPERIMENTS),
+        help=f"comma-separated experiments to run (default: all: {','.join(EXPERIMENTS)})",
+    )
     parser.add_argument("--runs", type=int, default=10, help="real-world FastSLAM runs (paper: 10)")
-    parser.add_argument("--robustness-seeds", type=int, default=20,
-                        help="seeds over which Table I's pattern is counted (default: 20; 0 to skip)")
-    parser.add_argument("--flight-seeds", type=int, default=5,
-                        help="seeds over which scenarios 1 and 2 are repeated (default: 5; 0 to skip)")
-    parser.add_argument("--quick", action="store_true",
-                        help="smoke test: 2 real-world runs, 3 Table I seeds, 2 flight seeds, no ablation")
+    parser.add_argument(
+        "--robustness-seeds",
+        type=int,
+        default=20,
+        help="seeds over which Table I's pattern is counted (default: 20; 0 to skip)",
+    )
+    parser.add_argument(
+        "--flight-seeds",
+        type=int,
+        default=5,
+        help="seeds over which scenarios 1 and 2 are repeated (default: 5; 0 to skip)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="smoke test: 2 real-world runs, 3 Table I seeds, 2 flight seeds, no ablation",
+    )
     parser.add_argument("--no-figures", action="store_true", help="write the JSON only")
 
 

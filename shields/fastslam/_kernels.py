@@ -800,7 +800,7 @@ def filter_step(
             predict_command(pos, vel, control, dt, fp[FP_TAU], fp[FP_VEL_NOISE:FP_VEL_NOISE + 3],
                             fp[FP_POS_NOISE:FP_POS_NOISE + 3], noise)  # fmt: skip
         else:
-            predict_random_walk(pos, vel, dt, fp[FP_RW_SIGMA:FP_RW_SIGMA + 3], noise)
+            predict_random_walk(pos, vel, dt, fp[FP_RW_SIGMA : FP_RW_SIGMA + 3], noise)
         if prepare_readings(sonar_range, sonar_status, attitude, max_range, codes, ranges):
             rotate_layout(attitude, dirs_body, offs_body, dirs_w, offs_w)
         else:

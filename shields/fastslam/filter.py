@@ -113,8 +113,11 @@ class FastSLAM:
     ) -> None:
         if not isinstance(layout, SensorLayout):
             raise ConfigError(f"layout: must be a SensorLayout, got {type(layout).__name__}")
-        if isinstance(num_particles, bool) or not isinstance(num_particles, (int, np.integer)) \
-                or num_particles < 1:
+        if (
+            isinstance(num_particles, bool)
+            or not isinstance(num_particles, (int, np.integer))
+            or num_particles < 1
+        ):
             raise ConfigError(f"num_particles: must be an integer >= 1, got {num_particles!r}")
         if isinstance(resolution, bool) or not isinstance(resolution, (int, float, np.floating, np.integer)):
             raise ConfigError(f"resolution: must be a positive number of metres, got {resolution!r}")
