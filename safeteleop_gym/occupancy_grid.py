@@ -1,10 +1,23 @@
-"""A 3D grid of cells over the world frame, shared by ground truth and by maps."""
+"""A 3D grid of cells over the world frame, shared by ground truth and by maps, and the map's cell classes.
+
+The classes are those of the paper's eq. 6, as int8 values equal to the sign of a cell's log-odds:
+``P(occ) < 0.5`` (log-odds < 0) is FREE, ``= 0.5`` (log-odds 0, never observed) is UNKNOWN,
+``> 0.5`` is OCCUPIED; so ``np.sign(log_odds).astype(np.int8)`` classifies a map. A ground-truth
+grid classified the same way (the oracle) holds only FREE and OCCUPIED.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+FREE: np.int8 = np.int8(-1)
+UNKNOWN: np.int8 = np.int8(0)
+OCCUPIED: np.int8 = np.int8(1)
+
+CLASS_LETTERS = {int(FREE): "F", int(UNKNOWN): "U", int(OCCUPIED): "O"}
+"""Class -> the letter of ``info["shield"]["cell"]``."""
 
 
 @dataclass(eq=False)
@@ -15,7 +28,7 @@ class OccupancyGrid:
     ----------
     data : ndarray, shape (nx, ny, nz)
         Cell values: boolean occupancy for ground truth, int8 classes
-        (``shields.fastslam.FREE``/``UNKNOWN``/``OCCUPIED``) for a map.
+        (:data:`FREE`/:data:`UNKNOWN`/:data:`OCCUPIED`) for a map.
     origin : ndarray, shape (3,)
         World coordinates (m) of the min corner of cell (0, 0, 0).
     resolution : float

@@ -20,14 +20,13 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from safeteleop_gym.errors import ActionError
-from safeteleop_gym.sensor_frame import SensorFrame
+from safeteleop_gym.action_scales import ActionScales
+from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 
 if TYPE_CHECKING:
     from safeteleop_gym.backends.base import GroundTruth
+    from shields.decision.config import DecisionConfig
 
-LEVELS = ("none", "slow", "stop", "evasive")
-CELLS = ("F", "U", "O")
 _NAN3 = (math.nan, math.nan, math.nan)
 
 
@@ -127,7 +126,8 @@ class Shield(Protocol):
     * ``uses_ground_truth: bool`` and ``observe_truth(truth: GroundTruth) -> None`` — called
       with the simulator's ground truth before each ``reset``/``step`` (the oracle);
     * ``seed(seed: int | None) -> None`` — called by the wrapper's ``reset(seed=...)``;
-    * ``view_state() -> LiveViewState`` — what :mod:`shields.live_view` draws.
+    * ``observe_world(world: World) -> None`` — called after each env reset with the episode's world;
+    * ``view_map()``, ``view_pose()``, ``view_bins()`` — what :mod:`shields.live_view` draws.
     """
 
     name: str
@@ -154,83 +154,24 @@ def observe_truth(shield: Any, truth: GroundTruth | None) -> None:
         shield.observe_truth(truth)
 
 
-@dataclass(frozen=True)
-class ActionScales:
-    """Conversion between actions in ``[-1, 1]^4`` and physical commands (m/s, rad/s).
-
-    ``(vx, vy) = max_speed (ax, ay)``, clipped by its norm to ``max_speed`` as the vehicle does;
-    ``vz = max_vertical_speed az``; ``yaw_rate = max_yaw_rate ar``.
-    """
-
-    max_speed: float
-    max_vertical_speed: float
-    max_yaw_rate: float
-
-    def pilot(
-        self, action: Any
-    ) -> tuple[np.ndarray, list[float], tuple[float, float, float, float], str | None]:
-        """Read a pilot action: ``(as_given, clipped, physical (vx, vy, vz, r), fault)``.
-
-        ``clipped`` is the action clipped into the box (4 floats; zeros for a fault). A
-        non-finite action becomes hover with ``fault`` set. A wrong shape raises
-        :class:`~safeteleop_gym.errors.ActionError`.
-        """
-        try:
-            given = np.array(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ActionError(f"pilot_action: expected 4 numbers, got {action!r}") from None
-        if given.shape != (4,):
-            raise ActionError(f"pilot_action: expected shape (4,), got {given.shape}")
-        ax, ay, az, ar = given.tolist()
-        isf = math.isfinite
-        if not (isf(ax) and isf(ay) and isf(az) and isf(ar)):
-            names = ("vx", "vy", "vz", "yaw_rate")
-            bad = [n for n, x in zip(names, (ax, ay, az, ar), strict=True) if not isf(x)]
-            fault = f"pilot_action: non-finite {', '.join(bad)}; hovering"
-            return given, [0.0, 0.0, 0.0, 0.0], (0.0, 0.0, 0.0, 0.0), fault
-        # Rounded through float32 as the env's action space holds it.
-        clipped = np.array(
-            [1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in (ax, ay, az, ar)], dtype=np.float32
-        ).tolist()
-        ax, ay, az, ar = clipped
-        vx, vy = ax * self.max_speed, ay * self.max_speed
-        h = math.hypot(vx, vy)
-        if h > self.max_speed:
-            vx, vy = vx * self.max_speed / h, vy * self.max_speed / h
-        return given, clipped, (vx, vy, az * self.max_vertical_speed, ar * self.max_yaw_rate), None
-
-    def action(self, vx: float, vy: float, vz: float, yaw_rate: float) -> list[float]:
-        """A physical command as an action in ``[-1, 1]^4`` (4 finite floats, float32-rounded)."""
-        vals = (
-            vx / self.max_speed,
-            vy / self.max_speed,
-            vz / self.max_vertical_speed,
-            yaw_rate / self.max_yaw_rate,
-        )
-        return [
-            float(np.float32(1.0 if x > 1.0 else -1.0 if x < -1.0 else x)) if math.isfinite(x) else 0.0
-            for x in vals
-        ]
-
-
 class ShieldBase:
     """Shared plumbing of the shields in this package (not part of the protocol).
 
-    Holds the :class:`~shields.decision.config.DecisionConfig`, the action scales, the control
-    period and the last frame and decision (for :meth:`view_state` and the live view).
+    Holds the :class:`~shields.decision.config.DecisionConfig`, its action scales
+    (:class:`~safeteleop_gym.action_scales.ActionScales`, the env's when the wrapper builds the
+    shield), the control period and the last frame and decision (what :mod:`shields.live_view`
+    draws, with :meth:`view_map` and :meth:`view_pose`).
     """
 
     name = ""
     uses_ground_truth = False
 
-    def __init__(self, layout, config) -> None:
-        from safeteleop_gym.sensor_frame import SensorLayout
-
+    def __init__(self, layout: SensorLayout, config: DecisionConfig) -> None:
         if not isinstance(layout, SensorLayout):
             raise TypeError(f"layout: expected SensorLayout, got {type(layout).__name__}")
         self.layout = layout
         self.config = config
-        self.scales = ActionScales(config.max_speed, config.max_vertical_speed, config.max_yaw_rate)
+        self.scales: ActionScales = config.action_scales
         self.dt = float(config.dt)
         self.last_frame: SensorFrame | None = None
         self.last_decision: Decision | None = None
@@ -238,26 +179,10 @@ class ShieldBase:
     def seed(self, seed: int | None) -> None:
         """Reseed the shield's randomness (the default shield has none)."""
 
-    def physical(self, action: np.ndarray) -> np.ndarray:
-        """An action as the command the vehicle flies: ``(vx, vy, vz, yaw_rate)`` in m/s, rad/s."""
-        ax, ay, az, ar = (1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in np.asarray(action).tolist())
-        s = self.scales
-        vx, vy = ax * s.max_speed, ay * s.max_speed
-        h = math.hypot(vx, vy)
-        if h > s.max_speed:
-            vx, vy = vx * s.max_speed / h, vy * s.max_speed / h
-        return np.array((vx, vy, az * s.max_vertical_speed, ar * s.max_yaw_rate))
-
     def _remember(self, frame: SensorFrame, decision: Decision) -> Decision:
         self.last_frame = frame
         self.last_decision = decision
         return decision
-
-    def view_state(self):
-        """What the live view draws (:class:`shields.live_view.LiveViewState`)."""
-        from shields.live_view import LiveViewState
-
-        return LiveViewState.from_shield(self)
 
     def view_map(self):
         """The map slice the live view shows, as ``(OccupancyGrid, outside class)`` or None."""

@@ -11,7 +11,7 @@ pilot's world-frame commands need no rotation; only the origin differs from the 
 
 Two choices beyond the paper (``docs/shield.md`` has the measurements behind them):
 
-* frames pass :class:`~shields.decision.floor_echo.FloorEchoFilter` before FastSLAM sees them
+* frames pass :class:`~shields.fastslam.floor_echo.FloorEchoFilter` before FastSLAM sees them
   (``reject_floor_echoes``): echoes a tilted cone gets from the floor carry no obstacle;
 * the current velocity is the weighted mean of the particles' predict-step velocities
   (``velocity_estimate="mean"``); ``"best"`` takes the best particle's, which jumps with it.
@@ -24,12 +24,14 @@ import math
 import numpy as np
 
 from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.occupancy_grid import UNKNOWN
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 from shields.base import Decision, ShieldBase
 from shields.decision.block import DecisionBlock, hover_decision
 from shields.decision.config import DecisionConfig
-from shields.decision.floor_echo import FloorEchoFilter
-from shields.fastslam import UNKNOWN, FastSLAM
+from shields.fastslam import FastSLAM
+from shields.fastslam.floor_echo import FloorEchoFilter
+from shields.registry import register_shield
 
 
 class FastSLAMShield(ShieldBase):
@@ -140,8 +142,11 @@ class FastSLAMShield(ShieldBase):
                 grid, pos, vel, float(frame.attitude[2]), pilot_action, outside=int(UNKNOWN)
             )
         self.last_grid = grid
-        self._control[:] = self.physical(d.applied_action)
+        self._control[:] = self.scales.flown(d.applied_action)
         return self._remember(frame, d)
 
     def view_map(self):
         return (self.last_grid, int(UNKNOWN)) if self.last_grid is not None else None
+
+
+register_shield("fastslam", FastSLAMShield, "the paper's shield: FastSLAM and the decision block")

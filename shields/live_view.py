@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from safeteleop_gym.geometry import rotation
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 
@@ -200,12 +201,6 @@ def _blend(image: np.ndarray, mask: np.ndarray, rgb, alpha: float) -> None:
         image[mask] = (1.0 - alpha) * image[mask] + alpha * np.asarray(rgb, dtype=np.float64)
 
 
-def _rotation(attitude) -> np.ndarray:
-    from shields.reactive import rotation
-
-    return rotation(*(float(x) for x in attitude))
-
-
 def render_live_view(state: LiveViewState, size: int = 480, half_extent: float = 8.0) -> np.ndarray:
     """Draw ``state`` (see the module docstring) as an ``(size, size, 3)`` uint8 image.
 
@@ -246,7 +241,7 @@ def render_live_view(state: LiveViewState, size: int = 480, half_extent: float =
     # Sonar cones (horizontal ones), in the world frame.
     frame = state.frame
     if frame is not None and state.layout is not None and np.all(np.isfinite(frame.attitude)):
-        rot = _rotation(frame.attitude)
+        rot = rotation(*(float(x) for x in frame.attitude))
         for n in range(state.layout.n):
             d_w = rot @ state.layout.directions[n]
             if math.hypot(d_w[0], d_w[1]) < math.sqrt(0.5):

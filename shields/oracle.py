@@ -15,18 +15,18 @@ ground truth (hardware) it hovers and says so in ``fault``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from safeteleop_gym import validation
 from safeteleop_gym.backends.base import GroundTruth
 from safeteleop_gym.errors import ConfigError
-from safeteleop_gym.occupancy_grid import OccupancyGrid
+from safeteleop_gym.occupancy_grid import FREE, OCCUPIED, OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
+from safeteleop_gym.worlds import World
 from shields.base import Decision, ShieldBase
 from shields.decision.block import DecisionBlock, hover_decision
 from shields.decision.config import DecisionConfig
-from shields.fastslam import FREE, OCCUPIED
+from shields.registry import register_shield
 
 
 def truth_classes(world, resolution: float) -> OccupancyGrid:
@@ -54,22 +54,25 @@ class OracleShield(ShieldBase):
     name = "oracle"
     uses_ground_truth = True
 
-    def __init__(self, layout: SensorLayout, world=None, config: DecisionConfig | None = None,
-                 resolution: float = 1.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        layout: SensorLayout,
+        world: World,
+        config: DecisionConfig | None = None,
+        resolution: float = 1.0,
+    ) -> None:
         super().__init__(layout, DecisionConfig() if config is None else config)
-        if world is None or not callable(getattr(world, "occupancy_grid", None)):
-            raise ConfigError("world: the oracle shield needs the World it flies in (world=...)")
-        if not (isinstance(resolution, (int, float)) and math.isfinite(resolution) and resolution > 0):
-            raise ConfigError(f"resolution: must be a positive number of metres, got {resolution!r}")
-        self.resolution = float(resolution)
+        if not isinstance(world, World):
+            raise ConfigError(f"world: the oracle shield needs the World it flies in, got {world!r}")
+        self.resolution = validation.positive("resolution", resolution)
         self.block = DecisionBlock(layout, self.config, name=self.name)
         self._grids: dict[str, OccupancyGrid] = {}
         self.observe_world(world)
         self.truth: GroundTruth | None = None
 
-    def observe_world(self, world) -> None:
+    def observe_world(self, world: World) -> None:
         """Use ``world``'s ground truth from now on (grids are cached per world)."""
-        key = getattr(world, "key", None) or str(id(world))
+        key = world.key
         if key not in self._grids:
             if len(self._grids) > 8:
                 self._grids.clear()
@@ -105,3 +108,6 @@ class OracleShield(ShieldBase):
         if self.truth is None:
             return super().view_pose()
         return np.asarray(self.truth.position, dtype=np.float64), float(self.truth.attitude[2])
+
+
+register_shield("oracle", OracleShield, "upper bound: ground-truth map and pose through the decision block")

@@ -45,11 +45,13 @@ import math
 import numpy as np
 
 from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.geometry import rotation
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 from shields.base import Decision, ShieldBase
 from shields.decision.active_perception import wrap_angle
 from shields.decision.config import DecisionConfig
-from shields.reactive import VelocityModel, rotation
+from shields.reactive import VelocityModel
+from shields.registry import register_shield
 
 RANGE_STREAM_TIMEOUT = 0.5
 """Seconds after which a bin's data is stale (PX4 ``RANGE_STREAM_TIMEOUT_US``)."""
@@ -291,9 +293,12 @@ class PX4Shield(ShieldBase):
             speed_limit=limit if length > 1e-3 else math.inf,
             velocity=vc,
         )
-        self._velocity.advance(self.physical(d.applied_action), self.dt)
+        self._velocity.advance(self.scales.flown(d.applied_action), self.dt)
         return self._remember(frame, d)
 
     def view_bins(self) -> tuple[np.ndarray, np.ndarray]:
         """Body-frame bin angles (rad, counter-clockwise from forward) and distances (m, inf: no data)."""
         return self._bin_dirs_body.copy(), self.distances.copy()
+
+
+register_shield("px4", PX4Shield, "PX4 Collision Prevention's bin-based velocity limiting")

@@ -25,25 +25,13 @@ import math
 
 import numpy as np
 
+from safeteleop_gym.geometry import rotation
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 from shields.base import Decision, ShieldBase
 from shields.decision.active_perception import INACTIVE
 from shields.decision.block import MIN_SPEED, arbitrate, finish, hover_decision
 from shields.decision.config import DecisionConfig
-
-
-def rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Body -> world rotation ``Rz(yaw) Ry(pitch) Rx(roll)``."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
+from shields.registry import register_shield
 
 
 class VelocityModel:
@@ -119,7 +107,8 @@ class ReactiveShield(ShieldBase):
 
     def step(self, frame: SensorFrame, pilot_action) -> Decision:
         c = self.config
-        given, clipped, pilot, fault = self.scales.pilot(pilot_action)
+        command = self.scales.pilot(pilot_action)
+        given, pilot = command.given, command.physical
         vc = self._velocity.estimate(frame)
         att = frame.attitude
         if not (np.all(np.isfinite(att)) and np.all(np.isfinite(vc))):
@@ -146,8 +135,18 @@ class ReactiveShield(ShieldBase):
         arb = arbitrate(c.classifier, c.evasive_speed, vp, (vc[0], vc[1], vc[2]), d_p, d_c, along)
         distance, cell = (d_p, cell_p) if sp > MIN_SPEED else (d_c, cell_c)
         d = finish(
-            self.name, self.scales, given, clipped, fault, arb, INACTIVE, distance, cell,
-            (math.nan, math.nan, math.nan), vc, c.max_vertical_speed,
-        )  # fmt: skip
-        self._velocity.advance(self.physical(d.applied_action), self.dt)
+            self.name,
+            self.scales,
+            command,
+            arb,
+            perception=INACTIVE,
+            distance=distance,
+            cell=cell,
+            position=(math.nan, math.nan, math.nan),
+            velocity=vc,
+        )
+        self._velocity.advance(self.scales.flown(d.applied_action), self.dt)
         return self._remember(frame, d)
+
+
+register_shield("reactive", ReactiveShield, "the paper's baseline: the reading facing the motion, no map")

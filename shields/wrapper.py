@@ -13,29 +13,26 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from safeteleop_gym.envs.quadrotor import QuadrotorEnv
 from safeteleop_gym.errors import ConfigError
 from shields.base import Decision, Shield, observe_truth, uses_ground_truth
-from shields.registry import make_shield, shield_names
+from shields.registry import make_shield, shield_parameters
 
 
-def _env_scales(base: Any) -> dict[str, Any]:
-    """The action scales, period and vehicle of the env, as decision-block parameters."""
-    out: dict[str, Any] = {}
-    backend = getattr(base, "backend", None)
-    limits = getattr(backend, "command_limits", None)
-    max_speed = getattr(base, "max_speed", None)
-    if limits is not None:
-        out["max_speed"] = float(max_speed if max_speed is not None else limits[0])
-        out["max_vertical_speed"] = float(limits[1])
-        out["max_yaw_rate"] = float(limits[2])
-    elif max_speed is not None:
-        out["max_speed"] = float(max_speed)
-    if getattr(base, "dt", None) is not None:
-        out["dt"] = float(base.dt)
-    params = getattr(backend, "params", None)
-    if params is not None and callable(getattr(params, "braking_distance", None)):
-        out["vehicle"] = params
-    return out
+def env_context(base: QuadrotorEnv) -> dict[str, Any]:
+    """What a shield built for ``base`` may take from it: the action scales, ``dt``, the vehicle
+    (its braking model) and the world."""
+    scales = base.action_scales
+    context: dict[str, Any] = {
+        "max_speed": scales.max_speed,
+        "max_vertical_speed": scales.max_vertical_speed,
+        "max_yaw_rate": scales.max_yaw_rate,
+        "dt": base.dt,
+        "world": base.world,
+    }
+    if base.backend.params is not None:
+        context["vehicle"] = base.backend.params
+    return context
 
 
 class ShieldWrapper(gym.Wrapper):
@@ -44,15 +41,15 @@ class ShieldWrapper(gym.Wrapper):
     Parameters
     ----------
     env : gymnasium.Env
-        A SafeTeleop env (its ``unwrapped`` has a ``backend`` with the sonar ``layout``) whose
-        action space is ``Box(-1, 1, (4,))``.
+        A SafeTeleop env (a :class:`~safeteleop_gym.envs.quadrotor.QuadrotorEnv` inside its
+        wrappers) whose action space is ``Box(-1, 1, (4,))``.
     shield : str or Shield
-        A name of :func:`~shields.make_shield` (``"none"``, ``"reactive"``, ``"fastslam"``,
-        ``"oracle"``, ``"px4"``), or a :class:`~shields.Shield` instance, used as is.
+        A name of :func:`~shields.shield_names`, or a :class:`~shields.Shield` instance, used as is.
     **params
-        Parameters of the named shield. The env's action scales (``max_speed``,
-        ``max_vertical_speed``, ``max_yaw_rate``), ``dt`` and vehicle are filled in unless given;
-        ``oracle`` also gets the env's ``world``.
+        Parameters of the named shield. What the env knows (:func:`env_context`: its
+        ``action_scales`` as ``max_speed``, ``max_vertical_speed``, ``max_yaw_rate``; ``dt``; the
+        backend's vehicle; the ``world``) is filled in for each parameter the shield takes, unless
+        given.
 
     Notes
     -----
@@ -85,25 +82,16 @@ class ShieldWrapper(gym.Wrapper):
         if not (isinstance(space, gym.spaces.Box) and space.shape == (4,)):
             raise ConfigError(f"env: expected an action space Box(-1, 1, (4,)), got {space}")
         base = env.unwrapped
-        layout = getattr(base, "layout", None) or getattr(getattr(base, "backend", None), "layout", None)
+        if not isinstance(base, QuadrotorEnv):
+            raise ConfigError(f"env: expected a SafeTeleop env (a QuadrotorEnv), got {type(base).__name__}")
         if isinstance(shield, str):
-            if shield not in shield_names():
-                raise ConfigError(
-                    f"shield: unknown shield {shield!r}; choose one of {', '.join(shield_names())}"
-                )
-            if layout is None:
-                raise ConfigError("env: has no sonar layout (env.unwrapped.layout or .backend.layout)")
-            for key, value in _env_scales(base).items():
-                params.setdefault(key, value)
-            if shield == "oracle" and "world" not in params:
-                world = getattr(base, "world", None)
-                if world is None:
-                    raise ConfigError(
-                        "world: the 'oracle' shield needs the env's world (env.unwrapped.world)"
-                    )
-                params["world"] = world
-            shield_obj = make_shield(shield, layout, **params)
-        elif callable(getattr(shield, "step", None)) and callable(getattr(shield, "reset", None)):
+            # Everything the env knows and the shield takes by name, unless given.
+            accepted = shield_parameters(shield)
+            for key, value in env_context(base).items():
+                if key in accepted:
+                    params.setdefault(key, value)
+            shield_obj = make_shield(shield, base.layout, **params)
+        elif isinstance(shield, Shield):
             if params:
                 raise ConfigError(
                     f"{sorted(params)[0]}: parameters are for a shield given by name, not a Shield instance"
@@ -123,16 +111,14 @@ class ShieldWrapper(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         if seed is not None and callable(getattr(self.shield, "seed", None)):
             self.shield.seed(int(seed))
-        world = getattr(self.env.unwrapped, "world", None)
-        if world is not None and callable(getattr(self.shield, "observe_world", None)):
-            self.shield.observe_world(world)
+        # Optional members of the Shield protocol (shields.base.Shield).
+        if callable(getattr(self.shield, "observe_world", None)):
+            self.shield.observe_world(self.env.unwrapped.world)
         self._truth()
         self._frame = info["sensors"]
         self.shield.reset(self._frame)
         self.last_decision = None
-        info["shield"] = Decision(
-            shield=getattr(self.shield, "name", ""), applied_action=np.zeros(4, np.float32)
-        ).as_info()
+        info["shield"] = Decision(shield=self.shield.name, applied_action=np.zeros(4, np.float32)).as_info()
         return obs, info
 
     def step(self, action):
@@ -152,9 +138,7 @@ class ShieldWrapper(gym.Wrapper):
 
     def _truth(self) -> None:
         if uses_ground_truth(self.shield):
-            backend = getattr(self.env.unwrapped, "backend", None)
-            truth = backend.ground_truth() if backend is not None else None
-            observe_truth(self.shield, truth)
+            observe_truth(self.shield, self.env.unwrapped.backend.ground_truth())
 
     # ------------------------------------------------------------------ rendering
 

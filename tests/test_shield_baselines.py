@@ -10,7 +10,7 @@ import pytest
 import shields
 from safeteleop_gym.sensor_frame import SensorFrame, SonarStatus
 from safeteleop_gym.sensors.presets import load_sensors
-from shields.decision.floor_echo import FloorEchoFilter
+from shields.fastslam.floor_echo import FloorEchoFilter
 from shields.px4 import RANGE_STREAM_TIMEOUT, max_speed_from_distance
 
 LAYOUT = load_sensors("paper-sim")[0]  # front, left, back, right, up, down

@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 
 from agents.base import Pilot
+from safeteleop_gym.shield_info import THREAT_LEVELS
 
 ENV_ID = "SafeTeleop/Quadrotor-v0"
 _PILOT_STREAM = 0x50494C54  # "PILT": the same salt as the benchmark's pilot seeds
-LEVELS = ("none", "slow", "stop", "evasive")
 IMPACT_FIELDS = (
     "impact_speed_mps",
     "impact_vz_mps",
@@ -108,7 +108,10 @@ def _impact(
     before = history[-1] if history else {}
     shield = before.get("shield") or {}
     last = [h.get("shield") or {} for h in history[-int(round(1.0 / dt)) :]]
-    levels = [LEVELS.index(s.get("level", "none")) if s.get("level", "none") in LEVELS else 0 for s in last]
+    levels = [
+        THREAT_LEVELS.index(s.get("level", "none")) if s.get("level", "none") in THREAT_LEVELS else 0
+        for s in last
+    ]
     obstacle, height = _struck(world, np.asarray(info.get("position", np.full(3, np.nan)), dtype=np.float64))
     return {
         "impact_speed_mps": float(np.linalg.norm(v)),
@@ -120,7 +123,7 @@ def _impact(
         "impact_level": str(shield.get("level", "n/a")),
         "impact_cell": str(shield.get("cell", "n/a")),
         "impact_distance_m": float(shield.get("distance", math.nan)),
-        "worst_level_1s": LEVELS[max(levels)] if levels else "n/a",
+        "worst_level_1s": THREAT_LEVELS[max(levels)] if levels else "n/a",
         "overrides_1s": int(sum(bool(s.get("overridden")) for s in last)),
         "time_s": float(info.get("t", math.nan)),
     }

@@ -52,6 +52,7 @@ import numpy as np
 
 from safeteleop_gym.backends.base import GroundTruth
 from safeteleop_gym.backends.mavlink import resolve_layout
+from safeteleop_gym.backends.registry import register_backend
 from safeteleop_gym.backends.streamed_setpoint import StreamedSetpoint
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
@@ -573,3 +574,6 @@ class CrazyflieBackend(StreamedSetpoint):
             # As cflib's MotionCommander does: lowest priority for the low-level set-points, so the
             # firmware's watchdog does not fire once streaming stops.
             self.cf.commander.send_notify_setpoint_stop()
+
+
+register_backend("crazyflie", CrazyflieBackend, "a Crazyflie with the Multi-ranger deck, through cflib")

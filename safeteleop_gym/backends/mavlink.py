@@ -48,6 +48,7 @@ import numpy as np
 
 from safeteleop_gym.backends import mavlink_frames as mf
 from safeteleop_gym.backends.base import GroundTruth
+from safeteleop_gym.backends.registry import register_backend
 from safeteleop_gym.backends.streamed_setpoint import StreamedSetpoint
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
@@ -778,3 +779,6 @@ class MavlinkBackend(StreamedSetpoint):
         self._require(
             self.command_long(MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan), "land"
         )
+
+
+register_backend("mavlink", MavlinkBackend, "a MAVLink autopilot (PX4, ArduPilot) or safeteleop sitl")

@@ -25,13 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from safeteleop_gym.backends.base import GroundTruth
+from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
 from safeteleop_gym.backends.flight_log import Episode, FlightLog, decisions_equal, read_flight_log
+from safeteleop_gym.backends.registry import register_backend
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame
 
 
-class ReplayBackend:
+class ReplayBackend(VehicleBackend):
     """Play the frames of a flight log back as a :class:`~safeteleop_gym.backends.base.VehicleBackend`.
 
     Parameters
@@ -197,3 +198,6 @@ def replay_episode(path: str | Path, episode: int = 0, **make_kwargs: Any) -> di
     if len(decisions) != len(ep.shield):
         mismatches.append(min(len(decisions), len(ep.shield)) + 1)
     return {"decisions": decisions, "logged": ep.shield, "mismatches": mismatches, "steps": len(decisions)}
+
+
+register_backend("replay", ReplayBackend, "the sensor frames of a flight log, played back")

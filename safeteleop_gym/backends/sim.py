@@ -31,8 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from safeteleop_gym.backends.base import GroundTruth
+from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
 from safeteleop_gym.backends.pybullet_world import PyBulletWorld
+from safeteleop_gym.backends.registry import register_backend
 from safeteleop_gym.errors import ActionError, ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame
 from safeteleop_gym.sensors import _kernels
@@ -82,7 +83,7 @@ def _params(vehicle: Any, max_speed: float | None) -> QuadrotorParams:
     return params
 
 
-class SimBackend:
+class SimBackend(VehicleBackend):
     """A simulated quadrotor with sonars, altimeter and IMU in a PyBullet world.
 
     Implements :class:`~safeteleop_gym.backends.base.VehicleBackend`.
@@ -380,3 +381,6 @@ class SimBackend:
             velocity=velocity,
             layout=self.layout,
         )
+
+
+register_backend("sim", SimBackend, "the PyBullet simulator: numba rigid body, sonar cones, ground truth")

@@ -13,11 +13,12 @@ import time
 
 import numpy as np
 
+from safeteleop_gym.backends.base import VehicleBackend
 from safeteleop_gym.sensor_frame import SensorFrame
 
 
-class StreamedSetpoint:
-    """Mixin of :class:`MavlinkBackend` and :class:`CrazyflieBackend`.
+class StreamedSetpoint(VehicleBackend):
+    """The base of :class:`MavlinkBackend` and :class:`CrazyflieBackend`.
 
     The class using it owns ``dt`` (s), ``_lock`` (a ``threading.Lock``), ``_check_open()`` and
     ``_frame(now) -> SensorFrame``; it calls :meth:`_start_clock` (under the lock) when a flight

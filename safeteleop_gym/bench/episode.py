@@ -42,9 +42,9 @@ from typing import Any
 import numpy as np
 
 from safeteleop_gym.bench.matrix import DEFAULT_DT, EpisodeSpec
+from safeteleop_gym.shield_info import THREAT_LEVELS
 
 ENV_ID = "SafeTeleop/Quadrotor-v0"
-LEVELS = ("none", "slow", "stop", "evasive")
 METRIC_KEYS = (
     "collision",
     "success",
@@ -56,7 +56,7 @@ METRIC_KEYS = (
     "mean_speed_mps",
     "collisions_per_min",
     "time_to_goal_s",
-    *(f"frac_{lv}" for lv in LEVELS),
+    *(f"frac_{lv}" for lv in THREAT_LEVELS),
     "mean_command_deviation",
 )
 #: Salt that separates the pilot's random stream from the environment's (both derive from ``seed``).
@@ -99,7 +99,7 @@ class EpisodeStats:
         self.first_success_step: int | None = None
         self.min_clearance = math.inf
         self.overridden = 0
-        self.level_counts = dict.fromkeys(LEVELS, 0)
+        self.level_counts = dict.fromkeys(THREAT_LEVELS, 0)
         self.deviation_sum = 0.0
         self.speed_sum = 0.0
         self.speed_n = 0
@@ -182,7 +182,7 @@ class EpisodeStats:
             "collisions_per_min": self.collision_events / (sim_time / 60.0) if sim_time > 0 else 0.0,
             "time_to_goal_s": None if self.first_success_step is None else self.first_success_step * self.dt,
         }
-        for lv in LEVELS:
+        for lv in THREAT_LEVELS:
             out[f"frac_{lv}"] = self.level_counts[lv] / n
         out["mean_command_deviation"] = self.deviation_sum / n
         return out

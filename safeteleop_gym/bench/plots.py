@@ -173,7 +173,7 @@ def _draw_world(ax, world) -> None:
 
 
 def _draw_map(ax, grid, z: float) -> None:
-    from shields.fastslam.classes import FREE, OCCUPIED
+    from safeteleop_gym.occupancy_grid import FREE, OCCUPIED
 
     k = int(np.clip(np.floor((z - grid.origin[2]) / grid.resolution), 0, grid.shape[2] - 1))
     sl = np.asarray(grid.data[:, :, k])

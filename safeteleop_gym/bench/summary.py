@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from safeteleop_gym.bench.episode import LEVELS
+from safeteleop_gym.shield_info import THREAT_LEVELS
 
 Z_95 = 1.959963984540054  # standard normal quantile 0.975
 CELL_FIELDS = ("pilot", "shield", "world", "faults")
@@ -42,7 +42,7 @@ SUMMARY_COLUMNS = (
     "mean_speed_mps",
     "intervention_rate",
     "mean_command_deviation",
-    *(f"frac_{lv}" for lv in LEVELS),
+    *(f"frac_{lv}" for lv in THREAT_LEVELS),
     "min_clearance_min_m",
     *(f"min_clearance_p{round(q * 100):02d}_m" for q in CLEARANCE_QUANTILES),
     "sim_time_s",
@@ -145,7 +145,7 @@ def summarize(rows: Iterable[Mapping], order: Mapping[str, Sequence[str]] | None
             min_clearance_min_m=float(clear.min()) if clear.size else None,
             sim_time_s=_mean(r.get("sim_time_s") for r in ok),
         )
-        for lv in LEVELS:
+        for lv in THREAT_LEVELS:
             s[f"frac_{lv}"] = _mean(r.get(f"frac_{lv}") for r in ok)
         for q in CLEARANCE_QUANTILES:
             s[f"min_clearance_p{round(q * 100):02d}_m"] = float(np.quantile(clear, q)) if clear.size else None

@@ -8,7 +8,6 @@ from typing import Any
 
 import gymnasium as gym
 
-from safeteleop_gym.backends.hooks import wrap_recorder
 from safeteleop_gym.envs.quadrotor import QuadrotorEnv
 from safeteleop_gym.errors import ConfigError
 
@@ -35,7 +34,12 @@ def make_env(
     **env_kwargs
         The arguments of :class:`QuadrotorEnv`.
     """
-    return wrap_recorder(_make_shielded(shield, shield_kwargs, env_kwargs), record)
+    env = _make_shielded(shield, shield_kwargs, env_kwargs)
+    if record is None:
+        return env
+    from safeteleop_gym.backends.flight_log import FlightRecorder
+
+    return FlightRecorder(env, record)
 
 
 def _make_shielded(shield: Any, shield_kwargs: Mapping[str, Any] | None, env_kwargs: dict) -> gym.Env:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -11,62 +10,19 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from safeteleop_gym import validation
+from safeteleop_gym.action_scales import ActionScales
 from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
-from safeteleop_gym.backends.hooks import HARDWARE_BACKENDS, check_link
+from safeteleop_gym.backends.registry import backend_names, make_backend
 from safeteleop_gym.envs.observation import ObservationLayout
 from safeteleop_gym.envs.tasks import StepOutcome, make_task
 from safeteleop_gym.errors import ActionError, ConfigError
 from safeteleop_gym.faults import FaultConfig, FaultInjector, resolve_faults
 from safeteleop_gym.sensor_frame import SensorFrame
-from safeteleop_gym.vehicle.params import QuadrotorParams
 from safeteleop_gym.worlds import World, load_world
-
-BACKENDS: dict[str, str] = {
-    "sim": "safeteleop_gym.backends.sim:SimBackend",
-    **HARDWARE_BACKENDS,
-}
-"""Backend name -> ``"module:Class"``, imported when used. Each class is built as
-``Class(world=World, sensors=spec, dt=s, max_speed=m/s, render_mode=mode, **backend_kwargs)`` and
-must implement :class:`~safeteleop_gym.backends.base.VehicleBackend`."""
 
 RENDER_MODES = ("human", "rgb_array")
 _T_EPS = 1e-9  # s: tolerance when comparing simulated time with the time limit
-
-
-def _positive(value: Any, name: str) -> float:
-    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
-    if not (ok and math.isfinite(float(value)) and float(value) > 0):
-        raise ConfigError(f"{name}: must be a positive number, got {value!r}")
-    return float(value)
-
-
-def make_backend(
-    name: str,
-    *,
-    world: World,
-    sensors: Any,
-    dt: float,
-    max_speed: float,
-    render_mode: str | None,
-    backend_kwargs: Mapping[str, Any] | None = None,
-) -> VehicleBackend:
-    """Build the backend registered as ``name`` in :data:`BACKENDS`."""
-    if not isinstance(name, str) or name not in BACKENDS:
-        raise ConfigError(
-            f"backend: must be one of {', '.join(map(repr, BACKENDS))} (or a VehicleBackend), got {name!r}"
-        )
-    kwargs = dict(backend_kwargs or {})
-    for key in ("world", "sensors", "dt", "max_speed", "render_mode"):
-        if key in kwargs:
-            raise ConfigError(f"backend_kwargs.{key}: set it as the env's own argument {key}=")
-    module, cls_name = BACKENDS[name].split(":")
-    cls = getattr(importlib.import_module(module), cls_name)
-    try:
-        return cls(
-            world=world, sensors=sensors, dt=dt, max_speed=max_speed, render_mode=render_mode, **kwargs
-        )
-    except TypeError as e:
-        raise ConfigError(f"backend_kwargs: not accepted by the {name!r} backend ({e})") from None
 
 
 class QuadrotorEnv(gym.Env):
@@ -174,16 +130,18 @@ class QuadrotorEnv(gym.Env):
     env = gym.make("SafeTeleop/Quadrotor-v0", world="room", task="goal", sensors="paper-sim")
     ```
 
-    * ``world`` (default ``"room"``): a preset (``paper-wall``, ``paper-wall-follow``, ``room``,
-      ``warehouse``, ``corridor``, ``clutter``), a YAML/JSON file, a dict of the world schema,
-      or a ``World``.
+    * ``world`` (default ``"room"``): a registered preset
+      (:func:`~safeteleop_gym.worlds.world_names`: ``paper-wall``, ``room``, ``clutter``, ...), a
+      YAML/JSON file, a dict of the world schema, or a ``World``.
     * ``task`` (``"goal"``): ``"goal"`` or ``"free"``.
-    * ``sensors`` (``"paper-sim"``): ``"paper-sim"``, ``"paper-real"``, ``"multiranger"`` or a
-      dict (schema in :mod:`safeteleop_gym.sensors.presets`).
-    * ``shield`` (``None``; ``gym.make`` only): ``None``/``"none"``, a shield name or a
-      ``shields.Shield``; wraps the env in ``shields.ShieldWrapper``.
+    * ``sensors`` (``"paper-sim"``): a registered suite
+      (:func:`~safeteleop_gym.sensors.sensor_names`: ``paper-sim``, ``paper-real``,
+      ``multiranger``) or a dict (schema in :mod:`safeteleop_gym.sensors.presets`).
+    * ``shield`` (``None``; ``gym.make`` only): ``None``/``"none"``, a registered shield name
+      (``shields.shield_names()``) or a ``shields.Shield``; wraps the env in ``shields.ShieldWrapper``.
     * ``shield_kwargs`` (``None``; ``gym.make`` only): keyword arguments of the shield.
-    * ``backend`` (``"sim"``): a name in :data:`BACKENDS`, or a ``VehicleBackend`` instance.
+    * ``backend`` (``"sim"``): a registered name (``sim``, ``mavlink``, ``crazyflie``, ``replay``;
+      :func:`~safeteleop_gym.backends.registry.backend_names`), or a ``VehicleBackend`` instance.
     * ``backend_kwargs`` (``None``): extra arguments of the backend; for ``"sim"``: ``vehicle``
       (a ``QuadrotorParams`` or a dict of its fields), ``render_size`` (width, height).
     * ``render_mode`` (``None``): ``"rgb_array"`` (a chase-camera image, headless) or
@@ -228,11 +186,13 @@ class QuadrotorEnv(gym.Env):
         self.faults = resolve_faults(faults)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ConfigError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
-        self.dt = _positive(dt, "dt")
-        self.max_speed = _positive(max_speed, "max_speed")
+        self.dt = validation.positive("dt", dt)
+        self.max_speed = validation.positive("max_speed", max_speed)
         self.render_mode = render_mode
         self.task = make_task(task)
-        self.time_limit = self.task.time_limit if time_limit is None else _positive(time_limit, "time_limit")
+        self.time_limit = (
+            self.task.time_limit if time_limit is None else validation.positive("time_limit", time_limit)
+        )
         template = load_world(world)
         if self.task.name == "goal" and template.goal is None:
             raise ConfigError(
@@ -256,23 +216,20 @@ class QuadrotorEnv(gym.Env):
             self.backend = backend
         else:
             raise ConfigError(
-                f"backend: expected a name in {sorted(BACKENDS)} or a VehicleBackend, got {backend!r}"
+                f"backend: expected one of {', '.join(backend_names())} or a VehicleBackend, got {backend!r}"
             )
         if not math.isclose(self.backend.dt, self.dt):
             raise ConfigError(f"dt: the backend runs at {self.backend.dt} s, not {self.dt} s")
 
         self.layout = self.backend.layout
-        noise_std = getattr(getattr(self.backend, "sensor_config", None), "noise_std", None)
         # Re-seeded from np_random at every reset; the seed here is never used.
+        noise_std = None if self.backend.sensor_config is None else self.backend.sensor_config.noise_std
         self._faults = FaultInjector(self.faults, 0, dt=self.dt, layout=self.layout, noise_std=noise_std)
-        defaults = QuadrotorParams()
-        limits = getattr(
-            self.backend,
-            "command_limits",
-            (self.max_speed, defaults.max_vertical_speed, defaults.max_yaw_rate),
-        )
-        self._scale = np.array([self.max_speed, self.max_speed, limits[1], limits[2]], dtype=np.float64)
-        self._obs = ObservationLayout(self.layout, float(getattr(self.backend, "altitude_max", 10.0)))
+        _, vertical, yaw_rate = self.backend.command_limits
+        self.action_scales = ActionScales(self.max_speed, vertical, yaw_rate)
+        """What an action means (:class:`~safeteleop_gym.action_scales.ActionScales`): shields, pilots
+        and the flight recorder read it here."""
+        self._obs = ObservationLayout(self.layout, float(self.backend.altitude_max))
         self.obs_layout: dict[str, slice] = dict(self._obs.slices)
         self.observation_space = self._obs.space
         self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(4,), dtype=np.float32)
@@ -303,12 +260,11 @@ class QuadrotorEnv(gym.Env):
     def step(self, action):
         a = _check_action(action)
         np.clip(a, -1.0, 1.0, out=a)
-        self.backend.send_command(a * self._scale)
+        self.backend.send_command(self.action_scales.command(a))
         frame = self._faults.apply(self.backend.read_frame())
         truth = self.backend.ground_truth()
         outcome = self.task.step(truth if truth is not None else _unknown_truth())
-        # On link loss check_link has commanded a hold; the episode ends (DESIGN: info["link_lost"]).
-        link_lost = check_link(self.backend)
+        link_lost = self._check_link()
         truncated = not outcome.terminated and (link_lost or frame.t >= self.time_limit - _T_EPS)
         self._last_action = a
         obs, info = self._observe(frame, truth, outcome)
@@ -321,8 +277,7 @@ class QuadrotorEnv(gym.Env):
         """``rgb_array``: a chase-camera image (H, W, 3) uint8; ``human``: update the GUI; else None."""
         if self.render_mode is None or self._closed:
             return None
-        render = getattr(self.backend, "render", None)
-        return render() if render is not None else None
+        return self.backend.render()
 
     def close(self) -> None:
         """Release the backend; calling it again is harmless."""
@@ -335,8 +290,22 @@ class QuadrotorEnv(gym.Env):
     @property
     def world(self) -> World:
         """The world of the current episode (a procedural world as realized at the last reset)."""
-        world = getattr(self.backend, "world", None)
+        world = self.backend.world
         return world if world is not None else self._template
+
+    def _check_link(self) -> bool:
+        """Whether the backend lost its link; then a hold is commanded and the episode truncated.
+
+        The MAVLink and Crazyflie backends already hold by themselves once the loss is latched; the
+        explicit zero set-point also covers a link that comes back before the episode is reset.
+        """
+        if not self.backend.link_lost:
+            return False
+        try:
+            self.backend.send_command(np.zeros(4))
+        except Exception:  # a dead link may refuse even that; the backend's own hold stands
+            pass
+        return True
 
     def _observe(self, frame: SensorFrame, truth: GroundTruth | None, outcome: StepOutcome):
         if truth is None:
@@ -365,8 +334,14 @@ class QuadrotorEnv(gym.Env):
 def _unknown_truth() -> GroundTruth:
     """What the env reports where the backend knows no ground truth (hardware)."""
     nan3 = np.full(3, np.nan)
-    return GroundTruth(position=nan3, velocity=nan3, attitude=nan3, collision=False, min_clearance=math.nan,
-                       out_of_bounds=False)  # fmt: skip
+    return GroundTruth(
+        position=nan3,
+        velocity=nan3,
+        attitude=nan3,
+        collision=False,
+        min_clearance=math.nan,
+        out_of_bounds=False,
+    )
 
 
 def _check_action(action: Any) -> np.ndarray:

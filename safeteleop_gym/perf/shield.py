@@ -30,8 +30,7 @@ TARGET_RTF = 120.0
 
 def synthetic_map(resolution: float = 1.0, half_cells: int = 8):
     """A map window like the fastslam shield's: free room, walls, pillars, unknown beyond, int8."""
-    from safeteleop_gym.occupancy_grid import OccupancyGrid
-    from shields.fastslam import FREE, OCCUPIED, UNKNOWN
+    from safeteleop_gym.occupancy_grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
     n = 2 * half_cells + 1
     data = np.full((n, n, n), UNKNOWN, dtype=np.int8)

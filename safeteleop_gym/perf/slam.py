@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from safeteleop_gym.geometry import rotation
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 
 TARGETS = {
@@ -93,16 +94,6 @@ def cast_rays(world, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
             hit = ~miss_side & (near <= far) & (far >= 0)
             best = np.minimum(best, np.where(hit, np.maximum(near, 0.0), np.inf))
     return best
-
-
-def _rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))  # fmt: skip
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])  # fmt: skip
 
 
 def _cone(fov: float) -> np.ndarray:
@@ -174,9 +165,9 @@ def synthetic_flight(world, layout: SensorLayout, seconds: float = 60.0, dt: flo
         v = u + (v - u) * a_
         yaw += yaw_rate * dt
         # Accelerating tilts the vehicle: pitch forward along the acceleration (small angles, g = 9.81).
-        ab = _rotation(0, 0, -yaw) @ acc
+        ab = rotation(0, 0, -yaw) @ acc
         att = np.array([-math.atan2(ab[1], 9.81), math.atan2(ab[0], 9.81), yaw])
-        r = _rotation(*att)
+        r = rotation(*att)
         origins, dirs, owner = [], [], []
         for s in range(layout.n):
             origin = x + r @ layout.positions[s]
@@ -352,7 +343,7 @@ def map_agreement(slam, world) -> tuple[float, int]:
     """Share of the best particle's observed cells whose class matches ground truth, and their count.
 
     Ground truth is ``world.occupancy_grid`` on the map's own grid (same origin and shape)."""
-    from shields.fastslam import OCCUPIED, UNKNOWN
+    from safeteleop_gym.occupancy_grid import OCCUPIED, UNKNOWN
 
     grid = slam.map_classes()
     truth = world.occupancy_grid(grid.resolution, origin=grid.origin, shape=grid.shape).data

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from safeteleop_gym.backends.pybullet_world import PyBulletWorld
+from safeteleop_gym.geometry import rotation
 from safeteleop_gym.sensor_frame import SensorFrame
 from safeteleop_gym.sensors import _kernels
 from safeteleop_gym.sensors.inertial import AttitudeSensor
@@ -25,17 +26,6 @@ from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.sensors.sonar import SonarArray
 from safeteleop_gym.vehicle.params import QuadrotorParams
 from safeteleop_gym.worlds import World, load_world
-
-
-def rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Body -> world rotation ``Rz(yaw) Ry(pitch) Rx(roll)`` (3, 3); positive pitch is nose down."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
 
 
 class PlacedSensors:

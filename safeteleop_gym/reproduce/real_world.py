@@ -35,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
+from safeteleop_gym.occupancy_grid import UNKNOWN
 from safeteleop_gym.reproduce.hand_placed import PlacedSensors
-from shields.fastslam import UNKNOWN, FastSLAM
+from shields.fastslam import FastSLAM
 
 RUNS = 10
 FRAMES_PER_POSE = 3

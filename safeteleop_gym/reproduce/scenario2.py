@@ -104,7 +104,7 @@ def map_wall_face(map_xy: np.ndarray, origin: np.ndarray, resolution: float, wal
     """World y (m) where the map puts the wall's face: the median, over the columns in ``x_range``,
     of the lowest face of an occupied cell within 2.5 m of ``wall_y`` (an isolated phantom cell
     does not move it). None if no column has one."""
-    from shields.fastslam import OCCUPIED
+    from safeteleop_gym.occupancy_grid import OCCUPIED
 
     xs = origin[0] + resolution * (np.arange(map_xy.shape[0]) + 0.5)
     ys = origin[1] + resolution * np.arange(map_xy.shape[1])  # min face of each row

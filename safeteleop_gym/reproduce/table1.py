@@ -48,8 +48,9 @@ from typing import Any
 
 import numpy as np
 
+from safeteleop_gym.geometry import rotation
 from safeteleop_gym.reproduce import PAPER as _PAPER
-from safeteleop_gym.reproduce.hand_placed import PlacedSensors, rotation
+from safeteleop_gym.reproduce.hand_placed import PlacedSensors
 from safeteleop_gym.sensor_frame import SensorLayout
 from safeteleop_gym.vehicle.params import QuadrotorParams
 
@@ -120,9 +121,9 @@ def _reactive_distance(layout: SensorLayout, reactive, frame, u: np.ndarray) -> 
 
 def run(seed: int = 0) -> Table1Result:
     """The five stages once (``seed``: sensor noise and filter)."""
+    from safeteleop_gym.occupancy_grid import UNKNOWN
     from shields import make_shield
     from shields.decision.block import arbitrate
-    from shields.fastslam import UNKNOWN
     from shields.reactive import ReactiveShield
 
     sensors = PlacedSensors(WORLD, "paper-real", seed=seed)

@@ -26,11 +26,11 @@ import math
 import numba
 import numpy as np
 
-from shields.fastslam import classes
+from safeteleop_gym import occupancy_grid
 
-FREE = int(classes.FREE)
-UNKNOWN = int(classes.UNKNOWN)
-OCCUPIED = int(classes.OCCUPIED)
+FREE = int(occupancy_grid.FREE)
+UNKNOWN = int(occupancy_grid.UNKNOWN)
+OCCUPIED = int(occupancy_grid.OCCUPIED)
 
 BISECTIONS = 6
 """Bisection steps refining a first hit: the distance error is at most ``step / 2**BISECTIONS``."""

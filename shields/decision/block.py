@@ -37,13 +37,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from safeteleop_gym.action_scales import ActionScales, PilotCommand
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorLayout
-from shields.base import ActionScales, Decision
+from shields.base import Decision
 from shields.decision import _kernels
 from shields.decision.active_perception import INACTIVE, Perception, SonarRing, active_perception
 from shields.decision.config import DecisionConfig
-from shields.decision.threat_levels import LEVEL_NAMES, ThreatClassifier, ThreatLevel
+from shields.decision.threat_levels import ThreatClassifier, ThreatLevel
 from shields.decision.volume_check import VolumeHit
 
 MIN_SPEED = 1e-3
@@ -161,22 +162,25 @@ def arbitrate(
 def finish(
     name: str,
     scales: ActionScales,
-    given: np.ndarray,
-    clipped: list[float],
-    fault: str | None,
+    pilot: PilotCommand,
     arb: Arbitration,
+    *,
     perception: Perception,
     distance: float,
     cell: str,
     position,
     velocity,
-    max_vertical_speed: float,
 ) -> Decision:
-    """Build the :class:`Decision` from the multiplexer's outcome (step 4 into actions)."""
+    """Build the :class:`Decision` from the multiplexer's outcome (step 4 into actions).
+
+    ``distance`` and ``cell`` describe the first non-free cell along the motion shown in
+    ``info["shield"]``; ``position`` and ``velocity`` are the shield's estimate.
+    """
+    given, clipped, _, fault = pilot
     if arb.pilot_speed_kept:
         applied = list(clipped)
     else:
-        vx, vy, vz = fit_to_limits(arb.velocity, scales.max_speed, max_vertical_speed)
+        vx, vy, vz = fit_to_limits(arb.velocity, scales.max_speed, scales.max_vertical_speed)
         applied = scales.action(vx, vy, vz, 0.0)
         applied[3] = clipped[3]
     if perception.active:
@@ -186,7 +190,7 @@ def finish(
     if fault is not None:  # a hover replaced the pilot's command: at least Stop
         level = max(level, ThreatLevel.STOP)
     return Decision(
-        level=LEVEL_NAMES[level],
+        level=level.label,
         overridden=fault is not None or applied != clipped,
         ttc=min(arb.ttc_current, arb.ttc_command),
         distance=distance,
@@ -196,8 +200,8 @@ def finish(
         active_perception=perception.active,
         fault=fault,
         shield=name,
-        level_current=LEVEL_NAMES[arb.level_current],
-        level_command=LEVEL_NAMES[arb.level_command],
+        level_current=arb.level_current.label,
+        level_command=arb.level_command.label,
         ttc_current=arb.ttc_current,
         ttc_command=arb.ttc_command,
         speed_limit=arb.speed_limit,
@@ -249,7 +253,7 @@ class DecisionBlock:
         self.layout = layout
         self.ring = SonarRing.from_layout(layout)
         c = self.config
-        self.scales = ActionScales(c.max_speed, c.max_vertical_speed, c.max_yaw_rate)
+        self.scales = c.action_scales
         self._half_side = 0.5 * c.square_side
         self._visibility = c.visibility
         self._step = c.check_step
@@ -298,16 +302,15 @@ class DecisionBlock:
         Decision
         """
         c = self.config
-        given, clipped, pilot, fault = self.scales.pilot(pilot_action)
+        command = self.scales.pilot(pilot_action)
+        given, pilot = command.given, command.physical
         px, py, pz = np.asarray(position, dtype=np.float64).reshape(3).tolist()
         vcx, vcy, vcz = np.asarray(velocity, dtype=np.float64).reshape(3).tolist()
         yaw = float(yaw)
         isf = math.isfinite
         if not (isf(px) and isf(py) and isf(pz) and isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)):
-            return hover_decision(
-                self.name, self.scales, given, "estimate: non-finite pose or velocity; hovering",
-                (px, py, pz), (vcx, vcy, vcz),
-            )  # fmt: skip
+            fault = "estimate: non-finite pose or velocity; hovering"
+            return hover_decision(self.name, self.scales, given, fault, (px, py, pz), (vcx, vcy, vcz))
         if grid.data.dtype != np.int8 or not grid.data.flags.c_contiguous:
             raise ValueError(f"grid.data: expected C-contiguous int8 cell classes, got {grid.data.dtype}")
         th = c.unknown_threshold
@@ -321,9 +324,14 @@ class DecisionBlock:
             u_p = (vp[0] / sp, vp[1] / sp, vp[2] / sp)
             hit_p = self.sweep(grid, outside, p, np.array(u_p))
             perception = active_perception(
-                self.ring, yaw, u_p, hit_p.unknown < hit_p.occupied,
-                c.cover_fraction, c.perception_time_constant, c.max_yaw_rate,
-            )  # fmt: skip
+                self.ring,
+                yaw,
+                u_p,
+                hit_p.unknown < hit_p.occupied,
+                c.cover_fraction,
+                c.perception_time_constant,
+                c.max_yaw_rate,
+            )
         sc = _norm(vc)
         hit_c = _NO_HIT
         if sc > MIN_SPEED:
@@ -336,6 +344,13 @@ class DecisionBlock:
         arb = arbitrate(c.classifier, c.evasive_speed, vp, vc, hit_p.obstacle(th), hit_c.obstacle(th), along)
         shown = hit_p if sp > MIN_SPEED else hit_c
         return finish(
-            self.name, self.scales, given, clipped, fault, arb, perception,
-            shown.distance, shown.cell, p, vc, c.max_vertical_speed,
-        )  # fmt: skip
+            self.name,
+            self.scales,
+            command,
+            arb,
+            perception=perception,
+            distance=shown.distance,
+            cell=shown.cell,
+            position=p,
+            velocity=vc,
+        )

@@ -16,10 +16,11 @@ Derived defaults (for the default vehicle, :class:`~safeteleop_gym.vehicle.param
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from safeteleop_gym import validation
+from safeteleop_gym.action_scales import ActionScales
 from safeteleop_gym.errors import ConfigError
 from shields.decision.threat_levels import StoppingModel, ThreatClassifier
 
@@ -90,54 +91,56 @@ class DecisionConfig:
     check_step: float | None = None
     vehicle: Any = None
     classifier: ThreatClassifier = field(init=False, repr=False)
+    action_scales: ActionScales = field(init=False, repr=False)
+    """The action scales as :class:`~safeteleop_gym.action_scales.ActionScales` (derived)."""
 
     def __post_init__(self) -> None:
         vehicle = _default_vehicle() if self.vehicle is None else self.vehicle
         if not callable(getattr(vehicle, "braking_distance", None)):
             raise ConfigError(f"vehicle: expected QuadrotorParams (with braking_distance), got {vehicle!r}")
-        object.__setattr__(self, "vehicle", vehicle)
+        set_ = object.__setattr__
+        set_(self, "vehicle", vehicle)
         if self.max_yaw_rate is None:
-            object.__setattr__(self, "max_yaw_rate", float(vehicle.max_yaw_rate))
+            set_(self, "max_yaw_rate", float(vehicle.max_yaw_rate))
         if self.hull_radius is None:
-            object.__setattr__(self, "hull_radius", float(vehicle.hull_radius))
-        positive = ("max_speed", "max_vertical_speed", "max_yaw_rate", "dt", "slow_horizon",
-                    "evasive_speed", "perception_time_constant")  # fmt: skip
-        non_negative = ("hull_radius", "margin", "lateral_margin")
-        for name in positive + non_negative:
-            self._check_number(name, getattr(self, name), strict=name in positive)
+            set_(self, "hull_radius", float(vehicle.hull_radius))
+        positive = (
+            "max_speed",
+            "max_vertical_speed",
+            "max_yaw_rate",
+            "dt",
+            "slow_horizon",
+            "evasive_speed",
+            "perception_time_constant",
+        )
+        for name in positive:
+            validation.positive(name, getattr(self, name))
+        for name in ("hull_radius", "margin", "lateral_margin"):
+            validation.non_negative(name, getattr(self, name))
         if self.latency is None:
-            object.__setattr__(self, "latency", float(self.dt))
-        self._check_number("latency", self.latency, strict=False)
-        if not (isinstance(self.cover_fraction, (int, float)) and 0 < self.cover_fraction <= 1):
-            raise ConfigError(f"cover_fraction: must be in (0, 1], got {self.cover_fraction!r}")
-        for name in ("unknown_threshold", "visibility", "square_side", "check_step"):
-            value = getattr(self, name)
-            if value is not None:
-                self._check_number(name, value, strict=name != "square_side")
+            set_(self, "latency", float(self.dt))
+        validation.non_negative("latency", self.latency)
+        validation.in_range("cover_fraction", self.cover_fraction, 0.0, 1.0, open_lo=True)
+        for name in ("unknown_threshold", "visibility", "check_step"):
+            if getattr(self, name) is not None:
+                validation.positive(name, getattr(self, name))
+        if self.square_side is not None:
+            validation.non_negative("square_side", self.square_side)
         top = 2.0 * max(self.max_speed, self.max_vertical_speed)
         stopping = StoppingModel(vehicle.braking_distance, self.latency, top)
         classifier = ThreatClassifier(stopping, self.hull_radius, self.margin, self.slow_horizon)
-        object.__setattr__(self, "classifier", classifier)
+        set_(self, "classifier", classifier)
         if self.square_side is None:
-            object.__setattr__(self, "square_side", 2.0 * (self.hull_radius + self.lateral_margin))
+            set_(self, "square_side", 2.0 * (self.hull_radius + self.lateral_margin))
         if self.unknown_threshold is None:
-            object.__setattr__(self, "unknown_threshold", classifier.stop_distance(self.max_speed))
+            set_(self, "unknown_threshold", classifier.stop_distance(self.max_speed))
         if self.visibility is None:
-            object.__setattr__(
-                self, "visibility", self.unknown_threshold + self.max_speed * self.slow_horizon
-            )
-
-    @staticmethod
-    def _check_number(name: str, value: Any, strict: bool) -> None:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        ok = ok and (value > 0 if strict else value >= 0)
-        if not ok:
-            bound = "positive" if strict else ">= 0"
-            raise ConfigError(f"{name}: must be a finite number {bound}, got {value!r}")
+            set_(self, "visibility", self.unknown_threshold + self.max_speed * self.slow_horizon)
+        set_(self, "action_scales", ActionScales(self.max_speed, self.max_vertical_speed, self.max_yaw_rate))
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
-        """The parameter names accepted by :meth:`from_params`."""
+        """The parameter names the constructor takes (and :meth:`split` picks out)."""
         return tuple(f.name for f in fields(cls) if f.init)
 
     @classmethod
@@ -150,8 +153,3 @@ class DecisionConfig:
     def as_dict(self) -> dict[str, Any]:
         """The parameters as plain values (the vehicle left out)."""
         return {name: getattr(self, name) for name in self.names() if name != "vehicle"}
-
-    @property
-    def scales(self) -> tuple[float, float, float, float]:
-        """``(max_speed, max_speed, max_vertical_speed, max_yaw_rate)``: action -> m/s, rad/s."""
-        return (self.max_speed, self.max_speed, self.max_vertical_speed, self.max_yaw_rate)

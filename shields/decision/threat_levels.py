@@ -65,27 +65,10 @@ import bisect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import IntEnum
 
 import numpy as np
 
-
-class ThreatLevel(IntEnum):
-    """The four levels of Fig. 5, ordered by severity."""
-
-    NONE = 0
-    SLOW = 1
-    STOP = 2
-    EVASIVE = 3
-
-    @property
-    def label(self) -> str:
-        """The name used in ``info["shield"]["level"]``."""
-        return LEVEL_NAMES[self]
-
-
-LEVEL_NAMES = ("none", "slow", "stop", "evasive")
-"""``info["shield"]["level"]`` values, indexed by :class:`ThreatLevel`."""
+from safeteleop_gym.shield_info import ThreatLevel
 
 _TABLE_POINTS = 2049
 

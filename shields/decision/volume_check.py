@@ -21,9 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safeteleop_gym.occupancy_grid import OccupancyGrid
+from safeteleop_gym.occupancy_grid import CLASS_LETTERS, OCCUPIED, UNKNOWN, OccupancyGrid
 from shields.decision import _kernels
-from shields.fastslam.classes import CLASS_LETTERS, OCCUPIED, UNKNOWN
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,8 @@ import math
 import numba
 import numpy as np
 
+from safeteleop_gym.geometry import rotation_kernel
+
 TILE_BITS = 3
 TILE = 1 << TILE_BITS
 TILE_MASK = TILE - 1
@@ -378,31 +380,9 @@ def predict_random_walk(pos, vel, dt, sigma, noise):
 
 
 @numba.njit(cache=True)
-def rotation(roll, pitch, yaw):
-    """Body -> world rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (3, 3)."""
-    cr = math.cos(roll)
-    sr = math.sin(roll)
-    cp = math.cos(pitch)
-    sp = math.sin(pitch)
-    cy = math.cos(yaw)
-    sy = math.sin(yaw)
-    r = np.empty((3, 3))
-    r[0, 0] = cy * cp
-    r[0, 1] = cy * sp * sr - sy * cr
-    r[0, 2] = cy * sp * cr + sy * sr
-    r[1, 0] = sy * cp
-    r[1, 1] = sy * sp * sr + cy * cr
-    r[1, 2] = sy * sp * cr - cy * sr
-    r[2, 0] = -sp
-    r[2, 1] = cp * sr
-    r[2, 2] = cp * cr
-    return r
-
-
-@numba.njit(cache=True)
 def rotate_layout(attitude, dirs_body, offsets_body, dirs_world, offsets_world):
     """Rotate the cone rays (S, K, 3) and sonar mounting offsets (S, 3) into the world frame."""
-    r = rotation(attitude[0], attitude[1], attitude[2])
+    r = rotation_kernel(attitude[0], attitude[1], attitude[2])
     for s in range(dirs_body.shape[0]):
         for i in range(3):
             offsets_world[s, i] = (

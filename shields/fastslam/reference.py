@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from safeteleop_gym.geometry import rotation
 from shields.fastslam._kernels import (
     COMMAND,
     ECHO,
@@ -79,17 +80,6 @@ def traverse(origin, direction, length, grid_origin, res, shape):
         cells.append(tuple(cell))
         t_enter.append(t)
     return np.array(cells, dtype=np.int64), np.array(t_enter), math.inf
-
-
-def rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Body -> world rotation ``Rz(yaw) @ Ry(pitch) @ Rx(roll)``, element by element."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))  # fmt: skip
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])  # fmt: skip
 
 
 def rotate(r: np.ndarray, v: np.ndarray) -> np.ndarray:

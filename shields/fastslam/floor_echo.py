@@ -1,4 +1,4 @@
-"""Floor-echo rejection: sideways sonar echoes that the ground explains carry no obstacle.
+"""FastSLAM's input filter: sideways sonar echoes that the ground explains carry no obstacle.
 
 A sonar reports the nearest echo in its cone. When the vehicle tilts (it pitches forward to
 accelerate, up to ``max_tilt`` = 30 deg), the lower edge of a sideways cone dips under the horizon
@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from safeteleop_gym.geometry import world_z_row
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 
 
@@ -63,9 +64,8 @@ class FloorEchoFilter:
         roll, pitch, _ = frame.attitude.tolist()
         if not (math.isfinite(alt) and alt >= 0 and math.isfinite(roll) and math.isfinite(pitch)):
             return out
-        # Only the world z of body vectors matters: the third row of Rz(yaw) Ry(pitch) Rx(roll).
-        cp = math.cos(pitch)
-        r0, r1, r2 = -math.sin(pitch), cp * math.sin(roll), cp * math.cos(roll)
+        # Only the world z of body vectors matters: the third row of the body -> world rotation.
+        r0, r1, r2 = world_z_row(roll, pitch)
         for m in range(n) if only is None else only:
             dx, dy, dz = self._dirs_list[m]
             px, py, pz = self._pos_list[m]
@@ -95,6 +95,11 @@ class FloorEchoFilter:
         new_range[bad] = math.nan
         self.rejected += len(bad)
         return SensorFrame(
-            t=frame.t, sonar_range=new_range, sonar_status=new_status, altitude=frame.altitude,
-            attitude=frame.attitude, velocity=frame.velocity, layout=frame.layout,
-        )  # fmt: skip
+            t=frame.t,
+            sonar_range=new_range,
+            sonar_status=new_status,
+            altitude=frame.altitude,
+            attitude=frame.attitude,
+            velocity=frame.velocity,
+            layout=frame.layout,
+        )
