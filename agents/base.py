@@ -7,7 +7,8 @@ environment's ``max_speed`` (horizontal), ``max_vertical_speed`` and the yaw rat
 
 An operator sees the vehicle, so scripted pilots may read ground truth from ``info``
 (``position``, ``velocity``, ``goal``); where it is missing or NaN (hardware), the helpers here fall
-back on the observation's own velocity and goal vector.
+back on the observation's own entries, found through its layout
+(:func:`~safeteleop_gym.envs.observation.obs_layout_for_size`, the env's ``obs_layout``).
 """
 
 from __future__ import annotations
@@ -17,23 +18,19 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from safeteleop_gym.errors import ActionError, ConfigError
+from safeteleop_gym import validation
+from safeteleop_gym.action_scales import DEFAULT_DT as DEFAULT_DT  # the pilots' default period
+from safeteleop_gym.action_scales import DEFAULT_SCALES, ActionScales
+from safeteleop_gym.envs.observation import obs_layout_for_size
+from safeteleop_gym.errors import ActionError
 
 ACTION_DIM = 4
 """``(vx, vy, vz, yaw_rate)``."""
 
-# Trailing part of the observation layout, after the per-sonar ranges and statuses (2 n entries):
-# altitude (1), attitude (3), velocity (3), goal (3), last_action (4).
-_TAIL = 14
-_VELOCITY = slice(-10, -7)
-_GOAL = slice(-7, -4)
-
-DEFAULT_MAX_SPEED = 5.0
+DEFAULT_MAX_SPEED = DEFAULT_SCALES.max_speed
 """Horizontal speed an action of 1 commands, m/s (the environment's default; paper's full speed)."""
-DEFAULT_MAX_VERTICAL_SPEED = 2.0
+DEFAULT_MAX_VERTICAL_SPEED = DEFAULT_SCALES.max_vertical_speed
 """Vertical speed an action of 1 commands, m/s (the environment's default)."""
-DEFAULT_DT = 0.05
-"""Control period, s (the environment's default, 20 Hz)."""
 
 
 @runtime_checkable
@@ -125,11 +122,13 @@ def info_vector(info: Mapping[str, Any], key: str) -> np.ndarray | None:
     return arr
 
 
-def _obs_part(obs: np.ndarray, part: slice) -> np.ndarray | None:
+def _obs_part(obs: np.ndarray, name: str) -> np.ndarray | None:
+    """The ``name`` entries of a flat observation (by its layout), or None if absent or non-finite."""
     obs = np.asarray(obs, dtype=np.float64).reshape(-1)
-    if obs.size < _TAIL or (obs.size - _TAIL) % 2:
+    layout = obs_layout_for_size(obs.size)
+    if layout is None:
         return None
-    arr = obs[part]
+    arr = obs[layout[name]]
     return arr if np.all(np.isfinite(arr)) else None
 
 
@@ -144,7 +143,7 @@ def goal_vector(obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray | None:
         return goal - position
     if "goal" in info and goal is None:
         return None  # the env says there is no goal (NaNs)
-    vec = _obs_part(obs, _GOAL)
+    vec = _obs_part(obs, "goal")
     if vec is None or not np.any(vec):
         return None
     return vec
@@ -155,18 +154,16 @@ def height(obs: np.ndarray, info: Mapping[str, Any]) -> float | None:
     position = info_vector(info, "position")
     if position is not None:
         return float(position[2])
-    obs = np.asarray(obs, dtype=np.float64).reshape(-1)
-    if obs.size < _TAIL or (obs.size - _TAIL) % 2:
-        return None
-    z = float(obs[-_TAIL])
-    return z if np.isfinite(z) and z > 0 else None
+    altitude = _obs_part(obs, "altitude")
+    z = None if altitude is None else float(altitude[0])
+    return z if z is not None and z > 0 else None
 
 
 def velocity(obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
     """Vehicle velocity, world frame, m/s: ground truth where known, else the observation's, else 0."""
     v = info_vector(info, "velocity")
     if v is None:
-        v = _obs_part(obs, _VELOCITY)
+        v = _obs_part(obs, "velocity")
     return np.zeros(3) if v is None else v
 
 
@@ -176,24 +173,15 @@ def velocity_to_action(
     max_speed: float = DEFAULT_MAX_SPEED,
     max_vertical_speed: float = DEFAULT_MAX_VERTICAL_SPEED,
 ) -> np.ndarray:
-    """Scale a world-frame velocity (m/s) to an action, keeping its direction when it saturates.
-
-    ``a = (vx / max_speed, vy / max_speed, vz / max_vertical_speed)``; if the horizontal part
-    ``|(a_x, a_y)|`` or ``|a_z|`` exceeds 1, the whole vector is shrunk by the same factor, so the
-    vehicle still flies along ``v`` (clipping components separately would bend the path).
-    """
-    v = np.asarray(v, dtype=np.float64)
-    a = np.array([v[0] / max_speed, v[1] / max_speed, v[2] / max_vertical_speed])
-    excess = max(float(np.hypot(a[0], a[1])), abs(float(a[2])), 1.0)
-    return np.append(a / excess, yaw_rate)
+    """A world-frame velocity (m/s) as an action, direction kept when it saturates
+    (:meth:`ActionScales.velocity_action <safeteleop_gym.action_scales.ActionScales.velocity_action>`)."""
+    return ActionScales(max_speed, max_vertical_speed).velocity_action(v, yaw_rate)
 
 
 def check_positive(owner: str, **values: float) -> None:
-    """Raise ``ConfigError`` naming the first argument that is not a finite positive number."""
+    """Raise ``ConfigError`` naming (``owner.key``) the first value that is not a positive number."""
     for key, value in values.items():
-        number = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
-        if not (number and np.isfinite(value) and value > 0):
-            raise ConfigError(f"{owner}.{key}: must be a finite positive number, got {value!r}")
+        validation.positive(f"{owner}.{key}", value)
 
 
 class SmoothNoise:

@@ -1,20 +1,18 @@
-"""``make_pilot(name, **kw)``: every pilot by name, built lazily.
+"""``make_pilot(name, **kw)``: every pilot by name.
 
-Each name maps to a :class:`PilotSpec`: a ``"module:attribute"`` target imported only when that
-pilot is made (so ``keyboard`` loads pygame and the learned pilots load torch only when used),
-and, for learned pilots, the model file shipped in ``agents/models/``.
+Each pilot module registers its pilots with :func:`register_pilot` (the modules of
+:mod:`agents.pilots` are imported before the first lookup), so a new pilot is one module. A
+target may be ``"module:attribute"``, imported only when that pilot is made (so ``keyboard``
+loads pygame and the learned pilots load torch only when used).
 
 A learned pilot's target is called as ``target(model_path, **kw)`` and returns a
 :class:`~agents.base.Pilot`; until its model file exists (or ``model_path=`` names one),
-:func:`make_pilot` raises :class:`ModelNotShipped`. Other code can add names with
-:func:`register_pilot`.
+:func:`make_pilot` raises :class:`ModelNotShipped`. :func:`resolve_pilot` is the one place a
+name becomes a factory.
 """
 
 from __future__ import annotations
 
-import difflib
-import importlib
-import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +20,7 @@ from typing import Any
 
 from agents.base import Pilot
 from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.registry import Registry
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 """Where the trained pilots ship, one ``<name>.zip`` each (Stable-Baselines3 format)."""
@@ -39,9 +38,9 @@ class PilotSpec:
     ----------
     name : str
         The registry name (``"wall-follow"``).
-    target : str
-        ``"module:attribute"`` of the class or factory; called with the user's keyword arguments
-        (learned pilots: with the model path first).
+    target : str or callable
+        The class or factory, or ``"module:attribute"`` of it; called with the user's keyword
+        arguments (learned pilots: with the model path first).
     summary : str
         One line for listings.
     model_file : str or None
@@ -49,7 +48,7 @@ class PilotSpec:
     """
 
     name: str
-    target: str
+    target: str | Callable[..., Any]
     summary: str
     model_file: str | None = None
 
@@ -63,28 +62,35 @@ class PilotSpec:
         return None if self.model_file is None else MODELS_DIR / self.model_file
 
 
-_REGISTRY: dict[str, PilotSpec] = {}
+PILOTS = Registry("pilot", packages=("agents.pilots",))
+"""Every registered pilot."""
 
 
 def register_pilot(
-    name: str, target: str, summary: str, *, model_file: str | None = None, overwrite: bool = False
+    name: str,
+    target: str | Callable[..., Any],
+    summary: str = "",
+    *,
+    model_file: str | None = None,
+    overwrite: bool = False,
 ) -> PilotSpec:
-    """Add a pilot to :func:`make_pilot`; ``target`` is ``"module:attribute"``.
+    """Add a pilot to :func:`make_pilot`; ``target`` is the class or factory, or ``"module:attribute"``.
+
+    ``model_file`` marks a learned pilot: its file name under :data:`MODELS_DIR`.
 
     Raises
     ------
     ConfigError
-        If ``name`` is taken (and not ``overwrite``) or ``target`` is not ``"module:attribute"``.
+        If ``name`` is taken (and not ``overwrite``) or ``target`` is neither callable nor
+        ``"module:attribute"``.
     """
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"name: must be a non-empty string, got {name!r}")
-    if name in _REGISTRY and not overwrite:
-        raise ConfigError(f"name: pilot {name!r} is already registered (pass overwrite=True to replace it)")
-    if not isinstance(target, str) or target.count(":") != 1:
-        raise ConfigError(f"target: must be 'module:attribute', got {target!r}")
-    spec = PilotSpec(name, target, summary, model_file)
-    _REGISTRY[name] = spec
-    return spec
+    entry = PILOTS.register(name, target, summary, overwrite=overwrite, model_file=model_file)
+    return _spec(entry.name)
+
+
+def _spec(key: str) -> PilotSpec:
+    e = PILOTS.entry(key, "name")
+    return PilotSpec(e.name, e.target, e.summary, e.meta.get("model_file"))
 
 
 def pilot_spec(name: str) -> PilotSpec:
@@ -95,35 +101,29 @@ def pilot_spec(name: str) -> PilotSpec:
     ConfigError
         For an unknown name; the message lists every known name.
     """
-    if not isinstance(name, str):
-        raise ConfigError(f"name: a pilot name must be a string, got {type(name).__name__}")
-    key = name.strip().lower().replace("_", "-")
-    if key not in _REGISTRY:
-        close = difflib.get_close_matches(key, list(_REGISTRY), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ConfigError(f"name: unknown pilot {name!r}{hint}; known pilots: {', '.join(_REGISTRY)}")
-    return _REGISTRY[key]
+    return _spec(name)
 
 
-def _resolve(spec: PilotSpec) -> Callable[..., Any]:
-    module_name, attribute = spec.target.split(":")
+def resolve_pilot(name: str) -> Callable[..., Any]:
+    """The class or factory registered as ``name``."""
+    spec = pilot_spec(name)
     try:
-        module = importlib.import_module(module_name)
+        return PILOTS.resolve(spec.name, "name")
     except ModuleNotFoundError as e:
+        module_name = spec.target.split(":")[0] if isinstance(spec.target, str) else ""
         if spec.learned and e.name and module_name.startswith(e.name):
             raise ModelNotShipped(
                 f"{spec.name}: the learned-pilot loader {module_name} is not in this version yet"
             ) from e
         raise
-    return getattr(module, attribute)
 
 
 def _check_kwargs(spec: PilotSpec, factory: Callable[..., Any], kw: dict[str, Any], skip: int) -> None:
     """Raise ConfigError naming keyword arguments ``factory`` does not take."""
-    params = list(inspect.signature(factory).parameters.values())[skip:]
-    if any(p.kind is p.VAR_KEYWORD for p in params):
+    named, var_kw = PILOTS.parameters(factory, skip)
+    if var_kw:
         return
-    accepted = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    accepted = [p.name for p in named]
     unknown = sorted(set(kw) - set(accepted))
     if unknown:
         raise ConfigError(
@@ -136,8 +136,8 @@ def make_pilot(name: str, **kw: Any) -> Pilot:
     """Build the pilot called ``name`` with keyword arguments ``kw``.
 
     Every built-in pilot takes ``seed`` (int or None); see each class for the rest
-    (:mod:`agents.scripted`, :mod:`agents.human_model`, :mod:`agents.keyboard`). Learned pilots
-    also take ``model_path`` to load a model other than the shipped one.
+    (:mod:`agents.pilots`). Learned pilots also take ``model_path`` to load a model other than
+    the shipped one.
 
     Raises
     ------
@@ -157,7 +157,7 @@ def make_pilot(name: str, **kw: Any) -> Pilot:
     """
     spec = pilot_spec(name)
     if not spec.learned:
-        factory = _resolve(spec)
+        factory = resolve_pilot(spec.name)
         _check_kwargs(spec, factory, kw, skip=0)
         return factory(**kw)
     path = kw.pop("model_path", None)
@@ -167,47 +167,11 @@ def make_pilot(name: str, **kw: Any) -> Pilot:
             f"{spec.name}: the trained model is not shipped yet (no file {path}); train one with "
             f"`safeteleop train {spec.name.split('-')[0]}` and pass model_path=<its .zip>"
         )
-    factory = _resolve(spec)
+    factory = resolve_pilot(spec.name)
     _check_kwargs(spec, factory, kw, skip=1)
     return factory(path, **kw)
 
 
 def pilot_names() -> tuple[str, ...]:
-    """Every registered name, in registration order."""
-    return tuple(_REGISTRY)
-
-
-for _name, _target, _summary, _model in (
-    ("straight", "agents.scripted:StraightPilot", "constant full-speed command (paper scenario 1)", None),
-    (
-        "wall-follow",
-        "agents.scripted:WallFollowPilot",
-        "approach, follow, separate, re-approach (scenario 2)",
-        None,
-    ),
-    ("waypoint", "agents.scripted:WaypointPilot", "greedy toward the goal, blind to obstacles", None),
-    ("random", "agents.scripted:RandomPilot", "smooth random commands (Ornstein-Uhlenbeck)", None),
-    (
-        "human-model",
-        "agents.human_model:HumanModelPilot",
-        "a tired operator: delay, noise, overshoot, lapses",
-        None,
-    ),
-    ("keyboard", "agents.keyboard:KeyboardPilot", "keyboard or gamepad through pygame", None),
-    (
-        "reckless-ppo",
-        "agents.learned:load_pilot",
-        "PPO rewarded for speed, not penalised for collisions",
-        "reckless-ppo.zip",
-    ),
-    (
-        "adversarial-ppo",
-        "agents.learned:load_pilot",
-        "PPO rewarded for collisions against fastslam",
-        "adversarial-ppo.zip",
-    ),
-):
-    register_pilot(_name, _target, _summary, model_file=_model)
-
-PILOT_NAMES: tuple[str, ...] = pilot_names()
-"""The names of the contract (DESIGN.md section 2), in order."""
+    """Every registered name."""
+    return PILOTS.names()

@@ -3,7 +3,7 @@
 The environment runs with task ``free`` (no goal) and, by default, the paper's ``fastslam``
 shield. A pygame window shows, side by side, the simulator's camera view (PyBullet) and the
 shield's live map view, with a status line (shield level, time to collision, speed). The keys are
-those of :mod:`agents.keyboard`; Escape or closing the window ends the session. An episode that
+those of :mod:`agents.pilots.keyboard`; Escape or closing the window ends the session. An episode that
 ends (a collision, leaving the volume, the time limit) starts again from the start pose.
 
 Headless (``SDL_VIDEODRIVER=dummy``) the same loop runs without a screen, which is how it is tested::
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.keyboard import KeyboardPilot, import_pygame
+from agents.pilots.keyboard import KeyboardPilot, import_pygame
 from safeteleop_gym.errors import ConfigError
 
 PANEL_HEIGHT = 400
@@ -203,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
         camera_mode = "human"
     env = make_env(args, camera_mode)
     shield = _shield_wrapper(env)
-    dt = float(getattr(env.unwrapped, "dt", 0.05))
+    dt = float(env.unwrapped.dt)
 
     steps = episodes = collisions = overrides = last_draw = 0
     sim_time = 0.0

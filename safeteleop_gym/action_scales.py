@@ -22,6 +22,9 @@ from safeteleop_gym.errors import ActionError
 from safeteleop_gym.vehicle.params import QuadrotorParams
 
 AXES = ("vx", "vy", "vz", "yaw_rate")
+"""The four entries of an action and of a command, in order."""
+DEFAULT_DT = 0.05
+"""The env's default control period, s (20 Hz): how long one action holds."""
 
 
 def _box(x: float) -> float:
@@ -137,3 +140,7 @@ class ActionScales:
         a = np.array([v[0] / self.max_speed, v[1] / self.max_speed, v[2] / self.max_vertical_speed])
         excess = max(float(np.hypot(a[0], a[1])), abs(float(a[2])), 1.0)
         return np.append(a / excess, yaw_rate)
+
+
+DEFAULT_SCALES = ActionScales()
+"""The env's default scales: 5 m/s, 2 m/s, 1.75 rad/s."""

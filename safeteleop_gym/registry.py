@@ -17,6 +17,7 @@ texts and the benchmark's checks all read :meth:`Registry.names`.
 
 from __future__ import annotations
 
+import copy
 import difflib
 import importlib
 import inspect
@@ -41,6 +42,16 @@ def load_target(target: str) -> Any:
     for part in attribute.split("."):
         obj = getattr(obj, part)
     return obj
+
+
+class SpecFactory:
+    """A dict (a world or sensor spec) as a factory: each call returns a fresh deep copy."""
+
+    def __init__(self, spec: Mapping[str, Any]) -> None:
+        self._spec = copy.deepcopy(dict(spec))
+
+    def __call__(self) -> dict[str, Any]:
+        return copy.deepcopy(self._spec)
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 Each takes the field path first (``"sensors.sonars[2].fov"``, ``"margin"``) and the value second,
 returns the value converted (``float``, ``int``, a tuple), and raises
 :class:`~safeteleop_gym.errors.ConfigError` with a one-line message that starts with the path:
-``margin: must be a finite number >= 0, got -1``. Booleans are not numbers here.
+``margin: must be a number >= 0, got -1``. Booleans are not numbers here.
 
 Configuration objects are frozen dataclasses that call these in ``__post_init__``, so an invalid
 object cannot be built (docs/architecture.md, "Configuration").
@@ -23,26 +23,30 @@ def _show(value: Any) -> str:
     return f"{value:g}" if isinstance(value, float) else repr(value)
 
 
+def _number_or(path: str, value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
+        raise ConfigError(f"{path}: must be {what}, got {_show(value)}")
+    return float(value)
+
+
 def number(path: str, value: Any) -> float:
     """``value`` as a finite float."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
-        raise ConfigError(f"{path}: must be a finite number, got {_show(value)}")
-    return float(value)
+    return _number_or(path, value, "a finite number")
 
 
 def positive(path: str, value: Any) -> float:
     """``value`` as a finite float > 0."""
-    x = number(path, value)
+    x = _number_or(path, value, "a positive number")
     if not x > 0:
-        raise ConfigError(f"{path}: must be a finite number > 0, got {_show(value)}")
+        raise ConfigError(f"{path}: must be a positive number, got {_show(value)}")
     return x
 
 
 def non_negative(path: str, value: Any) -> float:
     """``value`` as a finite float >= 0."""
-    x = number(path, value)
+    x = _number_or(path, value, "a number >= 0")
     if not x >= 0:
-        raise ConfigError(f"{path}: must be a finite number >= 0, got {_show(value)}")
+        raise ConfigError(f"{path}: must be a number >= 0, got {_show(value)}")
     return x
 
 

@@ -12,8 +12,9 @@ import pytest
 
 pygame = pytest.importorskip("pygame")
 
-from agents import make_pilot  # noqa: E402
 from agents.keyboard import KeyboardPilot  # noqa: E402
+
+from agents import make_pilot  # noqa: E402
 
 OBS = np.zeros(26, np.float32)
 

@@ -9,11 +9,11 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import numpy as np
 import pytest
+from agents.human_model import HumanModelPilot
+from agents.scripted import RandomPilot, WallFollowPilot
 
 from agents import PILOT_NAMES, BasePilot, ModelNotShipped, Pilot, make_pilot
-from agents.human_model import HumanModelPilot
 from agents.registry import pilot_spec
-from agents.scripted import RandomPilot, WallFollowPilot
 from safeteleop_gym.errors import ActionError, ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 

@@ -37,7 +37,7 @@ def _ints(text: str) -> tuple[int, ...]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``safeteleop train``."""
     from agents.training.rewards import REWARDS
-    from agents.training.train import SHIELDS
+    from shields import shield_names
 
     parser.add_argument(
         "pilot",
@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--shield",
-        choices=SHIELDS,
+        choices=shield_names(),
         default=None,
         help="shield in the loop while training (default: none; fastslam for adversarial)",
     )

@@ -64,7 +64,7 @@ def make_eval_env(world: str, shield: str | None, max_steps: int, **kw: Any):
 
 def _horizontal_sonar_yaws(env) -> np.ndarray:
     """Body-frame yaw (rad) of each sonar whose axis is mostly horizontal; empty if unknown."""
-    layout = getattr(env.unwrapped, "layout", None)
+    layout = env.unwrapped.layout
     if layout is None:
         return np.zeros(0)
     d = np.asarray(layout.directions, dtype=np.float64)
@@ -133,7 +133,7 @@ def fly_episode(env, pilot: Pilot, seed: int, max_steps: int) -> dict[str, Any]:
     """Fly one episode; return its row (see :func:`evaluate` for the fields)."""
     obs, info = env.reset(seed=seed)
     pilot.reset(seed=pilot_seed(seed))
-    dt = float(getattr(env.unwrapped, "dt", 0.05))
+    dt = float(env.unwrapped.dt)
     sonar_yaws = _horizontal_sonar_yaws(env)
     steps, speed_sum, overrides = 0, 0.0, 0
     collision = success = out_of_bounds = False
@@ -150,7 +150,7 @@ def fly_episode(env, pilot: Pilot, seed: int, max_steps: int) -> dict[str, Any]:
         shield = info.get("shield") or {}
         overrides += bool(shield.get("overridden"))
         if info.get("collision") and not collision:
-            impact = _impact(history, info, sonar_yaws, dt, getattr(env.unwrapped, "world", None))
+            impact = _impact(history, info, sonar_yaws, dt, env.unwrapped.world)
         collision |= bool(info.get("collision"))
         if info.get("success") and not success:
             time_to_goal = steps * dt

@@ -27,13 +27,13 @@ from pathlib import Path
 from typing import Any
 
 from safeteleop_gym.errors import ConfigError
+from shields import shield_names
 
 SELECT_METRIC = {"adversarial": "collision_rate", "reckless": "success_rate", "task": "success_rate"}
 """What checkpoint selection maximises, per reward (a :func:`~agents.training.evaluate.summarize` key)."""
 SELECT_FIRST_SEED = 10_000
 """First environment seed of checkpoint selection: far from the evaluation's seeds 0 ... N-1."""
 
-SHIELDS = ("none", "reactive", "fastslam", "oracle", "px4")
 """Shield names a training environment may carry (the environment's own list)."""
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -152,12 +152,12 @@ class TrainConfig:
             raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
         if self.reward not in REWARDS:
             raise ConfigError(f"reward: must be one of {', '.join(REWARDS)}, got {self.reward!r}")
-        for key in ("shield",):
-            if getattr(self, key) not in SHIELDS:
-                raise ConfigError(f"{key}: must be one of {', '.join(SHIELDS)}, got {getattr(self, key)!r}")
+        known = shield_names()
+        if self.shield not in known:
+            raise ConfigError(f"shield: must be one of {', '.join(known)}, got {self.shield!r}")
         for s in self.eval_shields or ():
-            if s not in SHIELDS:
-                raise ConfigError(f"eval_shields: must be among {', '.join(SHIELDS)}, got {s!r}")
+            if s not in known:
+                raise ConfigError(f"eval_shields: must be among {', '.join(known)}, got {s!r}")
         for key in ("steps", "n_envs", "max_episode_steps", "batch_size", "n_epochs"):
             value = getattr(self, key)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):

@@ -446,8 +446,7 @@ def read_flight_log(path: str | Path) -> FlightLog:
 
 
 def _truth_from_info(info: Mapping[str, Any], env: gym.Env) -> GroundTruth | None:
-    backend = getattr(env.unwrapped, "backend", None)
-    truth = backend.ground_truth() if backend is not None and hasattr(backend, "ground_truth") else None
+    truth = env.unwrapped.backend.ground_truth()
     if truth is not None:
         return truth
     pos = np.asarray(info.get("position", (math.nan,) * 3), dtype=np.float64)
@@ -482,28 +481,27 @@ class FlightRecorder(gym.Wrapper):
 
     def __init__(self, env: gym.Env, path: str | Path, meta: Mapping[str, Any] | None = None):
         super().__init__(env)
+        from safeteleop_gym.envs.quadrotor import QuadrotorEnv
+
         base = env.unwrapped
-        layout = getattr(base, "layout", None)
-        if not isinstance(layout, SensorLayout):
-            raise ConfigError("record: the environment has no sensor layout to record against")
+        if not isinstance(base, QuadrotorEnv):
+            raise ConfigError(f"record: expected a SafeTeleop env, got {type(base).__name__}")
         info: dict[str, Any] = {}
-        world = getattr(base, "world", None)
-        if world is not None and getattr(world, "name", None):
-            info["world"] = world.name
-        shield = getattr(env, "shield", None)
+        if base.world.name:
+            info["world"] = base.world.name
+        shield = getattr(env, "shield", None)  # a ShieldWrapper's (the shields package is not imported)
         if shield is not None:
-            info["shield"] = getattr(shield, "name", type(shield).__name__)
-        backend = getattr(base, "backend", None)
+            info["shield"] = shield.name
+        backend = base.backend
         info["backend"] = type(backend).__name__
         # What the shield derives its thresholds from, so a replay can be given the same.
-        limits = getattr(backend, "command_limits", None)
-        if limits is not None:
-            info["command_limits"] = [float(x) for x in limits]
-        params = getattr(backend, "params", None)
-        if dataclasses.is_dataclass(params):
+        scales = base.action_scales
+        info["command_limits"] = [scales.max_speed, scales.max_vertical_speed, scales.max_yaw_rate]
+        if backend.params is not None:
+            params = backend.params
             info["vehicle"] = {f.name: getattr(params, f.name) for f in dataclasses.fields(params) if f.init}
         info.update(meta or {})
-        self.writer = FlightLogWriter(path, layout, float(getattr(base, "dt", 0.05)), info)
+        self.writer = FlightLogWriter(path, base.layout, base.dt, info)
         self._seed: int | None = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

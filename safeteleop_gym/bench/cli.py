@@ -20,16 +20,9 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from safeteleop_gym.action_scales import DEFAULT_DT
 from safeteleop_gym.bench.episode import run_episode, trace_episode
-from safeteleop_gym.bench.matrix import (
-    DEFAULT_DT,
-    FAULT_PROFILES,
-    PILOT_NAMES,
-    SHIELD_NAMES,
-    WORLD_PRESETS,
-    EpisodeSpec,
-    build_matrix,
-)
+from safeteleop_gym.bench.matrix import EpisodeSpec, build_matrix
 from safeteleop_gym.bench.runner import make_runner
 from safeteleop_gym.bench.store import EpisodeStore
 from safeteleop_gym.bench.summary import summarize, write_csv, write_markdown
@@ -64,13 +57,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + ",".join(HEADLINE["worlds"])
         + f"; at least {HEADLINE['min_episodes']} episodes)."
     )
-    parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(PILOT_NAMES) + ")")
-    parser.add_argument("--shields", help="comma list of shields (" + ",".join(SHIELD_NAMES) + ")")
+    parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(known_names("pilots")) + ")")
+    parser.add_argument("--shields", help="comma list of shields (" + ",".join(known_names("shields")) + ")")
     parser.add_argument(
-        "--worlds", help="comma list of world presets or world files (" + ",".join(WORLD_PRESETS) + ")"
+        "--worlds",
+        help="comma list of world presets or world files (" + ",".join(known_names("worlds")) + ")",
     )
     parser.add_argument(
-        "--faults", help="comma list of fault profiles (" + ",".join(FAULT_PROFILES) + "); default none"
+        "--faults",
+        help="comma list of fault profiles (" + ",".join(known_names("faults")) + "); default none",
     )
     parser.add_argument(
         "--episodes",
@@ -121,13 +116,29 @@ def _split(text: str | None, default: Sequence[str]) -> list[str]:
     return [t.strip() for t in text.split(",")]
 
 
-def _known(module: str, attr: str, fallback: Sequence[str]) -> tuple[str, ...]:
-    """Names a package registers (``module.attr``), else the contract's list."""
-    try:
-        names = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError):
-        return tuple(fallback)
-    return tuple(names() if callable(names) else names)
+def known_names(axis: str) -> tuple[str, ...]:
+    """The registered names of one matrix axis (``pilots``, ``shields``, ``worlds``, ``faults``).
+
+    Read from each part's registry, imported here only (the env does not depend on shields or
+    pilots); a name a flag may give must resolve there.
+    """
+    if axis == "pilots":
+        from agents import pilot_names
+
+        return pilot_names()
+    if axis == "shields":
+        from shields import shield_names
+
+        return shield_names()
+    if axis == "worlds":
+        from safeteleop_gym.worlds import world_names
+
+        return world_names()
+    if axis == "faults":
+        from safeteleop_gym.faults import PROFILES
+
+        return tuple(PROFILES)
+    raise ValueError(f"axis: expected pilots, shields, worlds or faults, got {axis!r}")
 
 
 def _check_names(field: str, names: Sequence[str], known: Sequence[str]) -> None:
@@ -139,7 +150,7 @@ def _check_names(field: str, names: Sequence[str], known: Sequence[str]) -> None
 
 
 def _check_worlds(worlds: Sequence[str]) -> None:
-    presets = _known("safeteleop_gym.worlds", "PRESETS", WORLD_PRESETS)
+    presets = known_names("worlds")
     for w in worlds:
         if not w:
             raise ConfigError("worlds: empty name in the list")
@@ -183,13 +194,13 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     shields = _split(args.shields, HEADLINE["shields"])
     worlds = _split(args.worlds, HEADLINE["worlds"])
     faults = _split(args.faults, HEADLINE["faults"])
-    _check_names("pilots", pilots, _known("agents", "PILOT_NAMES", PILOT_NAMES))
+    _check_names("pilots", pilots, known_names("pilots"))
     for p in pilots:
         if p in NOT_BENCHMARKABLE:
             raise ConfigError(f"pilots: {p!r} cannot be benchmarked: {NOT_BENCHMARKABLE[p]}")
-    _check_names("shields", shields, _known("shields", "SHIELD_NAMES", SHIELD_NAMES))
+    _check_names("shields", shields, known_names("shields"))
     _check_worlds(worlds)
-    _check_names("faults", faults, _known("safeteleop_gym.faults", "PROFILES", FAULT_PROFILES))
+    _check_names("faults", faults, known_names("faults"))
     if args.episodes is not None and args.episodes < 1:
         raise ConfigError(f"episodes: expected a positive integer, got {args.episodes}")
     if not (args.max_time > 0 and math.isfinite(args.max_time)):

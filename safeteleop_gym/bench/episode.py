@@ -313,7 +313,7 @@ def fly(env, pilot, spec: EpisodeSpec, trace: dict | None = None) -> dict[str, A
     """
     obs, info = env.reset(seed=spec.seed)
     pilot.reset(seed=pilot_seed(spec.seed))
-    dt = float(getattr(env.unwrapped, "dt", spec.dt))
+    dt = float(env.unwrapped.dt)
     stats = EpisodeStats(dt)
     stats.reset(info)
     if trace is not None:
@@ -396,7 +396,7 @@ def trace_episode(spec: EpisodeSpec) -> tuple[dict[str, Any], dict[str, Any]]:
         trace: dict[str, Any] = {}
         row = fly(env, make_pilot(spec.pilot), spec, trace)
         trace["positions"] = np.array(trace["positions"], dtype=np.float64).reshape(-1, 3)
-        trace["world"] = getattr(env.unwrapped, "world", None)
+        trace["world"] = env.unwrapped.world
         grid = shield_map(env)
         offset = trace.get("map_offset")
         if grid is not None and offset is not None and np.all(np.isfinite(offset)):

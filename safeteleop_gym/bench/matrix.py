@@ -12,25 +12,8 @@ import itertools
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 
+from safeteleop_gym.action_scales import DEFAULT_DT
 from safeteleop_gym.errors import ConfigError
-
-#: Default control period of the environment, s (DESIGN section 2).
-DEFAULT_DT = 0.05
-
-#: Names the contract fixes (DESIGN section 2). Packages may register more; see ``bench.cli``.
-SHIELD_NAMES = ("none", "reactive", "fastslam", "oracle", "px4")
-PILOT_NAMES = (
-    "straight",
-    "wall-follow",
-    "waypoint",
-    "random",
-    "human-model",
-    "keyboard",
-    "reckless-ppo",
-    "adversarial-ppo",
-)
-WORLD_PRESETS = ("paper-wall", "paper-wall-follow", "room", "warehouse", "corridor", "clutter")
-FAULT_PROFILES = ("none", "mild", "harsh")
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,6 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 
-from safeteleop_gym.bench.summary import SHIELD_ORDER  # noqa: E402
-
 _SHIELD_COLORS = {
     "none": "#7f7f7f",
     "reactive": "#ff7f0e",
@@ -56,7 +54,7 @@ def plot_collision_rates(cells: Sequence[Mapping], path: str | os.PathLike) -> P
     """
     worlds = _ordered(c["world"] for c in cells)
     faults = _ordered(c["faults"] for c in cells)
-    shields = _ordered((c["shield"] for c in cells), SHIELD_ORDER)
+    shields = _ordered(c["shield"] for c in cells)
     pilots = _ordered(c["pilot"] for c in cells)
     panels = [(w, f) for f in faults for w in worlds]
     nrows, ncols = _grid(len(panels))
@@ -120,7 +118,7 @@ def plot_clearance(rows: Sequence[Mapping], path: str | os.PathLike, max_m: floa
     """
     ok = [r for r in rows if not r.get("error") and r.get("min_clearance_m") is not None]
     worlds = _ordered(r["world"] for r in ok) or ["(no episodes)"]
-    shields = _ordered((r["shield"] for r in ok), SHIELD_ORDER)
+    shields = _ordered(r["shield"] for r in ok)
     if max_m is None:
         values = np.array([r["min_clearance_m"] for r in ok], float)
         max_m = max(1.0, np.ceil(2 * np.quantile(values, 0.99) + 0.5) / 2) if values.size else 1.0

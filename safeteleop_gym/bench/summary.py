@@ -22,8 +22,6 @@ from safeteleop_gym.shield_info import THREAT_LEVELS
 Z_95 = 1.959963984540054  # standard normal quantile 0.975
 CELL_FIELDS = ("pilot", "shield", "world", "faults")
 CLEARANCE_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
-#: Display order of shields: the baselines first, then the paper's, then the bound.
-SHIELD_ORDER = ("none", "reactive", "px4", "fastslam", "oracle")
 
 SUMMARY_COLUMNS = (
     *CELL_FIELDS,
@@ -94,10 +92,10 @@ def summarize(rows: Iterable[Mapping], order: Mapping[str, Sequence[str]] | None
     rows : iterable of episode rows (as stored in ``episodes.jsonl``)
     order : dict, optional
         Display order per axis (``{"pilot": [...], "shield": [...], ...}``); cells are sorted by
-        world, faults, pilot, shield in that order (shields default to :data:`SHIELD_ORDER`),
-        names not listed after the listed ones, alphabetically.
+        world, faults, pilot, shield in that order, names not listed after the listed ones,
+        alphabetically (``safeteleop bench`` passes the order of its flags).
     """
-    order = {"shield": SHIELD_ORDER, **(order or {})}
+    order = dict(order or {})
     cells: dict[tuple, list[Mapping]] = {}
     for row in rows:
         cell = (row["pilot"], row["shield"], row["world"], row.get("faults", "none"))

@@ -1,25 +1,11 @@
 """The flat observation vector: its layout, bounds and how a SensorFrame fills it.
 
-``env.unwrapped.obs_layout`` maps each name to its slice of the vector, in this order:
-
-=============== ====== ============================================================= =========
-name            size   content                                                       unit
-=============== ====== ============================================================= =========
-``sonar_range``  n     range of each sonar; ``NO_ECHO`` and ``INVALID`` read            m
-                       ``max_range`` (in ``[0, max_range]``)
-``sonar_status`` n     the :class:`~safeteleop_gym.SonarStatus` of each sonar as a      --
-                       float: 0 VALID, 1 NO_ECHO, 2 INVALID
-``altitude``     1     altimeter height above what lies below; 0 without a reading      m
-``attitude``     3     IMU roll, pitch, yaw (in ``[-pi, pi]``)                        rad
-``velocity``     3     velocity estimate, world frame; 0 where the sensors give none,  m/s
-                       clipped to ``+-VELOCITY_LIMIT``
-``goal``         3     goal minus position, world frame, clipped to ``+-GOAL_LIMIT``;     m
-                       zeros for ``task="free"``
-``last_action``  4     the previous action after clipping to ``[-1, 1]`` (zeros after    --
-                       reset)
-=============== ====== ============================================================= =========
-
-Every entry is finite and inside the bounds of :attr:`ObservationLayout.space`.
+``env.unwrapped.obs_layout`` maps each name to its slice of the vector, in the order of
+:data:`OBS_FIELDS`; the table of names, sizes, bounds and units is the env's manual
+(:class:`~safeteleop_gym.envs.quadrotor.QuadrotorEnv`, "Observation Space"). The layout depends
+only on the number of sonars ``n`` (size ``2 n + 14``), so a pilot that sees only the vector finds
+it with :func:`obs_layout_for_size`. Every entry is finite and inside the bounds of
+:attr:`ObservationLayout.space`.
 """
 
 from __future__ import annotations
@@ -32,11 +18,39 @@ from gymnasium import spaces
 from safeteleop_gym.envs import _kernels
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 
-OBS_NAMES = ("sonar_range", "sonar_status", "altitude", "attitude", "velocity", "goal", "last_action")
+OBS_FIELDS: tuple[tuple[str, int | None], ...] = (
+    ("sonar_range", None),
+    ("sonar_status", None),
+    ("altitude", 1),
+    ("attitude", 3),
+    ("velocity", 3),
+    ("goal", 3),
+    ("last_action", 4),
+)
+"""``(name, size)`` in order; ``None``: one entry per sonar."""
+OBS_NAMES = tuple(name for name, _ in OBS_FIELDS)
+_FIXED = sum(size for _, size in OBS_FIELDS if size is not None)
 GOAL_LIMIT = 100.0
 """Bound on each component of the ``goal`` entry, m."""
 VELOCITY_LIMIT = 20.0
 """Bound on each component of the ``velocity`` entry, m/s (four times the top speed)."""
+
+
+def obs_layout(n_sonars: int) -> dict[str, slice]:
+    """The observation layout (name -> slice) for ``n_sonars`` sonars."""
+    slices: dict[str, slice] = {}
+    start = 0
+    for name, size in OBS_FIELDS:
+        size = n_sonars if size is None else size
+        slices[name] = slice(start, start + size)
+        start += size
+    return slices
+
+
+def obs_layout_for_size(size: int) -> dict[str, slice] | None:
+    """The layout of an observation of ``size`` entries, or None if no sonar count gives that size."""
+    n, odd = divmod(size - _FIXED, 2)
+    return obs_layout(n) if n >= 0 and not odd else None
 
 
 class ObservationLayout:
@@ -60,14 +74,8 @@ class ObservationLayout:
 
     def __init__(self, layout: SensorLayout, altitude_max: float) -> None:
         n = layout.n
-        sizes = {"sonar_range": n, "sonar_status": n, "altitude": 1, "attitude": 3, "velocity": 3, "goal": 3,
-                 "last_action": 4}  # fmt: skip
-        self.slices: dict[str, slice] = {}
-        start = 0
-        for name in OBS_NAMES:
-            self.slices[name] = slice(start, start + sizes[name])
-            start += sizes[name]
-        self.size = start
+        self.slices: dict[str, slice] = obs_layout(n)
+        self.size = start = self.slices[OBS_NAMES[-1]].stop
         low = np.empty(start, dtype=np.float32)
         high = np.empty(start, dtype=np.float32)
         bounds = {
@@ -104,6 +112,15 @@ class ObservationLayout:
         """
         out = np.empty(self.size, dtype=np.float32)
         return _kernels.build_observation(
-            frame.sonar_range, frame.sonar_status, self._max_range, frame.altitude, frame.attitude,
-            frame.velocity, goal_delta, last_action, self._low64, self._high64, out,
-        )  # fmt: skip
+            frame.sonar_range,
+            frame.sonar_status,
+            self._max_range,
+            frame.altitude,
+            frame.attitude,
+            frame.velocity,
+            goal_delta,
+            last_action,
+            self._low64,
+            self._high64,
+            out,
+        )

@@ -56,6 +56,7 @@ import numpy as np
 
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.sensor_frame import SensorLayout
+from safeteleop_gym.sensors.registry import register_sensors, sensor_spec
 
 RAY_COUNTS = (1, 7, 13, 19)
 """Rays per sonar cone that :func:`safeteleop_gym.sensors.sonar.cone_pattern` can lay out."""
@@ -103,7 +104,7 @@ def _ring(radius: float, z: float) -> list[dict[str, Any]]:
     ]
 
 
-PRESETS: dict[str, dict[str, Any]] = {
+_PRESETS: dict[str, dict[str, Any]] = {
     "paper-sim": {
         "defaults": {"fov_deg": 30.0, "min_range": 0.2, "max_range": 5.0, "rate_hz": 20.0, "noise_std": 0.02},
         "sonars": _ring(0.2, 0.05)
@@ -146,6 +147,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "flow": {"noise_std": 0.05, "max_height": 4.0},
     },
 }
+for _name, _spec in _PRESETS.items():
+    register_sensors(_name, _spec)
 
 
 @dataclass(frozen=True)
@@ -320,10 +323,7 @@ def _merge(spec: Mapping[str, Any]) -> dict[str, Any]:
     """Apply ``preset`` (if any) under the given fields."""
     if "preset" not in spec:
         return dict(spec)
-    name = spec["preset"]
-    if not isinstance(name, str) or name not in PRESETS:
-        raise ConfigError(f"sensors.preset: unknown preset {_fmt(name)}; presets are {', '.join(PRESETS)}")
-    merged = copy.deepcopy(PRESETS[name])
+    merged = sensor_spec(spec["preset"], "sensors.preset")
     for key, value in spec.items():
         if key == "preset":
             continue
@@ -351,10 +351,7 @@ def validate_sensors(spec: str | Mapping[str, Any]) -> dict[str, Any]:
         Naming the bad field, e.g. ``sensors.sonars[2].fov_deg: must be <= 179, got 200``.
     """
     if isinstance(spec, str):
-        if spec not in PRESETS:
-            raise ConfigError(
-                f"sensors: unknown preset {spec!r}; presets are {', '.join(PRESETS)} (or give a dict)"
-            )
+        sensor_spec(spec)  # an unknown name: the error lists the suites
         spec = {"preset": spec}
     d = _merge(_mapping(spec, "sensors", TOP_FIELDS))
     defaults = _sonar_fields(

@@ -41,6 +41,7 @@ import numpy as np
 
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.worlds import _checks as ck
+from safeteleop_gym.worlds.registry import register_generator
 from safeteleop_gym.worlds.world import Box, Cylinder, World
 
 DEFAULTS: dict[str, Any] = {
@@ -56,7 +57,6 @@ DEFAULTS: dict[str, Any] = {
     "region": None,
     "max_attempts": 200,
 }
-GENERATORS = ("clutter",)
 MAX_COUNT = 1000
 
 
@@ -66,9 +66,6 @@ def normalize_settings(value: Any, path: str, world: World) -> dict[str, Any]:
     ``world`` (the template without its settings) supplies the bounds that ``region`` must lie in.
     """
     d = ck.fields(value, path, tuple(DEFAULTS), required=("generator",))
-    if d["generator"] not in GENERATORS:
-        where, got = ck.join(path, "generator"), ck.fmt(d["generator"])
-        raise ConfigError(f"{where}: unknown generator {got}; expected {', '.join(GENERATORS)}")
     out = copy.deepcopy(DEFAULTS)
 
     p = ck.join(path, "boxes")
@@ -272,3 +269,6 @@ def realize_clutter(template: World, seed: int | np.random.Generator) -> World:
         goal=template.goal,
         procedural=None,
     )
+
+
+register_generator("clutter", realize_clutter, normalize_settings, "seeded random boxes and pillars")

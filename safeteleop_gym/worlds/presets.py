@@ -1,8 +1,9 @@
 """The preset worlds, as data in the world schema (see :mod:`safeteleop_gym.worlds.schema`).
 
-``load_world(name)`` validates and builds them like any user file. Every preset has a goal (for
-``task="goal"``); floors are solid ground and, as everywhere, the other faces of the bounds are not
-walls: rooms that have walls and ceilings carry them as boxes.
+Each is registered (:func:`~safeteleop_gym.worlds.registry.register_world`); ``load_world(name)``
+validates and builds them like any user file. A new preset is one more entry here. Every preset
+has a goal (for ``task="goal"``); floors are solid ground and, as everywhere, the other faces of
+the bounds are not walls: rooms that have walls and ceilings carry them as boxes.
 
 =================== ===========================================================================
 ``paper-wall``      Paper scenario 1 (Fig. 6-7): a wall across the path 20 m ahead, far beyond
@@ -25,6 +26,8 @@ walls: rooms that have walls and ceilings carry them as boxes.
 from __future__ import annotations
 
 from typing import Any
+
+from safeteleop_gym.worlds.registry import register_world
 
 
 def _r(x: float) -> float:
@@ -64,7 +67,7 @@ def _shelves() -> list[dict[str, Any]]:
     return rows
 
 
-PRESETS: dict[str, dict[str, Any]] = {
+_PRESETS: dict[str, dict[str, Any]] = {
     "paper-wall": {
         "name": "paper-wall",
         "bounds": {"min": [-2.0, -10.0, 0.0], "max": [30.0, 10.0, 4.0]},
@@ -139,9 +142,5 @@ PRESETS: dict[str, dict[str, Any]] = {
         },
     },
 }
-"""Preset name -> world dict. Treat as read-only: ``load_world`` builds a fresh World each time."""
-
-
-def preset_names() -> tuple[str, ...]:
-    """The preset names, in a stable order."""
-    return tuple(PRESETS)
+for _name, _spec in _PRESETS.items():
+    register_world(_name, _spec)

@@ -43,7 +43,7 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
     Parameters
     ----------
     spec : str, path, dict or World
-        A preset name (see :data:`safeteleop_gym.worlds.presets.PRESETS`), a path to a ``.yaml``,
+        A preset name (:func:`~safeteleop_gym.worlds.registry.world_names`), a path to a ``.yaml``,
         ``.yml`` or ``.json`` file, a dict of the schema above, or a World (returned as is).
 
     Returns
@@ -57,19 +57,19 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
         Naming the bad field (and the file, for a file), the unknown preset (listing the
         presets), or the unreadable path.
     """
-    from safeteleop_gym.worlds.presets import PRESETS
+    from safeteleop_gym.worlds.registry import WORLDS, world_spec
 
     if isinstance(spec, World):
         return spec
     if isinstance(spec, os.PathLike):
         return _load_file(Path(spec))
     if isinstance(spec, str):
-        if spec in PRESETS:
-            return world_from_dict(PRESETS[spec], default_name=spec)
+        if spec in WORLDS:
+            return world_from_dict(world_spec(spec), default_name=spec)
         if spec.lower().endswith(FILE_SUFFIXES) or os.sep in spec or "/" in spec or os.path.exists(spec):
             return _load_file(Path(spec))
         raise ConfigError(
-            f"world: unknown preset {spec!r}; presets are {', '.join(PRESETS)} "
+            f"world: unknown preset {spec!r}; presets are {', '.join(WORLDS.names())} "
             "(or give a path to a .yaml, .yml or .json file)"
         )
     if isinstance(spec, Mapping):
@@ -144,8 +144,11 @@ def world_from_dict(data: Mapping[str, Any], *, default_name: str = "custom") ->
         _check_free(world, goal.position, "goal.position")
 
     if d.get("procedural") is not None:
-        from safeteleop_gym.worlds.clutter import normalize_settings
+        from safeteleop_gym.worlds.registry import GENERATORS
 
+        raw = d["procedural"]
+        name = raw.get("generator") if isinstance(raw, Mapping) else None
+        normalize_settings = GENERATORS.entry(name, "procedural.generator").meta["normalize"]
         settings = normalize_settings(d["procedural"], "procedural", world)
         world = World(
             name=name,

@@ -173,9 +173,9 @@ class World:
         """
         if self.procedural is None:
             return self
-        from safeteleop_gym.worlds.clutter import realize_clutter
+        from safeteleop_gym.worlds.registry import GENERATORS
 
-        return realize_clutter(self, seed)
+        return GENERATORS.resolve(self.procedural["generator"])(self, seed)
 
     # --- ground truth ---------------------------------------------------------------------------
 

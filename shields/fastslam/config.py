@@ -7,6 +7,7 @@ import numbers
 from dataclasses import dataclass, fields
 from typing import Any
 
+from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
 
 MOTION_MODELS = ("command", "random-walk")
@@ -30,6 +31,8 @@ def default_velocity_time_constant() -> float:
 @dataclass(frozen=True)
 class FastSLAMParams:
     """Everything that tunes :class:`shields.fastslam.FastSLAM` besides particles and resolution.
+
+    Validated on construction: an out-of-range field raises :class:`ConfigError` naming it.
 
     Attributes
     ----------
@@ -92,54 +95,36 @@ class FastSLAMParams:
     resample_threshold: float = 0.5
     ground_z: float | None = None
 
+    def __post_init__(self) -> None:
+        """Validate every field; the first bad one raises :class:`ConfigError` naming it."""
+        v = validation
+        v.one_of("motion_model", self.motion_model, MOTION_MODELS)
+        if self.velocity_time_constant is not None:
+            v.positive("velocity_time_constant", self.velocity_time_constant)
+        for name in ("velocity_noise", "position_noise"):
+            v.vector3(name, getattr(self, name), lo=0.0)
+        for name in ("sigma_x", "sigma_y", "sigma_z", "echo_margin"):
+            v.non_negative(name, getattr(self, name))
+        for name in ("sigma_dist", "sigma_alt", "log_odds_hit", "log_odds_max"):
+            v.positive(name, getattr(self, name))
+        for name in ("log_odds_miss", "log_odds_min"):
+            if not v.number(name, getattr(self, name)) < 0:
+                raise ConfigError(f"{name}: must be < 0, got {getattr(self, name)}")
+        v.vector3("map_size", self.map_size, lo=0.0, strict=True)
+        v.integer("cone_rings", self.cone_rings, 0, 6)
+        v.in_range("resample_threshold", self.resample_threshold, 0.0, 1.0, open_lo=True)
+        if self.ground_z is not None:
+            v.number("ground_z", self.ground_z)
+
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> FastSLAMParams:
-        """Build from keyword arguments; an unknown name or a bad value raises :class:`ConfigError`."""
+        """Build from keyword arguments, converting numbers and 3-vectors (a single number for a
+        3-vector repeats it); an unknown name or a bad value raises :class:`ConfigError`."""
         names = {f.name for f in fields(cls)}
         for key in kwargs:
             if key not in names:
                 raise ConfigError(f"{key}: unknown FastSLAM parameter (known: {', '.join(sorted(names))})")
-        values = {}
-        for key, value in kwargs.items():
-            values[key] = _coerce(key, value)
-        params = cls(**values)
-        params.validate()
-        return params
-
-    def validate(self) -> None:
-        """Raise :class:`ConfigError` naming the first bad field."""
-        if self.motion_model not in MOTION_MODELS:
-            raise ConfigError(f"motion_model: must be one of {MOTION_MODELS}, got {self.motion_model!r}")
-        if self.velocity_time_constant is not None:
-            _positive("velocity_time_constant", self.velocity_time_constant)
-        for name in ("velocity_noise", "position_noise"):
-            _vector(name, getattr(self, name), allow_zero=True)
-        for name in ("sigma_x", "sigma_y", "sigma_z"):
-            _non_negative(name, getattr(self, name))
-        _positive("sigma_dist", self.sigma_dist)
-        _positive("sigma_alt", self.sigma_alt)
-        _finite("log_odds_hit", self.log_odds_hit)
-        if not self.log_odds_hit > 0:
-            raise ConfigError(f"log_odds_hit: must be > 0, got {self.log_odds_hit}")
-        _finite("log_odds_miss", self.log_odds_miss)
-        if not self.log_odds_miss < 0:
-            raise ConfigError(f"log_odds_miss: must be < 0, got {self.log_odds_miss}")
-        _finite("log_odds_min", self.log_odds_min)
-        if not self.log_odds_min < 0:
-            raise ConfigError(f"log_odds_min: must be < 0, got {self.log_odds_min}")
-        _finite("log_odds_max", self.log_odds_max)
-        if not self.log_odds_max > 0:
-            raise ConfigError(f"log_odds_max: must be > 0, got {self.log_odds_max}")
-        _non_negative("echo_margin", self.echo_margin)
-        _vector("map_size", self.map_size, allow_zero=False)
-        rings = self.cone_rings
-        if not isinstance(rings, int) or isinstance(rings, bool) or not 0 <= rings <= 6:
-            raise ConfigError(f"cone_rings: must be an integer in [0, 6], got {self.cone_rings!r}")
-        _finite("resample_threshold", self.resample_threshold)
-        if not 0 < self.resample_threshold <= 1:
-            raise ConfigError(f"resample_threshold: must be in (0, 1], got {self.resample_threshold}")
-        if self.ground_z is not None:
-            _finite("ground_z", self.ground_z)
+        return cls(**{key: _coerce(key, value) for key, value in kwargs.items()})
 
     @property
     def tau(self) -> float:
@@ -172,29 +157,3 @@ def _coerce(name: str, value: Any) -> Any:
         return float(value)
     except (TypeError, ValueError):
         raise ConfigError(f"{name}: must be a number, got {value!r}") from None
-
-
-def _finite(name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{name}: must be a finite number, got {value!r}")
-
-
-def _positive(name: str, value: float) -> None:
-    _finite(name, value)
-    if not value > 0:
-        raise ConfigError(f"{name}: must be > 0, got {value}")
-
-
-def _non_negative(name: str, value: float) -> None:
-    _finite(name, value)
-    if not value >= 0:
-        raise ConfigError(f"{name}: must be >= 0, got {value}")
-
-
-def _vector(name: str, value, allow_zero: bool) -> None:
-    if len(value) != 3:
-        raise ConfigError(f"{name}: must be 3 numbers, got {value!r}")
-    for v in value:
-        if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-            bound = ">= 0" if allow_zero else "> 0"
-            raise ConfigError(f"{name}: every entry must be finite and {bound}, got {value!r}")

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import BasePilot
+from agents.registry import register_pilot
 from safeteleop_gym.errors import ConfigError, DependencyNotInstalled
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
@@ -248,3 +249,6 @@ class KeyboardPilot(BasePilot):
         if self._own_window:
             self._own_window = False
             self._pg.display.quit()
+
+
+register_pilot("keyboard", KeyboardPilot, "keyboard or gamepad through pygame")

@@ -27,6 +27,7 @@ from agents.base import (
     height,
     velocity_to_action,
 )
+from agents.registry import register_pilot
 from safeteleop_gym.errors import ConfigError
 
 
@@ -323,3 +324,9 @@ class RandomPilot(BasePilot):
                     self._z0 = z
                 a[2] += self._altitude_gain * (self._z0 - z)
         return a
+
+
+register_pilot("straight", StraightPilot, "constant full-speed command (paper scenario 1)")
+register_pilot("wall-follow", WallFollowPilot, "approach, follow, separate, re-approach (scenario 2)")
+register_pilot("waypoint", WaypointPilot, "greedy toward the goal, blind to obstacles")
+register_pilot("random", RandomPilot, "smooth random commands (Ornstein-Uhlenbeck)")

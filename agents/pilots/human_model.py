@@ -69,6 +69,7 @@ from agents.base import (
     goal_vector,
     velocity_to_action,
 )
+from agents.registry import register_pilot
 from safeteleop_gym.errors import ConfigError
 
 
@@ -198,3 +199,6 @@ class HumanModelPilot(BasePilot):
         c, s = np.cos(psi), np.sin(psi)
         v = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])  # heading error about z
         return v * max(0.0, 1.0 + rel)  # signal-dependent deflection error
+
+
+register_pilot("human-model", HumanModelPilot, "a tired operator: delay, noise, overshoot, lapses")
