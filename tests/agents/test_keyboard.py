@@ -12,7 +12,7 @@ import pytest
 
 pygame = pytest.importorskip("pygame")
 
-from agents.keyboard import KeyboardPilot  # noqa: E402
+from agents.pilots.keyboard import KeyboardPilot  # noqa: E402
 
 from agents import make_pilot  # noqa: E402
 

@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 SEEDS = 8
 CELLS = [(shield, faults) for shield in ("none", "fastslam") for faults in ("none", "harsh")]
 TOTAL = SEEDS * len(CELLS)

@@ -20,7 +20,8 @@ from hypothesis import strategies as st
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.vehicle.params import QuadrotorParams
-from shields.base import CELLS, LEVELS
+from safeteleop_gym.occupancy_grid import CLASS_LETTERS
+from safeteleop_gym.shield_info import THREAT_LEVELS as LEVELS
 from shields.decision import DecisionBlock, DecisionConfig, _reference
 from shields.fastslam import FREE, OCCUPIED
 
@@ -86,7 +87,7 @@ def test_outputs_are_finite_and_in_bounds(data):
     a = d.applied_action
     assert a.shape == (4,) and a.dtype == np.float32
     assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
-    assert d.level in LEVELS and d.cell in CELLS
+    assert d.level in LEVELS and d.cell in CLASS_LETTERS.values()
     assert d.ttc >= 0 and not math.isnan(d.ttc) and d.distance >= 0 and not math.isnan(d.distance)
     if not np.all(np.isfinite(action)):
         assert d.fault is not None and d.overridden

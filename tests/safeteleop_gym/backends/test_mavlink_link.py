@@ -21,7 +21,7 @@ from safeteleop_gym.backends.mavlink import MavlinkBackend, import_mavutil
 from safeteleop_gym.errors import BackendError, ConfigError
 from safeteleop_gym.sensor_frame import SonarStatus
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def client(**kw) -> tuple[MavlinkBackend, int]:

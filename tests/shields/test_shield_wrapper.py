@@ -13,7 +13,9 @@ import shields
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.worlds import load_world
-from shields.base import CELLS, LEVELS, Decision
+from safeteleop_gym.occupancy_grid import CLASS_LETTERS
+from safeteleop_gym.shield_info import THREAT_LEVELS as LEVELS
+from shields.base import Decision
 
 LAYOUT = load_sensors("paper-sim")[0]
 CONTRACT = ("level", "overridden", "ttc", "distance", "cell", "pilot_action", "applied_action",
@@ -86,7 +88,7 @@ def test_info_shield_on_reset_and_every_step(name):
             obs, _, _, _, info = env.step(action)
             s = info["shield"]
             assert set(CONTRACT) <= set(s) and "fault" in s
-            assert s["level"] in LEVELS and s["cell"] in CELLS
+            assert s["level"] in LEVELS and s["cell"] in CLASS_LETTERS.values()
             assert isinstance(s["overridden"], bool) and isinstance(s["active_perception"], bool)
             assert s["ttc"] >= 0 and s["distance"] >= 0
             np.testing.assert_array_equal(s["pilot_action"], action)

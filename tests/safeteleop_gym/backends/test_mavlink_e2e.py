@@ -23,7 +23,7 @@ if not hasattr(shields, "ShieldWrapper"):
 
 import safeteleop_gym  # noqa: E402,F401 - registers the environment
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 STEPS = 400  # 20 s at 20 Hz: long enough to reach the wall 20 m ahead and stop
 WALL_FACE_X = 19.9
 FULL_AHEAD = np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from safeteleop_gym.errors import ConfigError
-from safeteleop_gym.worlds import PRESETS, Box, Cylinder, Goal, Pose, World, load_world, preset_names
+from safeteleop_gym.worlds import Box, Cylinder, Goal, Pose, World, load_world, world_names
 
 BASE = {
     "bounds": {"min": [-2, -10, 0], "max": [30, 10, 4]},
@@ -131,7 +131,7 @@ def test_config_error_is_a_value_error() -> None:
 def test_unknown_preset_lists_the_presets() -> None:
     with pytest.raises(ConfigError, match="unknown preset 'rooom'") as err:
         load_world("rooom")
-    for name in preset_names():
+    for name in world_names():
         assert name in str(err.value)
 
 
@@ -145,7 +145,7 @@ def test_world_is_returned_as_is() -> None:
     assert load_world(w) is w
 
 
-@pytest.mark.parametrize("name", list(PRESETS))
+@pytest.mark.parametrize("name", list(world_names()))
 def test_presets_load_with_goal(name: str) -> None:
     w = load_world(name)
     assert isinstance(w, World) and w.name == name
@@ -154,7 +154,7 @@ def test_presets_load_with_goal(name: str) -> None:
 
 
 def test_six_presets() -> None:
-    assert set(preset_names()) == {
+    assert set(world_names()) == {
         "paper-wall",
         "paper-wall-follow",
         "room",
@@ -164,7 +164,7 @@ def test_six_presets() -> None:
     }
 
 
-@pytest.mark.parametrize("name", list(PRESETS))
+@pytest.mark.parametrize("name", list(world_names()))
 def test_round_trip(name: str) -> None:
     w = load_world(name)
     d = w.to_dict()

@@ -9,8 +9,8 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import numpy as np
 import pytest
-from agents.human_model import HumanModelPilot
-from agents.scripted import RandomPilot, WallFollowPilot
+from agents.pilots.human_model import HumanModelPilot
+from agents.pilots.scripted import RandomPilot, WallFollowPilot
 
 from agents import PILOT_NAMES, BasePilot, ModelNotShipped, Pilot, make_pilot
 from agents.registry import pilot_spec

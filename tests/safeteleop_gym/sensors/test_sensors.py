@@ -9,7 +9,8 @@ import pytest
 
 from safeteleop_gym import SonarStatus
 from safeteleop_gym.errors import ConfigError
-from safeteleop_gym.sensors import PRESETS, SonarArray, cone_pattern, load_sensors, validate_sensors
+from safeteleop_gym.sensors import SonarArray, cone_pattern, load_sensors, validate_sensors
+from safeteleop_gym.sensors.registry import sensor_spec
 from safeteleop_gym.sensors.inertial import Altimeter, AttitudeSensor, FlowSensor
 from safeteleop_gym.sensors.sonar import frame_of
 
@@ -150,11 +151,11 @@ def test_duplicate_sonar_names_are_rejected():
 
 
 def test_presets_are_not_mutated_by_loading():
-    before = repr(PRESETS)
+    before = repr(sensor_spec("paper-sim"))
     load_sensors(
         {"preset": "paper-sim", "defaults": {"dropout": 0.5}, "imu": {"attitude_noise_deg": [5, 5, 5]}}
     )
-    assert repr(PRESETS) == before
+    assert repr(sensor_spec("paper-sim")) == before
 
 
 # --- sonar reading model ---------------------------------------------------------------------------

@@ -22,7 +22,9 @@ from safeteleop_gym import SensorFrame, SonarStatus
 from safeteleop_gym.backends.base import GroundTruth
 from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.worlds import load_world
-from shields.base import CELLS, LEVELS, observe_truth
+from safeteleop_gym.occupancy_grid import CLASS_LETTERS
+from safeteleop_gym.shield_info import THREAT_LEVELS as LEVELS
+from shields.base import observe_truth
 
 FUZZ = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SUITES = ("paper-sim", "paper-real", "multiranger")
@@ -74,7 +76,7 @@ def check(decision, pilot) -> None:
     a = np.asarray(decision.applied_action)
     assert a.shape == (4,) and np.all(np.isfinite(a)), a
     assert np.all(np.abs(a) <= 1.0), a
-    assert decision.level in LEVELS and decision.cell in CELLS
+    assert decision.level in LEVELS and decision.cell in CLASS_LETTERS.values()
     assert not math.isnan(decision.ttc) and decision.ttc >= 0
     assert not math.isnan(decision.distance) and decision.distance >= 0
     if not np.all(np.isfinite(pilot)):  # a recorded fault; hover, or back away from a threat

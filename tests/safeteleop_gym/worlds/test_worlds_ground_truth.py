@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from safeteleop_gym.worlds import PRESETS, World, _kernels, _reference, load_world
+from safeteleop_gym.worlds import World, _kernels, _reference, load_world, world_names
 from safeteleop_gym.worlds.world import Box, Cylinder, Pose
 
 
@@ -179,7 +179,7 @@ def test_distance_agrees_with_grid() -> None:
     assert not occ[d > np.sqrt(3) * 0.25].any()
 
 
-@pytest.mark.parametrize("name", [n for n in PRESETS if n != "clutter"])
+@pytest.mark.parametrize("name", [n for n in world_names() if n != "clutter"])
 def test_preset_start_and_goal_free(name: str) -> None:
     w = load_world(name)
     for p in (w.start.position, w.goal.position):

@@ -1,0 +1,64 @@
+"""Fixtures shared by the test suite: the paper's sensor layout and sensor frames built on it.
+
+The suite mirrors the packages (``tests/safeteleop_gym/...``, ``tests/shields/...``,
+``tests/agents/...``); test modules have unique names, so no directory needs an ``__init__``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
+from safeteleop_gym.sensors import load_sensors
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    """The repository's root directory."""
+    return REPO_ROOT
+
+
+@pytest.fixture(scope="session")
+def paper_layout() -> SensorLayout:
+    """The ``paper-sim`` sonars: front, left, back, right (30 deg, 5 m), up, down."""
+    return load_sensors("paper-sim")[0]
+
+
+def frame_on(
+    layout: SensorLayout,
+    ranges: Sequence[float] | None = None,
+    status: Sequence[int] | None = None,
+    *,
+    t: float = 0.0,
+    altitude: float = 1.5,
+    attitude: Sequence[float] = (0.0, 0.0, 0.0),
+    velocity: Sequence[float] = (0.0, 0.0, 0.0),
+) -> SensorFrame:
+    """A frame on ``layout``: every sonar NO_ECHO at its max range unless given; INVALID reads NaN."""
+    status = [SonarStatus.NO_ECHO] * layout.n if status is None else list(status)
+    ranges = list(layout.max_range) if ranges is None else list(ranges)
+    r = [x if s != SonarStatus.INVALID else math.nan for x, s in zip(ranges, status, strict=True)]
+    return SensorFrame(t, r, status, altitude, attitude, velocity, layout)
+
+
+@pytest.fixture
+def make_frame(paper_layout: SensorLayout) -> Callable[..., SensorFrame]:
+    """:func:`frame_on` the paper layout: ``make_frame(ranges=None, status=None, t=0.0, ...)``."""
+
+    def make(*args, **kwargs) -> SensorFrame:
+        return frame_on(paper_layout, *args, **kwargs)
+
+    return make
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A generator seeded the same for every test."""
+    return np.random.default_rng(0)
