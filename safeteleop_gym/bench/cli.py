@@ -46,7 +46,7 @@ AXIS_FLAGS = ("pilots", "shields", "worlds", "faults", "episodes")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The flags of ``safeteleop bench`` (DESIGN section 2, Command line)."""
+    """The flags of ``safeteleop bench`` (README, "Commands")."""
     parser.description = __doc__.split("\n\n")[0]
     parser.epilog = (
         "Without matrix flags: the headline matrix (pilots "

@@ -93,9 +93,10 @@ def summarize(rows: Iterable[Mapping], order: Mapping[str, Sequence[str]] | None
     order : dict, optional
         Display order per axis (``{"pilot": [...], "shield": [...], ...}``); cells are sorted by
         world, faults, pilot, shield in that order, names not listed after the listed ones,
-        alphabetically (``safeteleop bench`` passes the order of its flags).
+        alphabetically (``safeteleop bench`` passes the order of its flags). Without an order
+        for the shields, ``none`` (the unshielded baseline) comes first.
     """
-    order = dict(order or {})
+    order = {"shield": ("none",), **(order or {})}
     cells: dict[tuple, list[Mapping]] = {}
     for row in rows:
         cell = (row["pilot"], row["shield"], row["world"], row.get("faults", "none"))

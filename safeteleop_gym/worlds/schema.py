@@ -1,6 +1,6 @@
 """Build a :class:`World` from a preset name, a YAML/JSON file or a dict, validating every field.
 
-The schema (``DESIGN.md`` section 3; YAML shown, JSON and dicts alike)::
+The schema (YAML shown; JSON and dicts alike)::
 
     name: my-world                                  # optional; default: the file's stem or "custom"
     bounds: {min: [-2, -10, 0], max: [30, 10, 4]}   # flying volume, m; min z is the floor
@@ -147,8 +147,9 @@ def world_from_dict(data: Mapping[str, Any], *, default_name: str = "custom") ->
         from safeteleop_gym.worlds.registry import GENERATORS
 
         raw = d["procedural"]
-        name = raw.get("generator") if isinstance(raw, Mapping) else None
-        normalize_settings = GENERATORS.entry(name, "procedural.generator").meta["normalize"]
+        if not isinstance(raw, Mapping) or "generator" not in raw:
+            raise ConfigError("procedural.generator: required field missing")
+        normalize_settings = GENERATORS.entry(raw["generator"], "procedural.generator").meta["normalize"]
         settings = normalize_settings(d["procedural"], "procedural", world)
         world = World(
             name=name,

@@ -125,7 +125,7 @@ class World:
     # --- identity and serialisation -------------------------------------------------------------
 
     def to_dict(self) -> dict[str, Any]:
-        """The world in the schema of ``DESIGN.md`` section 3 (plain Python types).
+        """The world in the world schema (:mod:`safeteleop_gym.worlds.schema`; plain Python types).
 
         ``load_world(world.to_dict())`` rebuilds an identical world (same :attr:`key`).
         """

@@ -12,13 +12,13 @@ import pytest
 from agents.pilots.human_model import HumanModelPilot
 from agents.pilots.scripted import RandomPilot, WallFollowPilot
 
-from agents import PILOT_NAMES, BasePilot, ModelNotShipped, Pilot, make_pilot
+from agents import BasePilot, ModelNotShipped, Pilot, make_pilot, pilot_names
 from agents.registry import pilot_spec
 from safeteleop_gym.errors import ActionError, ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 
 LEARNED = ("reckless-ppo", "adversarial-ppo")
-BUILDABLE = [n for n in PILOT_NAMES if n not in LEARNED]
+BUILDABLE = [n for n in pilot_names() if n not in LEARNED]
 STOCHASTIC = ("random", "human-model")
 
 
@@ -88,7 +88,7 @@ def pilot(request):
 
 
 def test_contract_names_are_registered():
-    assert set(PILOT_NAMES) == {
+    assert set(pilot_names()) == {
         "straight",
         "wall-follow",
         "waypoint",
@@ -103,7 +103,7 @@ def test_contract_names_are_registered():
 def test_unknown_name_lists_the_names():
     with pytest.raises(ConfigError) as e:
         make_pilot("kamikaze")
-    for name in PILOT_NAMES:
+    for name in pilot_names():
         assert name in str(e.value)
     with pytest.raises(ConfigError, match="did you mean 'waypoint'"):
         make_pilot("waypont")

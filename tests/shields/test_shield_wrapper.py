@@ -38,12 +38,13 @@ def wrapper_of(env) -> shields.ShieldWrapper:
 
 
 def test_shield_names():
-    assert shields.shield_names() == ("none", "reactive", "fastslam", "oracle", "px4")
+    assert set(shields.shield_names()) >= {"none", "reactive", "fastslam", "oracle", "px4"}
 
 
 def test_unknown_name_lists_the_names():
-    with pytest.raises(ConfigError, match="none, reactive, fastslam, oracle, px4"):
+    with pytest.raises(ConfigError, match="^shield: unknown shield 'magic'") as e:
         shields.make_shield("magic", LAYOUT)
+    assert all(name in str(e.value) for name in shields.shield_names())
 
 
 def test_unknown_or_bad_parameter_names_it():

@@ -276,8 +276,8 @@ def test_out_of_range_actions_are_clipped(make):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"backend": "mavlink-typo"}, r"^backend: must be one of 'sim'"),
-        ({"backend_kwargs": {"turbo": True}}, r"^backend_kwargs: not accepted"),
+        ({"backend": "mavlink-typo"}, r"^backend: unknown backend 'mavlink-typo' \(did you mean 'mavlink'\?\); known: .*sim"),
+        ({"backend_kwargs": {"turbo": True}}, r"^backend_kwargs\.turbo: not accepted by the 'sim' backend; accepted: vehicle"),
         ({"backend_kwargs": {"dt": 0.1}}, r"^backend_kwargs\.dt: set it as the env's own argument"),
         ({"task": "race"}, r"^task: must be one of 'goal', 'free'"),
         ({"world": "moon"}, r"^world: unknown preset 'moon'"),

@@ -135,8 +135,8 @@ def test_preset_overrides_update_defaults_and_replace_other_fields():
         ),
         ({"preset": "paper-sim", "flow": {"noise_std": -0.1}}, r"^sensors\.flow\.noise_std: must be >= 0"),
         ({"preset": "paper-sim", "lidar": {}}, r"^sensors\.lidar: unknown field"),
-        ({"preset": "nope"}, r"^sensors\.preset: unknown preset 'nope'; presets are paper-sim"),
-        ("nope", r"^sensors: unknown preset 'nope'"),
+        ({"preset": "nope"}, r"^sensors\.preset: unknown sensor suite 'nope'; known: paper-sim"),
+        ("nope", r"^sensors: unknown sensor suite 'nope'"),
     ],
 )
 def test_sensor_dict_validation_names_the_field(spec, message):

@@ -347,3 +347,20 @@ def test_bad_update_arguments_raise_naming_the_field():
         slam.map_classes(window=((0.0, 0.0, 0.0), -1.0))
     with pytest.raises(ConfigError, match="^layout:"):
         FastSLAM("paper-sim")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"sigma_dist": -5}, "^sigma_dist: must be a positive number"),
+        ({"cone_rings": 99}, r"^cone_rings: must be an integer in \[0, 6\]"),
+        ({"motion_model": "teleport"}, "^motion_model: must be one of"),
+        ({"map_size": (64.0, 0.0, 16.0)}, "^map_size: every entry must be > 0"),
+        ({"log_odds_miss": 0.4}, "^log_odds_miss: must be < 0"),
+    ],
+)
+def test_fastslam_params_validate_on_construction(kwargs, message):
+    from shields.fastslam import FastSLAMParams
+
+    with pytest.raises(ConfigError, match=message):
+        FastSLAMParams(**kwargs)

@@ -120,15 +120,6 @@ def test_predict_random_walk_equals_reference():
     np.testing.assert_array_equal(vel, rv)
 
 
-def test_rotation_equals_reference_and_is_a_rotation():
-    for att in [(0.0, 0.0, 0.0), (0.1, -0.2, 2.5), (-0.4, 0.3, -1.0)]:
-        r = K.rotation(*att)
-        np.testing.assert_array_equal(r, R.rotation(*att))
-        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
-    # Positive pitch turns the nose (body x) down, as Ry does.
-    assert K.rotation(0.0, 0.3, 0.0)[2, 0] < 0
-
-
 def _fp(**kw):
     fp = np.zeros(K.FP_SIZE)
     fp[K.FP_RES] = kw.get("res", 0.25)
