@@ -111,8 +111,10 @@ class FastSLAMShield(ShieldBase):
     def reset(self, frame: SensorFrame) -> None:
         alt = float(frame.altitude)
         yaw = float(frame.attitude[2])
-        self.slam.reset(position=(0.0, 0.0, alt if math.isfinite(alt) and alt >= 0 else 0.0),
-                        yaw=yaw if math.isfinite(yaw) else 0.0)  # fmt: skip
+        self.slam.reset(
+            position=(0.0, 0.0, alt if math.isfinite(alt) and alt >= 0 else 0.0),
+            yaw=yaw if math.isfinite(yaw) else 0.0,
+        )
         self._control[:] = 0.0
         self._last_t = None
         self.last_frame = frame

@@ -98,10 +98,15 @@ class PX4Shield(ShieldBase):
         bin_deg: float = 5.0,
     ) -> None:
         super().__init__(layout, DecisionConfig() if config is None else config)
-        for name, value, strict in (("cp_dist", cp_dist, False), ("cp_delay", cp_delay, False),
-                                    ("cp_guide_ang_deg", cp_guide_ang_deg, False), ("xy_p", xy_p, True),
-                                    ("acc_hor", acc_hor, True), ("jerk_max", jerk_max, True),
-                                    ("bin_deg", bin_deg, True)):  # fmt: skip
+        for name, value, strict in (
+            ("cp_dist", cp_dist, False),
+            ("cp_delay", cp_delay, False),
+            ("cp_guide_ang_deg", cp_guide_ang_deg, False),
+            ("xy_p", xy_p, True),
+            ("acc_hor", acc_hor, True),
+            ("jerk_max", jerk_max, True),
+            ("bin_deg", bin_deg, True),
+        ):
             ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
             if not (ok and (value > 0 if strict else value >= 0)):
                 raise ConfigError(

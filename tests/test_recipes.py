@@ -17,7 +17,11 @@ from pathlib import Path
 from conftest import REPO_ROOT
 
 DOC = REPO_ROOT / "docs" / "architecture.md"
-PACKAGES = {"shields": "shields", "agents/pilots": "agents.pilots", "safeteleop_gym/worlds": "safeteleop_gym.worlds"}
+PACKAGES = {
+    "shields": "shields",
+    "agents/pilots": "agents.pilots",
+    "safeteleop_gym/worlds": "safeteleop_gym.worlds",
+}
 
 FLY = """
 import sys
@@ -45,7 +49,8 @@ try:
 except ConfigError as e:
     assert str(e).startswith("fractoin: not a parameter of the 'cautious' shield") and "fraction" in str(e)
 
-env = gym.make("SafeTeleop/Quadrotor-v0", world="atrium", shield="cautious", shield_kwargs={{"fraction": 0.3}})
+kwargs = {{"fraction": 0.3}}
+env = gym.make("SafeTeleop/Quadrotor-v0", world="atrium", shield="cautious", shield_kwargs=kwargs)
 pilot = agents.make_pilot("circle", speed=0.8)
 obs, info = env.reset(seed=0)
 pilot.reset(seed=0)
@@ -72,7 +77,11 @@ def _example_modules() -> dict[str, str]:
 
 def test_the_worked_example_adds_three_parts_with_one_module_each(tmp_path):
     modules = _example_modules()
-    assert sorted(modules) == ["agents/pilots/circle.py", "safeteleop_gym/worlds/atrium.py", "shields/cautious.py"]
+    assert sorted(modules) == [
+        "agents/pilots/circle.py",
+        "safeteleop_gym/worlds/atrium.py",
+        "shields/cautious.py",
+    ]
     for path, code in modules.items():
         assert not (REPO_ROOT / path).exists(), f"{path}: the example must be a new module"
         folder = Path(path).parent.as_posix()

@@ -73,9 +73,13 @@ RANGERS: dict[str, tuple[str, tuple[float, float, float]]] = {
 }
 RANGE_BLOCK = [(v, "uint16_t") for v, _ in RANGERS.values()] + [("stateEstimate.z", "float")]
 STATE_BLOCK = [
-    ("stabilizer.roll", "float"), ("stabilizer.pitch", "float"), ("stabilizer.yaw", "float"),
-    ("stateEstimate.vx", "float"), ("stateEstimate.vy", "float"), ("stateEstimate.vz", "float"),
-]  # fmt: skip
+    ("stabilizer.roll", "float"),
+    ("stabilizer.pitch", "float"),
+    ("stabilizer.yaw", "float"),
+    ("stateEstimate.vx", "float"),
+    ("stateEstimate.vy", "float"),
+    ("stateEstimate.vz", "float"),
+]
 
 
 def import_cflib():

@@ -157,10 +157,14 @@ class FaultConfig:
     def active(self) -> bool:
         """Whether any fault is switched on (``False``: frames pass through untouched)."""
         return bool(
-            self.sonar_dropout > 0 or self.noise_scale > 0 or self.spurious_echo > 0
-            or self.stuck_sonar is not None or self.latency > 0 or self.yaw_bias != 0
+            self.sonar_dropout > 0
+            or self.noise_scale > 0
+            or self.spurious_echo > 0
+            or self.stuck_sonar is not None
+            or self.latency > 0
+            or self.yaw_bias != 0
             or any(x != 0 for x in self.velocity_bias)
-        )  # fmt: skip
+        )
 
     def latency_steps(self, dt: float) -> int:
         """The latency in control periods of ``dt`` s.

@@ -96,8 +96,14 @@ def measure_env(
     from safeteleop_gym.perf.env import fly
 
     kwargs = {"seed": seed} if shield == "fastslam" else None
-    env = gym.make(safeteleop_gym.ENV_ID, world=world, sensors="paper-sim", task="goal", shield=shield,
-                   shield_kwargs=kwargs)  # fmt: skip
+    env = gym.make(
+        safeteleop_gym.ENV_ID,
+        world=world,
+        sensors="paper-sim",
+        task="goal",
+        shield=shield,
+        shield_kwargs=kwargs,
+    )
     try:
         rng = np.random.default_rng(seed)
         dt = env.unwrapped.dt

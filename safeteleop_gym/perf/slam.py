@@ -126,8 +126,15 @@ class Flight:
     start: np.ndarray  # (3,)
 
 
-def synthetic_flight(world, layout: SensorLayout, seconds: float = 60.0, dt: float = 0.05, seed: int = 0,
-                     tau: float = 0.46, noise_std: float = 0.02) -> Flight:  # fmt: skip
+def synthetic_flight(
+    world,
+    layout: SensorLayout,
+    seconds: float = 60.0,
+    dt: float = 0.05,
+    seed: int = 0,
+    tau: float = 0.46,
+    noise_std: float = 0.02,
+) -> Flight:
     """A smooth loop around the middle of ``world`` (an ellipse, slowly yawing), with sonar frames.
 
     The vehicle follows the commands through a first-order lag of time constant ``tau`` (s), tilting
@@ -140,10 +147,20 @@ def synthetic_flight(world, layout: SensorLayout, seconds: float = 60.0, dt: flo
     omega = 2 * math.pi / 20.0
 
     def target(t):
-        p = np.array([centre[0] + radii[0] * math.cos(omega * t), centre[1] + radii[1] * math.sin(omega * t),
-                      1.5 + 0.3 * math.sin(0.5 * omega * t)])  # fmt: skip
-        v = np.array([-radii[0] * omega * math.sin(omega * t), radii[1] * omega * math.cos(omega * t),
-                      0.15 * omega * math.cos(0.5 * omega * t)])  # fmt: skip
+        p = np.array(
+            [
+                centre[0] + radii[0] * math.cos(omega * t),
+                centre[1] + radii[1] * math.sin(omega * t),
+                1.5 + 0.3 * math.sin(0.5 * omega * t),
+            ]
+        )
+        v = np.array(
+            [
+                -radii[0] * omega * math.sin(omega * t),
+                radii[1] * omega * math.cos(omega * t),
+                0.15 * omega * math.cos(0.5 * omega * t),
+            ]
+        )
         return p, v
 
     x, v = target(0.0)
@@ -180,8 +197,9 @@ def synthetic_flight(world, layout: SensorLayout, seconds: float = 60.0, dt: flo
         ranges = np.array([dist[owner == s].min() for s in range(layout.n)])
         status = np.where(ranges <= layout.max_range, SonarStatus.VALID, SonarStatus.NO_ECHO).astype(np.int8)
         noisy = ranges + noise_std * rng.standard_normal(layout.n)
-        sonar = np.where(status == SonarStatus.VALID, np.clip(noisy, layout.min_range, layout.max_range),
-                         layout.max_range)  # fmt: skip
+        sonar = np.where(
+            status == SonarStatus.VALID, np.clip(noisy, layout.min_range, layout.max_range), layout.max_range
+        )
         altitude = x[2] - world.floor_z + noise_std * rng.standard_normal()
         if not layout.has_altimeter:
             altitude = math.nan
@@ -289,9 +307,16 @@ def time_filter(flight: Flight, particles: int, resolution: float, seed: int = 0
             if i % 50 == 0:
                 peak_bytes = max(peak_bytes, slam.memory_bytes())
     peak_bytes = max(peak_bytes, slam.memory_bytes())
-    return Timing(particles, resolution, float(np.median(wall) * 1e6), float(np.percentile(wall, 90) * 1e6),
-                  float(np.median(cpu) * 1e6), peak_bytes / 1e6, slam.maps.tiles_in_use,
-                  slam.resample_count)  # fmt: skip
+    return Timing(
+        particles,
+        resolution,
+        float(np.median(wall) * 1e6),
+        float(np.percentile(wall, 90) * 1e6),
+        float(np.median(cpu) * 1e6),
+        peak_bytes / 1e6,
+        slam.maps.tiles_in_use,
+        slam.resample_count,
+    )
 
 
 def peak_rss_mb() -> float:
@@ -299,8 +324,13 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def sweep_plot(flight: Flight, path: Path, particles=(10, 25, 50, 100, 200),
-               resolutions=(1.0, 0.5, 0.25, 0.1), seed: int = 0) -> list[Timing]:  # fmt: skip
+def sweep_plot(
+    flight: Flight,
+    path: Path,
+    particles=(10, 25, 50, 100, 200),
+    resolutions=(1.0, 0.5, 0.25, 0.1),
+    seed: int = 0,
+) -> list[Timing]:
     """Median update CPU time and map memory against particles, one line per resolution (PNG at ``path``).
 
     CPU time rather than wall-clock, so that a shared machine's load does not bend the curves."""
@@ -317,12 +347,20 @@ def sweep_plot(flight: Flight, path: Path, particles=(10, 25, 50, 100, 200),
             tm = time_filter(flight, n, res, seed)
             rows.append(tm)
             line.append(tm)
-            print(f"  {n:4d} particles  {res:5.2f} m  median {tm.median_us:9.1f} us "
-                  f"(cpu {tm.cpu_median_us:9.1f})  maps {tm.map_mb:7.1f} MB", flush=True)  # fmt: skip
+            print(
+                f"  {n:4d} particles  {res:5.2f} m  median {tm.median_us:9.1f} us "
+                f"(cpu {tm.cpu_median_us:9.1f})  maps {tm.map_mb:7.1f} MB",
+                flush=True,
+            )
         ax[0].plot(particles, [t.cpu_median_us / 1e3 for t in line], "o-", label=f"{res:g} m")
         ax[1].plot(particles, [t.map_mb for t in line], "o-", label=f"{res:g} m")
-    ax[0].set(xlabel="particles", ylabel="median update, CPU time (ms)", xscale="log", yscale="log",
-              title="FastSLAM update cost (paper-sim sensors)")  # fmt: skip
+    ax[0].set(
+        xlabel="particles",
+        ylabel="median update, CPU time (ms)",
+        xscale="log",
+        yscale="log",
+        title="FastSLAM update cost (paper-sim sensors)",
+    )
     ax[1].set(xlabel="particles", ylabel="map memory (MB)", xscale="log", yscale="log", title="map memory")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
@@ -351,21 +389,38 @@ def map_agreement(slam, world) -> tuple[float, int]:
     return float(((grid.data == OCCUPIED) == truth)[seen].mean()), int(seen.sum())
 
 
-def accuracy_run(flight: Flight, world, particles: int, resolution: float, seed: int,
-                 measurement_update: bool = True, **params) -> dict:  # fmt: skip
+def accuracy_run(
+    flight: Flight,
+    world,
+    particles: int,
+    resolution: float,
+    seed: int,
+    measurement_update: bool = True,
+    **params,
+) -> dict:
     """Mean and final position error (m) and map agreement of one filter over ``flight``."""
     from shields.fastslam import FastSLAM
 
-    slam = FastSLAM(flight.frames[0].layout, num_particles=particles, resolution=resolution, seed=seed,
-                    measurement_update=measurement_update, **params)  # fmt: skip
+    slam = FastSLAM(
+        flight.frames[0].layout,
+        num_particles=particles,
+        resolution=resolution,
+        seed=seed,
+        measurement_update=measurement_update,
+        **params,
+    )
     slam.reset(flight.start)
     errors = np.empty(len(flight.frames))
     for i, (frame, u, x) in enumerate(zip(flight.frames, flight.controls, flight.truth, strict=True)):
         slam.update(frame, u, flight.dt)
         errors[i] = np.linalg.norm(slam.pose() - x)
     agree, seen = map_agreement(slam, world)
-    return {"mean_error_m": float(errors.mean()), "final_error_m": float(errors[-1]), "agreement": agree,
-            "observed_cells": seen}  # fmt: skip
+    return {
+        "mean_error_m": float(errors.mean()),
+        "final_error_m": float(errors[-1]),
+        "agreement": agree,
+        "observed_cells": seen,
+    }
 
 
 NOISIER = {"velocity_noise": 0.2, "position_noise": 0.02}
@@ -381,32 +436,49 @@ def experiment(flight: Flight, world, seeds=range(5), configs=EXPERIMENT_CONFIGS
         label = " (noise x4)" if params else ""
         for mode in ("fastslam", "dead reckoning"):
             runs = [accuracy_run(flight, world, n, res, s, mode == "fastslam", **params) for s in seeds]
-            rows.append({
-                "particles": n, "resolution": res, "mode": mode + label, "params": params, "seeds": len(runs),
-                "mean_error_m": float(np.mean([r["mean_error_m"] for r in runs])),
-                "mean_error_sd_m": float(np.std([r["mean_error_m"] for r in runs])),
-                "final_error_m": float(np.mean([r["final_error_m"] for r in runs])),
-                "agreement": float(np.mean([r["agreement"] for r in runs])),
-                "agreement_min": float(np.min([r["agreement"] for r in runs])),
-                "observed_cells": int(np.mean([r["observed_cells"] for r in runs])),
-                "per_seed_error_m": [r["mean_error_m"] for r in runs],
-            })  # fmt: skip
+            rows.append(
+                {
+                    "particles": n,
+                    "resolution": res,
+                    "mode": mode + label,
+                    "params": params,
+                    "seeds": len(runs),
+                    "mean_error_m": float(np.mean([r["mean_error_m"] for r in runs])),
+                    "mean_error_sd_m": float(np.std([r["mean_error_m"] for r in runs])),
+                    "final_error_m": float(np.mean([r["final_error_m"] for r in runs])),
+                    "agreement": float(np.mean([r["agreement"] for r in runs])),
+                    "agreement_min": float(np.min([r["agreement"] for r in runs])),
+                    "observed_cells": int(np.mean([r["observed_cells"] for r in runs])),
+                    "per_seed_error_m": [r["mean_error_m"] for r in runs],
+                }
+            )
         if not params:
             exact = accuracy_run(flight, world, 1, res, 0, False, velocity_noise=0.0, position_noise=0.0)
-            rows.append({"particles": 1, "resolution": res, "mode": "commands integrated, no noise",
-                         "params": {}, "seeds": 1, **exact})  # fmt: skip
+            rows.append(
+                {
+                    "particles": 1,
+                    "resolution": res,
+                    "mode": "commands integrated, no noise",
+                    "params": {},
+                    "seeds": 1,
+                    **exact,
+                }
+            )
     return rows
 
 
 def print_experiment(rows: list[dict]) -> None:
-    print(f"{'config':>14}  {'mode':<30} {'mean err (m)':>14} {'final (m)':>10} {'agreement':>10} "
-          f"{'cells':>7}")  # fmt: skip
+    print(
+        f"{'config':>14}  {'mode':<30} {'mean err (m)':>14} {'final (m)':>10} {'agreement':>10} {'cells':>7}"
+    )
     for r in rows:
         sd = f" +- {r['mean_error_sd_m']:.3f}" if "mean_error_sd_m" in r else ""
         err = f"{r['mean_error_m']:.3f}{sd}"
         agree = f"{100 * r['agreement']:.1f} %"
-        print(f"{r['particles']:4d} @ {r['resolution']:4.2f} m  {r['mode']:<30} {err:>14} "
-              f"{r['final_error_m']:10.3f} {agree:>10} {r['observed_cells']:7d}")  # fmt: skip
+        print(
+            f"{r['particles']:4d} @ {r['resolution']:4.2f} m  {r['mode']:<30} {err:>14} "
+            f"{r['final_error_m']:10.3f} {agree:>10} {r['observed_cells']:7d}"
+        )
 
 
 # ----------------------------------------------------------------------------- command line
@@ -436,8 +508,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     flight, world = load_flight(args.source, args.world, args.seconds, args.seed)
-    print(f"FastSLAM on a {len(flight.frames) * flight.dt:g} s {args.source} flight in '{args.world}' "
-          f"({len(flight.frames)} updates, paper-sim sensors)")  # fmt: skip
+    print(
+        f"FastSLAM on a {len(flight.frames) * flight.dt:g} s {args.source} flight in '{args.world}' "
+        f"({len(flight.frames)} updates, paper-sim sensors)"
+    )
     if args.experiment:
         rows = experiment(flight, world, seeds=range(args.seeds))
         print_experiment(rows)
@@ -460,9 +534,11 @@ def run(args: argparse.Namespace) -> int:
                 passed = tm.median_us <= target["median_us"] and tm.map_mb <= limit_mb
                 ok &= passed
                 verdict = f"  [{name} target: {'met' if passed else 'MISSED'}]"
-        print(f"{n:4d} particles  {res:5.2f} m   median {tm.median_us:8.1f} us "
-              f"(cpu {tm.cpu_median_us:8.1f})   p90 {tm.p90_us:8.1f} us   maps {tm.map_mb:6.1f} MB   "
-              f"tiles {tm.tiles:6d}   resamples {tm.resamples:4d}{verdict}")  # fmt: skip
+        print(
+            f"{n:4d} particles  {res:5.2f} m   median {tm.median_us:8.1f} us "
+            f"(cpu {tm.cpu_median_us:8.1f})   p90 {tm.p90_us:8.1f} us   maps {tm.map_mb:6.1f} MB   "
+            f"tiles {tm.tiles:6d}   resamples {tm.resamples:4d}{verdict}"
+        )
     print(f"peak RSS of this process: {peak_rss_mb():.0f} MB")
     if args.sweep:
         print(f"sweep -> {args.sweep}")

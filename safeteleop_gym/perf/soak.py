@@ -44,10 +44,23 @@ from typing import Any
 import numpy as np
 
 SERIES_FIELDS = (
-    "minute", "sim_time_s", "steps", "resets", "collisions", "collision_steps", "drift_m", "rss_mb",
-    "step_ms_mean", "step_ms_p50", "step_ms_p99", "step_ms_max", "cpu_ms_mean", "map_mb", "tiles",
+    "minute",
+    "sim_time_s",
+    "steps",
+    "resets",
+    "collisions",
+    "collision_steps",
+    "drift_m",
+    "rss_mb",
+    "step_ms_mean",
+    "step_ms_p50",
+    "step_ms_p99",
+    "step_ms_max",
+    "cpu_ms_mean",
+    "map_mb",
+    "tiles",
     "py_objects",
-)  # fmt: skip
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,7 +94,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.25,
         help="largest relative step-time growth still called flat (default 0.25)",
     )
-    parser.add_argument("--no-plot", action="store_true", help="write no soak.png")  # fmt: skip
+    parser.add_argument("--no-plot", action="store_true", help="write no soak.png")
 
 
 def rss_mb() -> float:
@@ -149,8 +162,14 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
     import safeteleop_gym  # noqa: F401  (registers the env)
 
     duration = args.hours * 3600.0
-    env = gym.make("SafeTeleop/Quadrotor-v0", world=args.world, task="free", shield=args.shield,
-                   faults=args.faults, time_limit=duration + 1.0)  # fmt: skip
+    env = gym.make(
+        "SafeTeleop/Quadrotor-v0",
+        world=args.world,
+        task="free",
+        shield=args.shield,
+        faults=args.faults,
+        time_limit=duration + 1.0,
+    )
     dt = float(env.unwrapped.dt)
     per_sample = max(1, round(args.sample_every / dt))
     total = max(1, round(duration / dt))
@@ -166,11 +185,15 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
     step_s = np.empty(per_sample)
     t_start = time.perf_counter()
     gc.collect()
-    echo(f"soak: {args.hours:g} h simulated ({total} steps of {dt:g} s), shield {args.shield}, "
-         f"pilot {args.pilot}, world {args.world}, faults {args.faults or 'none'}; "
-         f"a sample every {per_sample * dt:g} s simulated")  # fmt: skip
-    echo(f"{'min':>6} {'RSS MB':>8} {'step ms':>8} {'p99 ms':>7} {'cpu ms':>7} {'map MB':>7} {'tiles':>6} "
-         f"{'objects':>8} {'resets':>6} {'contacts':>8} {'drift m':>7}")  # fmt: skip
+    echo(
+        f"soak: {args.hours:g} h simulated ({total} steps of {dt:g} s), shield {args.shield}, "
+        f"pilot {args.pilot}, world {args.world}, faults {args.faults or 'none'}; "
+        f"a sample every {per_sample * dt:g} s simulated"
+    )
+    echo(
+        f"{'min':>6} {'RSS MB':>8} {'step ms':>8} {'p99 ms':>7} {'cpu ms':>7} {'map MB':>7} {'tiles':>6} "
+        f"{'objects':>8} {'resets':>6} {'contacts':>8} {'drift m':>7}"
+    )
     step = 0
     try:
         while step < total:
@@ -219,10 +242,12 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
                 "py_objects": len(gc.get_objects()),
             }
             series.append(row)
-            echo(f"{row['minute']:6.1f} {row['rss_mb']:8.1f} {row['step_ms_mean']:8.3f} "
-                 f"{row['step_ms_p99']:7.2f} {row['cpu_ms_mean']:7.3f} {row['map_mb']:7.2f} "
-                 f"{row['tiles']:6d} {row['py_objects']:8d} {resets:6d} {collisions:8d} "
-                 f"{drift:7.2f}")  # fmt: skip
+            echo(
+                f"{row['minute']:6.1f} {row['rss_mb']:8.1f} {row['step_ms_mean']:8.3f} "
+                f"{row['step_ms_p99']:7.2f} {row['cpu_ms_mean']:7.3f} {row['map_mb']:7.2f} "
+                f"{row['tiles']:6d} {row['py_objects']:8d} {resets:6d} {collisions:8d} "
+                f"{drift:7.2f}"
+            )
     finally:
         env.close()
     wall = time.perf_counter() - t_start
@@ -288,9 +313,11 @@ def run(args: argparse.Namespace) -> int:
     paths = write(result, Path(args.out), plot=not args.no_plot)
     v = result["verdict"]
     last = result["series"][-1]
-    print(f"{last['steps']} steps in {result['wall_time_s']:.0f} s wall "
-          f"(real-time factor {result['real_time_factor']:.0f}x); {last['resets']} resets, "
-          f"{last['collisions']} contacts ({last['collision_steps']} steps in contact)")  # fmt: skip
+    print(
+        f"{last['steps']} steps in {result['wall_time_s']:.0f} s wall "
+        f"(real-time factor {result['real_time_factor']:.0f}x); {last['resets']} resets, "
+        f"{last['collisions']} contacts ({last['collision_steps']} steps in contact)"
+    )
     if v.get("flat_memory") is None:
         print(f"verdict: {v['note']}")
     else:
@@ -298,7 +325,9 @@ def run(args: argparse.Namespace) -> int:
             f"memory: RSS {v['rss_growth_mb']:+.1f} MB from minutes 5-15 to the last 10 "
             f"({v['rss_slope_mb_per_hour']:+.1f} MB/h fitted): {'flat' if v['flat_memory'] else 'GROWING'}"
         )
-        print(f"step time: CPU {v['cpu_step_growth']:+.1%}, wall {v['wall_step_growth']:+.1%} over the same "
-              f"span: {'flat' if v['flat_time'] else 'GROWING'}")  # fmt: skip
+        print(
+            f"step time: CPU {v['cpu_step_growth']:+.1%}, wall {v['wall_step_growth']:+.1%} over the same "
+            f"span: {'flat' if v['flat_time'] else 'GROWING'}"
+        )
     print("wrote " + ", ".join(map(str, paths)))
     return 0 if v.get("flat_memory") is not False and v.get("flat_time") is not False else 1

@@ -97,9 +97,25 @@ def fly(env, pilot, seed: int) -> dict[str, np.ndarray]:
     slam = getattr(shield, "slam", None)
     estimate0 = slam.pose() if slam is not None else np.zeros(3)
     offset = np.asarray(info["position"], dtype=np.float64) - estimate0
-    rows: dict[str, list] = {k: [] for k in (
-        "t", "position", "velocity", "estimate", "velocity_estimate", "pilot", "applied", "distance",
-        "cell", "level", "overridden", "active_perception", "collision", "min_clearance")}  # fmt: skip
+    rows: dict[str, list] = {
+        k: []
+        for k in (
+            "t",
+            "position",
+            "velocity",
+            "estimate",
+            "velocity_estimate",
+            "pilot",
+            "applied",
+            "distance",
+            "cell",
+            "level",
+            "overridden",
+            "active_perception",
+            "collision",
+            "min_clearance",
+        )
+    }
     terminated = truncated = False
     while not (terminated or truncated):
         action = pilot.act(obs, info)

@@ -62,9 +62,17 @@ def _only(text: str) -> tuple[str, ...]:
     return names
 
 
-def run_all(out: Path | str, seed: int = 0, only: tuple[str, ...] = EXPERIMENTS, runs: int = 10,
-            robustness_seeds: int = 20, quick: bool = False, figures: bool = True,
-            flight_seeds: int = 5, log=print) -> dict[str, Any]:  # fmt: skip
+def run_all(
+    out: Path | str,
+    seed: int = 0,
+    only: tuple[str, ...] = EXPERIMENTS,
+    runs: int = 10,
+    robustness_seeds: int = 20,
+    quick: bool = False,
+    figures: bool = True,
+    flight_seeds: int = 5,
+    log=print,
+) -> dict[str, Any]:
     """Run the experiments in ``only``; write ``out/paper_results.json`` and the figures; return the JSON."""
     from safeteleop_gym.reproduce import real_world, scenario1, scenario2, table1
 
@@ -98,8 +106,14 @@ def run_all(out: Path | str, seed: int = 0, only: tuple[str, ...] = EXPERIMENTS,
         timings[name] = time.perf_counter() - t0
         log(f"{name}: {timings[name]:.1f} s")
     doc["paper"] = PAPER
-    doc["meta"] = {"seed": seed, "quick": quick, "runs": runs, "robustness_seeds": robustness_seeds,
-                   "flight_seeds": flight_seeds, "command": f"safeteleop reproduce --out {out}"}  # fmt: skip
+    doc["meta"] = {
+        "seed": seed,
+        "quick": quick,
+        "runs": runs,
+        "robustness_seeds": robustness_seeds,
+        "flight_seeds": flight_seeds,
+        "command": f"safeteleop reproduce --out {out}",
+    }
     doc = jsonable(doc)
     (out / RESULTS_FILE).write_text(json.dumps(doc, indent=2) + "\n")
     if figures:
@@ -138,19 +152,27 @@ def report(doc: dict[str, Any]) -> str:
         )
         many = doc.get("scenario2_seeds")
         if many:
-            lines.append(f"  over {many['seeds']} seeds: second stop farther in {many['second_farther']}, "
-                         f"{many['collisions']} collisions")  # fmt: skip
+            lines.append(
+                f"  over {many['seeds']} seeds: second stop farther in {many['second_farther']}, "
+                f"{many['collisions']} collisions"
+            )
     rw = doc.get("real_world")
     if rw:
-        lines.append(f"real world: mean error {_fmt(rw['mean_error_m'])} m over {rw['runs']} runs "
-                     f"(dead reckoning {_fmt(rw['dead_reckoning_mean_error_m'])} m); per position "
-                     + " ".join(_fmt(e) for e in rw["mean_error_per_position_m"]))  # fmt: skip
+        lines.append(
+            f"real world: mean error {_fmt(rw['mean_error_m'])} m over {rw['runs']} runs "
+            f"(dead reckoning {_fmt(rw['dead_reckoning_mean_error_m'])} m); per position "
+            + " ".join(_fmt(e) for e in rw["mean_error_per_position_m"])
+        )
     t1 = doc.get("table1")
     if t1:
         p = PAPER["table1"]
         lines.append("Table I       " + "  ".join(f"{i:>13}" for i in range(1, 6)))
-        for key, label in (("d_reactive", "d_reactive"), ("d_mapping", "d_mapping"), ("class", "C"),
-                           ("decision", "decision")):  # fmt: skip
+        for key, label in (
+            ("d_reactive", "d_reactive"),
+            ("d_mapping", "d_mapping"),
+            ("class", "C"),
+            ("decision", "decision"),
+        ):
             ours = [_fmt(r[key]) for r in t1]
             cells = (f"{o:>6} ({_fmt(q):>4})" for o, q in zip(ours, p[key], strict=True))
             lines.append(f"  {label:<11} " + "  ".join(cells))
@@ -173,10 +195,15 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--robustness-seeds: must be >= 0, got {args.robustness_seeds}")
     t0 = time.perf_counter()
     doc = run_all(
-        args.out, seed=args.seed, only=_only(args.only), runs=args.runs,
-        robustness_seeds=args.robustness_seeds, quick=args.quick, figures=not args.no_figures,
+        args.out,
+        seed=args.seed,
+        only=_only(args.only),
+        runs=args.runs,
+        robustness_seeds=args.robustness_seeds,
+        quick=args.quick,
+        figures=not args.no_figures,
         flight_seeds=args.flight_seeds,
-    )  # fmt: skip
+    )
     print(report(doc))
     print(f"done in {time.perf_counter() - t0:.0f} s")
     return 0

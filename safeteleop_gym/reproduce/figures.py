@@ -82,8 +82,12 @@ def fig6(result, path) -> Path:
     if stop is not None:
         ax.plot(result.summary["time_stop_s"], stop, "o", color="tab:blue", label=f"at rest: {stop:.2f} m")
     ax.axhline(1.3, color="tab:green", lw=0.8, ls=":", label="paper: stops at 1.3 m")
-    ax.set(xlabel="time (s)", ylabel="distance (m)", ylim=(0, 8),
-           title="Fig. 6: distance between the best particle and the first obstacle")  # fmt: skip
+    ax.set(
+        xlabel="time (s)",
+        ylabel="distance (m)",
+        ylim=(0, 8),
+        title="Fig. 6: distance between the best particle and the first obstacle",
+    )
     ax.legend(fontsize=7, loc="upper right", ncol=2)
     return _save(fig, path)
 
@@ -98,8 +102,11 @@ def fig7(result, path) -> Path:
     ax.plot(t, s["applied"][:, 0], color="tab:orange", lw=0.8, label="applied command")
     ax.plot(t, s["velocity_estimate"][:, 0], color="0.2", lw=1.2, label="estimated (filter)")
     ax.plot(t, s["velocity"][:, 0], "--", color="tab:blue", lw=1.0, label="true")
-    ax.set(xlabel="time (s)", ylabel="velocity along x (m/s)",
-           title="Fig. 7: velocity of the quadrotor (scenario 1)")  # fmt: skip
+    ax.set(
+        xlabel="time (s)",
+        ylabel="velocity along x (m/s)",
+        title="Fig. 7: velocity of the quadrotor (scenario 1)",
+    )
     ax.legend(fontsize=7, loc="upper right", ncol=2)
     return _save(fig, path)
 
@@ -113,12 +120,25 @@ def fig8(result, path) -> Path:
     x0, x1 = result.wall_x
     ax.plot([x0, x1], [result.wall_y, result.wall_y], color="tab:red", lw=1.5, label="true wall face")
     tip = 0.5 * (lo + hi)
-    ax.annotate("true wall", xy=(tip, result.wall_y), xytext=(tip, result.wall_y - 3.0), color="tab:red",
-                ha="center", fontsize=8, arrowprops={"arrowstyle": "->", "color": "tab:red"})  # fmt: skip
+    ax.annotate(
+        "true wall",
+        xy=(tip, result.wall_y),
+        xytext=(tip, result.wall_y - 3.0),
+        color="tab:red",
+        ha="center",
+        fontsize=8,
+        arrowprops={"arrowstyle": "->", "color": "tab:red"},
+    )
     ax.plot(est[:, 0], est[:, 1], color="tab:blue", lw=0.8, label="best particle")
     _map_legend(ax)
-    ax.set(xlim=(lo, hi), ylim=(result.wall_y - 14.0, result.wall_y + 3.0), aspect="equal", xlabel="x (m)",
-           ylabel="y (m)", title="Fig. 8: XY cut of the best particle's map (end of scenario 2)")  # fmt: skip
+    ax.set(
+        xlim=(lo, hi),
+        ylim=(result.wall_y - 14.0, result.wall_y + 3.0),
+        aspect="equal",
+        xlabel="x (m)",
+        ylabel="y (m)",
+        title="Fig. 8: XY cut of the best particle's map (end of scenario 2)",
+    )
     ax.legend(fontsize=7, loc="lower right", ncol=2)
     return _save(fig, path)
 
@@ -134,8 +154,12 @@ def fig9(result, path) -> Path:
     mapped = result.summary.get("map_wall_y")
     if mapped is not None:
         ax.axhline(mapped, color="0.4", ls=":", lw=1.2, label=f"mapped wall face (y = {mapped:.2f} m)")
-    ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal",
-           title="Fig. 9: localisation of the best particle (scenario 2)")  # fmt: skip
+    ax.set(
+        xlabel="x (m)",
+        ylabel="y (m)",
+        aspect="equal",
+        title="Fig. 9: localisation of the best particle (scenario 2)",
+    )
     ax.legend(fontsize=7, loc="lower right")
     return _save(fig, path)
 
@@ -178,8 +202,12 @@ def fig12(result, path) -> Path:
         ax.plot(k, tight, "--", color="tab:green", lw=1.2, label="mean, sigma_dist = 0.5 m (ablation)")
     dr = np.linalg.norm(result.positions - result.positions[0], axis=1)
     ax.plot(k, dr, ":", color="tab:red", lw=1.0, label="distance carried (no localisation)")
-    ax.set(xlabel="position", ylabel="error (m)", xticks=k,
-           title="Fig. 12: error of the best particle at each position")  # fmt: skip
+    ax.set(
+        xlabel="position",
+        ylabel="error (m)",
+        xticks=k,
+        title="Fig. 12: error of the best particle at each position",
+    )
     ax.legend(fontsize=7, loc="upper left")
     return _save(fig, path)
 
@@ -206,20 +234,44 @@ def fig13(result, path) -> Path:
             dx, dz = np.cos(a - pitch), np.sin(a - pitch)
             # 3 m, or to the wall or the floor if nearer.
             reach = min(3.0, (table1.WALL_X - x) / dx if dx > 0 else 3.0, -z / dz if dz < 0 else 3.0)
-            ax.plot([x, x + reach * dx], [z, z + reach * dz], color=color, lw=0.7 if a else 0.4,
-                    ls="-" if a else ":", alpha=0.8)  # fmt: skip
-        ax.plot([x - 0.2 * np.cos(pitch), x + 0.2 * np.cos(pitch)],
-                [z + 0.2 * np.sin(pitch), z - 0.2 * np.sin(pitch)], color="k", lw=3)  # fmt: skip
+            ax.plot(
+                [x, x + reach * dx],
+                [z, z + reach * dz],
+                color=color,
+                lw=0.7 if a else 0.4,
+                ls="-" if a else ":",
+                alpha=0.8,
+            )
+        ax.plot(
+            [x - 0.2 * np.cos(pitch), x + 0.2 * np.cos(pitch)],
+            [z + 0.2 * np.sin(pitch), z - 0.2 * np.sin(pitch)],
+            color="k",
+            lw=3,
+        )
         d = row["d_reactive"]
         label = f"{row['position']}: {row['class']} {row['d_mapping']:.2f} m, {row['decision']}"
         label += f"\nreactive {d:.1f} m" if d is not None else "\nreactive -"
         y_text = 2.15 + 0.55 * (k % 2)
-        ax.annotate(label, (x, z + 0.1), xytext=(x, y_text), ha="center", va="bottom", fontsize=7,
-                    color=color, arrowprops={"arrowstyle": "-", "color": color, "lw": 0.5})  # fmt: skip
+        ax.annotate(
+            label,
+            (x, z + 0.1),
+            xytext=(x, y_text),
+            ha="center",
+            va="bottom",
+            fontsize=7,
+            color=color,
+            arrowprops={"arrowstyle": "-", "color": color, "lw": 0.5},
+        )
         ax.plot(est[0], 0.35, "x", color="tab:blue", ms=4)
     ax.plot([], [], "x", color="tab:blue", label="best particle's x")
-    ax.set(xlim=(0.0, 6.0), ylim=(-0.3, 3.4), aspect="equal", xlabel="x (m)", ylabel="z (m)",
-           title="Table I: the five poses, front sonar cones (green User, red Override)")  # fmt: skip
+    ax.set(
+        xlim=(0.0, 6.0),
+        ylim=(-0.3, 3.4),
+        aspect="equal",
+        xlabel="x (m)",
+        ylabel="z (m)",
+        title="Table I: the five poses, front sonar cones (green User, red Override)",
+    )
     ax.legend(fontsize=7, loc="lower left")
     return _save(fig, path)
 

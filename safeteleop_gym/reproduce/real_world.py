@@ -106,9 +106,17 @@ def _layer(grid, z: float) -> np.ndarray:
 
 def _truth_map(sensors: PlacedSensors, poses: np.ndarray, frames: int, seed: int):
     """The map from the same kind of readings with the true poses (Fig. 10)."""
-    mapper = FastSLAM(sensors.layout, num_particles=1, resolution=1.0, seed=seed, measurement_update=False,
-                      motion_model="command", velocity_time_constant=1e-6, velocity_noise=0.0,
-                      position_noise=0.0)  # fmt: skip
+    mapper = FastSLAM(
+        sensors.layout,
+        num_particles=1,
+        resolution=1.0,
+        seed=seed,
+        measurement_update=False,
+        motion_model="command",
+        velocity_time_constant=1e-6,
+        velocity_noise=0.0,
+        position_noise=0.0,
+    )
     mapper.reset(position=poses[0], yaw=YAW)
     sensors.reset(seed)
     dt = sensors.period
@@ -123,11 +131,26 @@ def _truth_map(sensors: PlacedSensors, poses: np.ndarray, frames: int, seed: int
     return mapper.map_classes()
 
 
-def _slam_run(sensors: PlacedSensors, poses: np.ndarray, frames: int, seed: int, sigma_dist: float,
-              measurement_update: bool = True):  # fmt: skip
-    slam = FastSLAM(sensors.layout, num_particles=10, resolution=1.0, seed=seed,
-                    measurement_update=measurement_update, motion_model="random-walk",
-                    sigma_x=SIGMA_XY, sigma_y=SIGMA_XY, sigma_z=0.0, sigma_dist=sigma_dist)  # fmt: skip
+def _slam_run(
+    sensors: PlacedSensors,
+    poses: np.ndarray,
+    frames: int,
+    seed: int,
+    sigma_dist: float,
+    measurement_update: bool = True,
+):
+    slam = FastSLAM(
+        sensors.layout,
+        num_particles=10,
+        resolution=1.0,
+        seed=seed,
+        measurement_update=measurement_update,
+        motion_model="random-walk",
+        sigma_x=SIGMA_XY,
+        sigma_y=SIGMA_XY,
+        sigma_z=0.0,
+        sigma_dist=sigma_dist,
+    )
     slam.reset(position=poses[0], yaw=YAW)
     sensors.reset(seed)
     estimates = np.empty_like(poses)
@@ -138,8 +161,14 @@ def _slam_run(sensors: PlacedSensors, poses: np.ndarray, frames: int, seed: int,
     return slam, estimates
 
 
-def run(runs: int = RUNS, seed: int = 0, frames_per_pose: int = FRAMES_PER_POSE, step: float = 0.5,
-        sigma_dist: float = 2.0, ablation: bool = True) -> RealWorldResult:  # fmt: skip
+def run(
+    runs: int = RUNS,
+    seed: int = 0,
+    frames_per_pose: int = FRAMES_PER_POSE,
+    step: float = 0.5,
+    sigma_dist: float = 2.0,
+    ablation: bool = True,
+) -> RealWorldResult:
     """The real-world FastSLAM test over ``runs`` runs (run ``r`` seeded ``seed + r``).
 
     Parameters
@@ -177,8 +206,10 @@ def run(runs: int = RUNS, seed: int = 0, frames_per_pose: int = FRAMES_PER_POSE,
         dead_reckoning = float(np.mean(np.linalg.norm(still - poses, axis=1)))
         extra = {}
         if ablation:
-            e = [np.linalg.norm(_slam_run(sensors, poses, frames_per_pose, seed + r, 0.5)[1] - poses, axis=1)
-                 for r in range(runs)]  # fmt: skip
+            e = [
+                np.linalg.norm(_slam_run(sensors, poses, frames_per_pose, seed + r, 0.5)[1] - poses, axis=1)
+                for r in range(runs)
+            ]
             extra["mean_error_sigma_dist_0_5_m"] = float(np.mean(e))
             extra["mean_error_per_position_sigma_dist_0_5_m"] = np.mean(e, axis=0)
     finally:
@@ -200,5 +231,14 @@ def run(runs: int = RUNS, seed: int = 0, frames_per_pose: int = FRAMES_PER_POSE,
         "map_agreement": float(np.mean(agreement)),
         **extra,
     }
-    return RealWorldResult(summary, poses, errors, estimates, truth_xy, _layer(slam.map_classes(), HEIGHT),
-                           truth.origin[:2].copy(), truth.resolution, LAB)  # fmt: skip
+    return RealWorldResult(
+        summary,
+        poses,
+        errors,
+        estimates,
+        truth_xy,
+        _layer(slam.map_classes(), HEIGHT),
+        truth.origin[:2].copy(),
+        truth.resolution,
+        LAB,
+    )

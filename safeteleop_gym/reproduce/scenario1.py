@@ -72,9 +72,15 @@ def run(seed: int = 0, duration: float = DURATION_S) -> Scenario1Result:
     import safeteleop_gym  # noqa: F401  (registers the env)
     from agents import make_pilot
 
-    env = gym.make("SafeTeleop/Quadrotor-v0", world=WORLD, task="free", sensors="paper-sim",
-                   shield="fastslam", shield_kwargs={"seed": seed, "num_particles": 10, "resolution": 1.0},
-                   time_limit=duration)  # fmt: skip
+    env = gym.make(
+        "SafeTeleop/Quadrotor-v0",
+        world=WORLD,
+        task="free",
+        sensors="paper-sim",
+        shield="fastslam",
+        shield_kwargs={"seed": seed, "num_particles": 10, "resolution": 1.0},
+        time_limit=duration,
+    )
     try:
         series = fly(env, make_pilot("straight"), seed)
         wall_x = wall_face(env.unwrapped.world, axis=0)

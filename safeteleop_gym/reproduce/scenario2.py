@@ -58,9 +58,15 @@ def run(seed: int = 0, duration: float = DURATION_S) -> Scenario2Result:
     import safeteleop_gym  # noqa: F401
     from agents import make_pilot
 
-    env = gym.make("SafeTeleop/Quadrotor-v0", world=WORLD, task="free", sensors="paper-sim",
-                   shield="fastslam", shield_kwargs={"seed": seed, "num_particles": 10, "resolution": 1.0},
-                   time_limit=duration)  # fmt: skip
+    env = gym.make(
+        "SafeTeleop/Quadrotor-v0",
+        world=WORLD,
+        task="free",
+        sensors="paper-sim",
+        shield="fastslam",
+        shield_kwargs={"seed": seed, "num_particles": 10, "resolution": 1.0},
+        time_limit=duration,
+    )
     pilot = make_pilot("wall-follow")
     try:
         series = fly(env, pilot, seed)
@@ -99,8 +105,9 @@ def over_seeds(seeds: int = 5, first: int = 0, duration: float = DURATION_S) -> 
     }
 
 
-def map_wall_face(map_xy: np.ndarray, origin: np.ndarray, resolution: float, wall_y: float,
-                  x_range: tuple[float, float]) -> float | None:  # fmt: skip
+def map_wall_face(
+    map_xy: np.ndarray, origin: np.ndarray, resolution: float, wall_y: float, x_range: tuple[float, float]
+) -> float | None:
     """World y (m) where the map puts the wall's face: the median, over the columns in ``x_range``,
     of the lowest face of an occupied cell within 2.5 m of ``wall_y`` (an isolated phantom cell
     does not move it). None if no column has one."""

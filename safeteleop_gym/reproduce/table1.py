@@ -128,8 +128,15 @@ def run(seed: int = 0) -> Table1Result:
 
     sensors = PlacedSensors(WORLD, "paper-real", seed=seed)
     layout = sensors.layout
-    shield = make_shield("fastslam", layout, seed=seed, motion_model="command", velocity_time_constant=1e-3,
-                         velocity_noise=0.0, position_noise=(0.02, 0.02, 0.0))  # fmt: skip
+    shield = make_shield(
+        "fastslam",
+        layout,
+        seed=seed,
+        motion_model="command",
+        velocity_time_constant=1e-3,
+        velocity_noise=0.0,
+        position_noise=(0.02, 0.02, 0.0),
+    )
     config = shield.config
     reactive = ReactiveShield(layout, config)
     slam, block = shield.slam, shield.block
@@ -163,20 +170,29 @@ def run(seed: int = 0) -> Table1Result:
             def along(w, frame=frame):
                 return _reactive_distance(layout, reactive, frame, np.array(w))[1]
 
-            arb = arbitrate(config.classifier, config.evasive_speed, (PILOT_SPEED, 0.0, 0.0), vc, d_react,
-                            d_current, along)  # fmt: skip
-            rows.append({
-                "position": k + 1,
-                "d_reactive": shown,
-                "d_mapping": float(d.distance),
-                "class": d.cell,
-                "decision": "Override" if d.overridden else "User",
-                "x_m": float(x),
-                "pitch_deg": math.degrees(pitch),
-                "speed_mps": speed,
-                "level": d.level,
-                "reactive_decision": "User" if arb.pilot_speed_kept else "Override",
-            })  # fmt: skip
+            arb = arbitrate(
+                config.classifier,
+                config.evasive_speed,
+                (PILOT_SPEED, 0.0, 0.0),
+                vc,
+                d_react,
+                d_current,
+                along,
+            )
+            rows.append(
+                {
+                    "position": k + 1,
+                    "d_reactive": shown,
+                    "d_mapping": float(d.distance),
+                    "class": d.cell,
+                    "decision": "Override" if d.overridden else "User",
+                    "x_m": float(x),
+                    "pitch_deg": math.degrees(pitch),
+                    "speed_mps": speed,
+                    "level": d.level,
+                    "reactive_decision": "User" if arb.pilot_speed_kept else "Override",
+                }
+            )
             estimates.append(pos)
             # What the decision does to the vehicle on its way to the next pose.
             applied = np.asarray(d.applied_action[:3], dtype=np.float64) * scale

@@ -63,9 +63,18 @@ RAY_COUNTS = (1, 7, 13, 19)
 
 TOP_FIELDS = ("preset", "defaults", "sonars", "altimeter", "imu", "flow")
 SONAR_FIELDS = (
-    "name", "direction", "position", "fov_deg", "min_range", "max_range", "rate_hz",
-    "noise_std", "dropout", "specular_deg", "rays",
-)  # fmt: skip
+    "name",
+    "direction",
+    "position",
+    "fov_deg",
+    "min_range",
+    "max_range",
+    "rate_hz",
+    "noise_std",
+    "dropout",
+    "specular_deg",
+    "rays",
+)
 DEFAULT_FIELDS = SONAR_FIELDS[3:]
 ALTIMETER_FIELDS = ("position", "min_range", "max_range", "noise_std", "rate_hz", "dropout")
 IMU_FIELDS = ("attitude_noise_deg",)
@@ -125,7 +134,7 @@ _PRESETS: dict[str, dict[str, Any]] = {
             "noise_std": 0.03,
             "dropout": 0.02,
             "specular_deg": 45.0,
-        },  # fmt: skip
+        },
         "sonars": _ring(0.2, 0.05),
         "altimeter": None,
         "imu": {"attitude_noise_deg": [1.0, 1.0, 2.0]},
@@ -140,7 +149,7 @@ _PRESETS: dict[str, dict[str, Any]] = {
             "noise_std": 0.01,
             "dropout": 0.01,
             "rays": 7,
-        },  # fmt: skip
+        },
         "sonars": _ring(0.03, 0.06) + [{"name": "up", "direction": [0, 0, 1], "position": [0.0, 0.0, 0.07]}],
         "altimeter": {"position": [0.0, 0.0, -0.03], "min_range": 0.04, "max_range": 4.0, "noise_std": 0.01},
         "imu": {"attitude_noise_deg": [0.5, 0.5, 1.5]},

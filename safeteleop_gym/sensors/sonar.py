@@ -158,9 +158,14 @@ class SonarArray:
         starts = np.empty((self.num_rays, 3))
         ends = np.empty((self.num_rays, 3))
         _kernels.ray_endpoints(
-            self.origins, self.directions, self.lengths, np.asarray(position, dtype=np.float64),
-            np.ascontiguousarray(rotation, dtype=np.float64), starts, ends,
-        )  # fmt: skip
+            self.origins,
+            self.directions,
+            self.lengths,
+            np.asarray(position, dtype=np.float64),
+            np.ascontiguousarray(rotation, dtype=np.float64),
+            starts,
+            ends,
+        )
         return starts, ends
 
     def update(

@@ -195,14 +195,33 @@ class QuadrotorParams:
 
     def _validate(self) -> None:
         positive = [
-            "mass", "arm_length", "hull_radius", "motor_constant", "moment_constant",
-            "max_rotor_speed", "motor_time_constant_up", "motor_time_constant_down", "gravity",
-            "max_speed", "max_vertical_speed", "max_yaw_rate", "max_tilt", "velocity_gain_xy",
-            "velocity_gain_z", "velocity_integral_gain_z", "max_vertical_accel",
-            "attitude_gain_roll_pitch", "attitude_gain_yaw",
-            "rate_gain_roll_pitch", "rate_gain_yaw", "max_roll_pitch_rate", "max_yaw_body_rate",
-            "max_yaw_error", "physics_hz", "controller_hz",
-        ]  # fmt: skip
+            "mass",
+            "arm_length",
+            "hull_radius",
+            "motor_constant",
+            "moment_constant",
+            "max_rotor_speed",
+            "motor_time_constant_up",
+            "motor_time_constant_down",
+            "gravity",
+            "max_speed",
+            "max_vertical_speed",
+            "max_yaw_rate",
+            "max_tilt",
+            "velocity_gain_xy",
+            "velocity_gain_z",
+            "velocity_integral_gain_z",
+            "max_vertical_accel",
+            "attitude_gain_roll_pitch",
+            "attitude_gain_yaw",
+            "rate_gain_roll_pitch",
+            "rate_gain_yaw",
+            "max_roll_pitch_rate",
+            "max_yaw_body_rate",
+            "max_yaw_error",
+            "physics_hz",
+            "controller_hz",
+        ]
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be positive, got {getattr(self, name)!r}")

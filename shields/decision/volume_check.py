@@ -122,7 +122,14 @@ def check_volume(
     if outside not in (-1, 0, 1):
         raise ValueError(f"outside: must be a cell class (-1, 0, 1), got {outside!r}")
     d_occ, d_unk = _kernels.sweep(
-        np.ascontiguousarray(data), np.asarray(grid.origin, dtype=np.float64), res, int(outside),
-        p, u / norm, 0.5 * float(side), float(length), step,
-    )  # fmt: skip
+        np.ascontiguousarray(data),
+        np.asarray(grid.origin, dtype=np.float64),
+        res,
+        int(outside),
+        p,
+        u / norm,
+        0.5 * float(side),
+        float(length),
+        step,
+    )
     return VolumeHit(d_occ, d_unk)

@@ -447,10 +447,31 @@ def prepare_readings(sonar_range, sonar_status, attitude, max_range, codes, rang
 
 @numba.njit(cache=True)
 def observe_particle(
-    p, pos, tables, pool, stamps, refcount, free_stack, free_top, grid_origin, shape, res,
-    dirs_w, offs_w, max_range, ranges, codes, altitude, fp, do_likelihood,
-    key_buf, t_buf, count_buf, exit_buf, stamp,
-):  # fmt: skip
+    p,
+    pos,
+    tables,
+    pool,
+    stamps,
+    refcount,
+    free_stack,
+    free_top,
+    grid_origin,
+    shape,
+    res,
+    dirs_w,
+    offs_w,
+    max_range,
+    ranges,
+    codes,
+    altitude,
+    fp,
+    do_likelihood,
+    key_buf,
+    t_buf,
+    count_buf,
+    exit_buf,
+    stamp,
+):
     """One particle's measurement log-likelihood (eq. 2-4) and inverse-sensor map update.
 
     Every ray is traversed once; the likelihood reads the map as it was before this frame, then
@@ -521,9 +542,23 @@ def observe_particle(
                 keys = key_buf[s, k]
                 ts = t_buf[s, k]
                 cnt, t_exit = traverse(
-                    sx, sy, sz, dirs_w[s, k, 0], dirs_w[s, k, 1], dirs_w[s, k, 2], length,
-                    gx, gy, gz, res, nx, ny, nz, keys, ts,
-                )  # fmt: skip
+                    sx,
+                    sy,
+                    sz,
+                    dirs_w[s, k, 0],
+                    dirs_w[s, k, 1],
+                    dirs_w[s, k, 2],
+                    length,
+                    gx,
+                    gy,
+                    gz,
+                    res,
+                    nx,
+                    ny,
+                    nz,
+                    keys,
+                    ts,
+                )
                 count_buf[s, k] = cnt
                 exit_buf[s, k] = t_exit
                 if do_likelihood:
@@ -757,11 +792,43 @@ def apply_resampling(src, pos, vel, tables, refcount, free_stack, free_top):
 
 @numba.njit(cache=True)
 def filter_step(
-    pos, vel, logw, loglik, best, resampled, control, dt, noise, u0,
-    tables, pool, stamps, refcount, free_stack, free_top, grid_origin, shape,
-    dirs_body, offs_body, dirs_w, offs_w, max_range, sonar_range, sonar_status, attitude, altitude,
-    codes, ranges, fp, ip, key_buf, t_buf, count_buf, exit_buf, stamp,
-):  # fmt: skip
+    pos,
+    vel,
+    logw,
+    loglik,
+    best,
+    resampled,
+    control,
+    dt,
+    noise,
+    u0,
+    tables,
+    pool,
+    stamps,
+    refcount,
+    free_stack,
+    free_top,
+    grid_origin,
+    shape,
+    dirs_body,
+    offs_body,
+    dirs_w,
+    offs_w,
+    max_range,
+    sonar_range,
+    sonar_status,
+    attitude,
+    altitude,
+    codes,
+    ranges,
+    fp,
+    ip,
+    key_buf,
+    t_buf,
+    count_buf,
+    exit_buf,
+    stamp,
+):
     """One FastSLAM update: predict, weight (eq. 2-4), map update, best particle (eq. 5), resample.
 
     Works on particles ``ip[IP_START]`` onward; the predict step and the reading preparation run
@@ -777,8 +844,16 @@ def filter_step(
     if start == 0:
         resampled[0] = 0
         if ip[IP_MOTION] == COMMAND:
-            predict_command(pos, vel, control, dt, fp[FP_TAU], fp[FP_VEL_NOISE:FP_VEL_NOISE + 3],
-                            fp[FP_POS_NOISE:FP_POS_NOISE + 3], noise)  # fmt: skip
+            predict_command(
+                pos,
+                vel,
+                control,
+                dt,
+                fp[FP_TAU],
+                fp[FP_VEL_NOISE : FP_VEL_NOISE + 3],
+                fp[FP_POS_NOISE : FP_POS_NOISE + 3],
+                noise,
+            )
         else:
             predict_random_walk(pos, vel, dt, fp[FP_RW_SIGMA : FP_RW_SIGMA + 3], noise)
         if prepare_readings(sonar_range, sonar_status, attitude, max_range, codes, ranges):
@@ -799,10 +874,31 @@ def filter_step(
         if free_top[0] < ip[IP_CAPACITY]:
             return p
         loglik[p] = observe_particle(
-            p, pos, tables, pool, stamps, refcount, free_stack, free_top, grid_origin, shape, res,
-            dirs_w, offs_w, max_range, ranges, codes, altitude, fp, measure,
-            key_buf, t_buf, count_buf, exit_buf, stamp,
-        )  # fmt: skip
+            p,
+            pos,
+            tables,
+            pool,
+            stamps,
+            refcount,
+            free_stack,
+            free_top,
+            grid_origin,
+            shape,
+            res,
+            dirs_w,
+            offs_w,
+            max_range,
+            ranges,
+            codes,
+            altitude,
+            fp,
+            measure,
+            key_buf,
+            t_buf,
+            count_buf,
+            exit_buf,
+            stamp,
+        )
     if not measure:
         return n
     for p in range(n):

@@ -263,15 +263,43 @@ class FastSLAM:
         maps = self.maps
         while True:
             done = K.filter_step(
-                self._pos, self._vel, self._logw, self._loglik, self._best, self._resampled,
-                self._control, dt, noise, u0,
-                maps.tables, maps.pool, maps.stamps, maps.refcount, maps.free_stack, maps.free_top,
-                self.grid_origin, self._shape,
-                self._dirs_body, self._offs_body, self._dirs_w, self._offs_w, self._max_range,
-                frame.sonar_range, frame.sonar_status, frame.attitude, altitude,
-                self._codes, self._ranges, self._fp, ip,
-                self._key_buf, self._t_buf, self._count_buf, self._exit_buf, self._stamp,
-            )  # fmt: skip
+                self._pos,
+                self._vel,
+                self._logw,
+                self._loglik,
+                self._best,
+                self._resampled,
+                self._control,
+                dt,
+                noise,
+                u0,
+                maps.tables,
+                maps.pool,
+                maps.stamps,
+                maps.refcount,
+                maps.free_stack,
+                maps.free_top,
+                self.grid_origin,
+                self._shape,
+                self._dirs_body,
+                self._offs_body,
+                self._dirs_w,
+                self._offs_w,
+                self._max_range,
+                frame.sonar_range,
+                frame.sonar_status,
+                frame.attitude,
+                altitude,
+                self._codes,
+                self._ranges,
+                self._fp,
+                ip,
+                self._key_buf,
+                self._t_buf,
+                self._count_buf,
+                self._exit_buf,
+                self._stamp,
+            )
             if done >= self.num_particles:
                 break
             # The pool ran short before particle `done`: grow it (doubling) and carry on from there.
@@ -361,8 +389,9 @@ class FastSLAM:
         if window is None:
             return OccupancyGrid(self.maps.log_odds(p), self.grid_origin, self.resolution)
         lo, shape = self._window(window)
-        return OccupancyGrid(self.maps.log_odds(p, lo, shape), self.grid_origin + lo * self.resolution,
-                             self.resolution)  # fmt: skip
+        return OccupancyGrid(
+            self.maps.log_odds(p, lo, shape), self.grid_origin + lo * self.resolution, self.resolution
+        )
 
     def _particle(self, particle: int) -> int:
         p = int(particle)

@@ -134,8 +134,9 @@ def ring_of(k: int) -> int:
     return 0 if k == 0 else int(math.ceil((math.sqrt(9 + 12 * k) - 3) / 6 - 1e-12))
 
 
-def observe_particle(dense, position, grid_origin, res, dirs_w, offs_w, max_range, ranges, codes,
-                     altitude, fp, do_likelihood):  # fmt: skip
+def observe_particle(
+    dense, position, grid_origin, res, dirs_w, offs_w, max_range, ranges, codes, altitude, fp, do_likelihood
+):
     """Log-likelihood of one frame and the inverse-sensor update, on a dense float32 map (in place).
 
     Same semantics as :func:`._kernels.observe_particle`.
@@ -246,8 +247,24 @@ def prepare_readings(sonar_range, sonar_status, attitude, max_range):
     return codes, np.where(echo, r, max_range), True
 
 
-def filter_step(state, control, dt, noise, u0, grid_origin, dirs_body, offs_body, max_range, sonar_range,
-                sonar_status, attitude, altitude, fp, motion, measure):  # fmt: skip
+def filter_step(
+    state,
+    control,
+    dt,
+    noise,
+    u0,
+    grid_origin,
+    dirs_body,
+    offs_body,
+    max_range,
+    sonar_range,
+    sonar_status,
+    attitude,
+    altitude,
+    fp,
+    motion,
+    measure,
+):
     """One update of the reference filter; ``state`` holds ``pos, vel, logw, best, maps`` (dense).
 
     Mirrors :func:`._kernels.filter_step` (run to completion). Returns whether it resampled.
@@ -258,11 +275,19 @@ def filter_step(state, control, dt, noise, u0, grid_origin, dirs_body, offs_body
         altitude = math.nan
     if motion == COMMAND:
         state["pos"], state["vel"] = predict_command(
-            state["pos"], state["vel"], control, dt, fp[FP_TAU], fp[FP_VEL_NOISE:FP_VEL_NOISE + 3],
-            fp[FP_POS_NOISE:FP_POS_NOISE + 3], noise)  # fmt: skip
+            state["pos"],
+            state["vel"],
+            control,
+            dt,
+            fp[FP_TAU],
+            fp[FP_VEL_NOISE : FP_VEL_NOISE + 3],
+            fp[FP_POS_NOISE : FP_POS_NOISE + 3],
+            noise,
+        )
     else:
-        state["pos"], state["vel"] = predict_random_walk(state["pos"], state["vel"], dt,
-                                                         fp[FP_RW_SIGMA:FP_RW_SIGMA + 3], noise)  # fmt: skip
+        state["pos"], state["vel"] = predict_random_walk(
+            state["pos"], state["vel"], dt, fp[FP_RW_SIGMA : FP_RW_SIGMA + 3], noise
+        )
     if math.isnan(altitude) and all(c == SKIP for c in codes):
         return False
     r = rotation(*attitude)
@@ -271,8 +296,20 @@ def filter_step(state, control, dt, noise, u0, grid_origin, dirs_body, offs_body
     n = len(state["pos"])
     ll = np.zeros(n)
     for p in range(n):
-        ll[p] = observe_particle(state["maps"][p], state["pos"][p], grid_origin, res, dirs_w, offs_w,
-                                 max_range, ranges, codes, altitude, fp, measure)  # fmt: skip
+        ll[p] = observe_particle(
+            state["maps"][p],
+            state["pos"][p],
+            grid_origin,
+            res,
+            dirs_w,
+            offs_w,
+            max_range,
+            ranges,
+            codes,
+            altitude,
+            fp,
+            measure,
+        )
     if not measure:
         return False
     state["logw"], n_eff = normalise_log_weights(state["logw"] + ll)

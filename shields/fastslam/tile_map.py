@@ -27,8 +27,14 @@ def keys_to_cells(keys: np.ndarray, tile_shape) -> np.ndarray:
     tx_, rest = np.divmod(tile, ty * tz)
     ty_, tz_ = np.divmod(rest, tz)
     m = TILE - 1
-    return np.stack([tx_ * TILE + (off >> (2 * K.TILE_BITS)), ty_ * TILE + ((off >> K.TILE_BITS) & m),
-                     tz_ * TILE + (off & m)], axis=-1)  # fmt: skip
+    return np.stack(
+        [
+            tx_ * TILE + (off >> (2 * K.TILE_BITS)),
+            ty_ * TILE + ((off >> K.TILE_BITS) & m),
+            tz_ * TILE + (off & m),
+        ],
+        axis=-1,
+    )
 
 
 class TileMap:
@@ -68,8 +74,13 @@ class TileMap:
     @property
     def nbytes(self) -> int:
         """Bytes held by tables, pool and bookkeeping."""
-        return (self.tables.nbytes + self.pool.nbytes + self.stamps.nbytes + self.refcount.nbytes
-                + self.free_stack.nbytes)  # fmt: skip
+        return (
+            self.tables.nbytes
+            + self.pool.nbytes
+            + self.stamps.nbytes
+            + self.refcount.nbytes
+            + self.free_stack.nbytes
+        )
 
     def clear(self) -> None:
         """Forget every map (all cells unknown); keeps the pool's capacity."""

@@ -12,9 +12,8 @@ import pytest
 
 pygame = pytest.importorskip("pygame")
 
-from agents.pilots.keyboard import KeyboardPilot  # noqa: E402
-
 from agents import make_pilot  # noqa: E402
+from agents.pilots.keyboard import KeyboardPilot  # noqa: E402
 
 OBS = np.zeros(26, np.float32)
 

@@ -9,10 +9,10 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import numpy as np
 import pytest
-from agents.pilots.human_model import HumanModelPilot
-from agents.pilots.scripted import RandomPilot, WallFollowPilot
 
 from agents import BasePilot, ModelNotShipped, Pilot, make_pilot, pilot_names
+from agents.pilots.human_model import HumanModelPilot
+from agents.pilots.scripted import RandomPilot, WallFollowPilot
 from agents.registry import pilot_spec
 from safeteleop_gym.errors import ActionError, ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout

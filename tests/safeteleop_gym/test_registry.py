@@ -21,7 +21,9 @@ def test_names_resolve_to_factories_lazily_and_case_insensitively():
 def test_unknown_names_are_config_errors_that_list_and_suggest():
     reg = Registry("thing")
     reg.register("waypoint", make_thing)
-    with pytest.raises(ConfigError, match=r"^pilots: unknown thing 'waypont' \(did you mean 'waypoint'\?\); known: waypoint"):
+    with pytest.raises(
+        ConfigError, match=r"^pilots: unknown thing 'waypont' \(did you mean 'waypoint'\?\); known: waypoint"
+    ):
         reg.entry("waypont", "pilots")
     with pytest.raises(ConfigError, match="already registered"):
         reg.register("waypoint", make_thing)
@@ -35,7 +37,9 @@ def test_unknown_names_are_config_errors_that_list_and_suggest():
 def test_parameters_come_from_the_signature():
     reg = Registry("thing")
     reg.check_params("t", make_thing, {"size", "colour"})
-    with pytest.raises(ConfigError, match=r"^shape: not a parameter of the 't' thing; accepted: size, colour"):
+    with pytest.raises(
+        ConfigError, match=r"^shape: not a parameter of the 't' thing; accepted: size, colour"
+    ):
         reg.check_params("t", make_thing, {"size", "shape"})
     with pytest.raises(ConfigError, match=r"^size: the 't' thing needs size="):
         reg.check_params("t", make_thing, set())
@@ -49,7 +53,8 @@ def test_discovery_imports_the_package_modules_once(tmp_path, monkeypatch):
     (pkg / "one.py").write_text("from conftest_registry import REG\nREG.register('one', len)\n")
     (pkg / "_private.py").write_text("raise RuntimeError('private modules are not imported')\n")
     (tmp_path / "conftest_registry.py").write_text(
-        "from safeteleop_gym.registry import Registry\nREG = Registry('plugin', packages=('plugins_for_test',))\n"
+        "from safeteleop_gym.registry import Registry\n"
+        "REG = Registry('plugin', packages=('plugins_for_test',))\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     from conftest_registry import REG

@@ -20,10 +20,10 @@ from hypothesis import strategies as st
 import shields
 from safeteleop_gym import SensorFrame, SonarStatus
 from safeteleop_gym.backends.base import GroundTruth
-from safeteleop_gym.sensors.presets import load_sensors
-from safeteleop_gym.worlds import load_world
 from safeteleop_gym.occupancy_grid import CLASS_LETTERS
+from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.shield_info import THREAT_LEVELS as LEVELS
+from safeteleop_gym.worlds import load_world
 from shields.base import observe_truth
 
 FUZZ = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -35,9 +35,10 @@ DT = 0.05
 finite_or_extreme = st.one_of(st.floats(-1.5, 1.5), st.sampled_from([1.0, -1.0, 0.0, 1e30, -1e30, 5e-324]))
 pilot_actions = st.one_of(
     st.lists(finite_or_extreme, min_size=4, max_size=4),
-    st.lists(st.one_of(finite_or_extreme, st.sampled_from([math.nan, math.inf, -math.inf])),
-             min_size=4, max_size=4),
-)  # fmt: skip
+    st.lists(
+        st.one_of(finite_or_extreme, st.sampled_from([math.nan, math.inf, -math.inf])), min_size=4, max_size=4
+    ),
+)
 
 
 @st.composite
@@ -53,8 +54,15 @@ def frames(draw, layout, t: float) -> SensorFrame:
     tilt = st.one_of(st.floats(-0.8, 0.8), st.sampled_from([-1.5, 1.5, 0.0]))
     yaw = draw(st.floats(-math.pi, math.pi, exclude_max=True))
     velocity = draw(st.one_of(st.just([math.nan] * 3), st.lists(st.floats(-20, 20), min_size=3, max_size=3)))
-    return SensorFrame(t=t, sonar_range=r, sonar_status=status, altitude=altitude,
-                       attitude=(draw(tilt), draw(tilt), yaw), velocity=velocity, layout=layout)  # fmt: skip
+    return SensorFrame(
+        t=t,
+        sonar_range=r,
+        sonar_status=status,
+        altitude=altitude,
+        attitude=(draw(tilt), draw(tilt), yaw),
+        velocity=velocity,
+        layout=layout,
+    )
 
 
 def make(name: str, layout):
@@ -68,8 +76,14 @@ def make(name: str, layout):
 def truth(draw) -> GroundTruth:
     p = [draw(st.floats(float(a), float(b))) for a, b in zip(ROOM.bounds_min, ROOM.bounds_max, strict=True)]
     v = draw(st.lists(st.floats(-6, 6), min_size=3, max_size=3))
-    return GroundTruth(position=np.array(p), velocity=np.array(v), attitude=np.zeros(3), collision=False,
-                       min_clearance=0.5, out_of_bounds=False)  # fmt: skip
+    return GroundTruth(
+        position=np.array(p),
+        velocity=np.array(v),
+        attitude=np.zeros(3),
+        collision=False,
+        min_clearance=0.5,
+        out_of_bounds=False,
+    )
 
 
 def check(decision, pilot) -> None:

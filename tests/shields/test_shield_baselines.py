@@ -180,6 +180,10 @@ def test_floor_echoes_are_rejected_and_nearer_echoes_kept():
     assert out.sonar_status[0] == INV and math.isnan(out.sonar_range[0]) and out.sonar_status[5] == V
     near = frame(ranges=[floor - 1.0, 5, 5, 5, 5, 1.44], status=[V, N, N, N, N, V], attitude=nose_down)
     assert flt(near) is near
-    blind = frame(ranges=[floor - 0.1, 5, 5, 5, 5, 1.44], status=[V, N, N, N, N, V], attitude=nose_down,
-                  altitude=math.nan)  # fmt: skip
+    blind = frame(
+        ranges=[floor - 0.1, 5, 5, 5, 5, 1.44],
+        status=[V, N, N, N, N, V],
+        attitude=nose_down,
+        altitude=math.nan,
+    )
     assert flt(blind) is blind  # without an altitude nothing is known about the floor

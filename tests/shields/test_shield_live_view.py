@@ -42,8 +42,16 @@ def state(
     data[20:22, 13:17, :] = OCCUPIED  # a block 5-7 m ahead (+x), y in [-2, 2)
     grid = OccupancyGrid(data, (-15.0, -15.0, 0.0), 1.0)
     decision = Decision(level=level, pilot_action=np.array(action, float), distance=distance, cell="O")
-    return LiveViewState(name="fastslam", layout=LAYOUT, frame=frame, decision=decision, grid=grid,
-                         outside=0, position=np.array([0.0, 0.0, 1.5]), yaw=0.0)  # fmt: skip
+    return LiveViewState(
+        name="fastslam",
+        layout=LAYOUT,
+        frame=frame,
+        decision=decision,
+        grid=grid,
+        outside=0,
+        position=np.array([0.0, 0.0, 1.5]),
+        yaw=0.0,
+    )
 
 
 def test_image_shape_vehicle_and_map():
@@ -69,8 +77,9 @@ def test_echo_cone_and_checked_volume_are_drawn():
     toward = np.asarray(ECHO_RGB) - plain[r, c]
     assert (echo[r, c] - plain[r, c]) @ toward > 0  # tinted toward the echo colour
     assert np.array_equal(echo[pixel(4.6, 0.0)], plain[pixel(4.6, 0.0)])  # beyond the echo: untouched
-    moving = render_live_view(state(level="slow", action=(0.0, 1.0, 0.0, 0.0), distance=3.0), size=SIZE,
-                              half_extent=HALF).astype(int)  # fmt: skip
+    moving = render_live_view(
+        state(level="slow", action=(0.0, 1.0, 0.0, 0.0), distance=3.0), size=SIZE, half_extent=HALF
+    ).astype(int)
     r, c = pixel(0.0, 2.0)  # on the strip along +y, before the first non-free cell
     assert not np.array_equal(moving[r, c], plain[r, c])
     assert np.array_equal(moving[pixel(0.0, 5.0)], plain[pixel(0.0, 5.0)])  # beyond it: untouched

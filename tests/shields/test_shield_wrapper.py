@@ -11,15 +11,23 @@ import pytest
 import safeteleop_gym
 import shields
 from safeteleop_gym.errors import ConfigError
-from safeteleop_gym.sensors.presets import load_sensors
-from safeteleop_gym.worlds import load_world
 from safeteleop_gym.occupancy_grid import CLASS_LETTERS
+from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.shield_info import THREAT_LEVELS as LEVELS
+from safeteleop_gym.worlds import load_world
 from shields.base import Decision
 
 LAYOUT = load_sensors("paper-sim")[0]
-CONTRACT = ("level", "overridden", "ttc", "distance", "cell", "pilot_action", "applied_action",
-            "active_perception")  # fmt: skip
+CONTRACT = (
+    "level",
+    "overridden",
+    "ttc",
+    "distance",
+    "cell",
+    "pilot_action",
+    "applied_action",
+    "active_perception",
+)
 
 
 def make_env(shield, **kwargs):
@@ -139,8 +147,13 @@ def test_a_shield_instance_passes_through_as_is():
         def step(self, frame, pilot_action):
             self.frames.append(frame)
             a = np.asarray(pilot_action, dtype=np.float32) * 0.5
-            return Decision(level="slow", overridden=True, pilot_action=np.asarray(pilot_action, float),
-                            applied_action=a, shield=self.name)  # fmt: skip
+            return Decision(
+                level="slow",
+                overridden=True,
+                pilot_action=np.asarray(pilot_action, float),
+                applied_action=a,
+                shield=self.name,
+            )
 
     mine = Halve()
     env = gym.make(safeteleop_gym.ENV_ID, world="paper-wall", task="free", shield=mine)
@@ -230,8 +243,14 @@ def test_same_seed_same_decisions():
 
 
 def test_render_returns_the_live_view():
-    env = gym.make(safeteleop_gym.ENV_ID, world="paper-wall", task="free", shield="fastslam",
-                   shield_kwargs={"seed": 0}, render_mode="rgb_array")  # fmt: skip
+    env = gym.make(
+        safeteleop_gym.ENV_ID,
+        world="paper-wall",
+        task="free",
+        shield="fastslam",
+        shield_kwargs={"seed": 0},
+        render_mode="rgb_array",
+    )
     try:
         env.reset(seed=0)
         for _ in range(10):

@@ -323,8 +323,8 @@ def test_the_env_truncates_with_link_lost_when_the_log_runs_out(tmp_path):
 
 
 def test_replay_by_name_through_gym_make(tmp_path):
-    from safeteleop_gym.backends.replay import replay_episode
     from safeteleop_gym.backends.registry import backend_names
+    from safeteleop_gym.backends.replay import replay_episode
 
     assert "replay" in backend_names()
     shields = pytest.importorskip("shields")

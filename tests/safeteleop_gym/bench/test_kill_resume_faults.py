@@ -22,10 +22,30 @@ TOTAL = SEEDS * len(CELLS)
 
 
 def _cmd(out: Path) -> list[str]:
-    return [sys.executable, "-m", "safeteleop_gym.cli", "bench", "--pilots", "straight", "--shields",
-            "none,fastslam", "--worlds", "paper-wall", "--faults", "none,harsh", "--episodes", str(SEEDS),
-            "--max-time", "3", "--workers", "2", "--no-progress", "--no-plots",
-            "--out", str(out)]  # fmt: skip
+    return [
+        sys.executable,
+        "-m",
+        "safeteleop_gym.cli",
+        "bench",
+        "--pilots",
+        "straight",
+        "--shields",
+        "none,fastslam",
+        "--worlds",
+        "paper-wall",
+        "--faults",
+        "none,harsh",
+        "--episodes",
+        str(SEEDS),
+        "--max-time",
+        "3",
+        "--workers",
+        "2",
+        "--no-progress",
+        "--no-plots",
+        "--out",
+        str(out),
+    ]
 
 
 def _lines(path: Path) -> list[bytes]:
@@ -35,8 +55,9 @@ def _lines(path: Path) -> list[bytes]:
 def test_sigkill_mid_run_then_rerun_completes_every_episode_exactly_once(tmp_path):
     out = tmp_path / "bench"
     path = out / "episodes.jsonl"
-    proc = subprocess.Popen(_cmd(out), cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        _cmd(out), cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(_lines(path)) < 4 and proc.poll() is None:
         time.sleep(0.02)

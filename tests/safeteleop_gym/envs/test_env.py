@@ -16,9 +16,19 @@ from safeteleop_gym.errors import ActionError, ConfigError
 
 ENV_ID = "SafeTeleop/Quadrotor-v0"
 INFO_KEYS = {
-    "collision", "success", "cost", "min_clearance", "position", "sensors", "velocity", "goal", "t",
-    "out_of_bounds", "progress", "link_lost",
-}  # fmt: skip
+    "collision",
+    "success",
+    "cost",
+    "min_clearance",
+    "position",
+    "sensors",
+    "velocity",
+    "goal",
+    "t",
+    "out_of_bounds",
+    "progress",
+    "link_lost",
+}
 
 
 @pytest.fixture
@@ -85,8 +95,15 @@ def test_spaces_and_layout(make):
     layout = env.unwrapped.obs_layout
     assert tuple(layout) == OBS_NAMES
     sizes = {name: s.stop - s.start for name, s in layout.items()}
-    assert sizes == {"sonar_range": 6, "sonar_status": 6, "altitude": 1, "attitude": 3, "velocity": 3,
-                     "goal": 3, "last_action": 4}  # fmt: skip
+    assert sizes == {
+        "sonar_range": 6,
+        "sonar_status": 6,
+        "altitude": 1,
+        "attitude": 3,
+        "velocity": 3,
+        "goal": 3,
+        "last_action": 4,
+    }
     space = env.observation_space
     assert space.dtype == np.float32 and space.shape == (26,) and np.all(np.isfinite(space.low))
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
@@ -276,8 +293,14 @@ def test_out_of_range_actions_are_clipped(make):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"backend": "mavlink-typo"}, r"^backend: unknown backend 'mavlink-typo' \(did you mean 'mavlink'\?\); known: .*sim"),
-        ({"backend_kwargs": {"turbo": True}}, r"^backend_kwargs\.turbo: not accepted by the 'sim' backend; accepted: vehicle"),
+        (
+            {"backend": "mavlink-typo"},
+            r"^backend: unknown backend 'mavlink-typo' \(did you mean 'mavlink'\?\); known: .*sim",
+        ),
+        (
+            {"backend_kwargs": {"turbo": True}},
+            r"^backend_kwargs\.turbo: not accepted by the 'sim' backend; accepted: vehicle",
+        ),
         ({"backend_kwargs": {"dt": 0.1}}, r"^backend_kwargs\.dt: set it as the env's own argument"),
         ({"task": "race"}, r"^task: must be one of 'goal', 'free'"),
         ({"world": "moon"}, r"^world: unknown preset 'moon'"),
@@ -286,10 +309,12 @@ def test_out_of_range_actions_are_clipped(make):
         ({"max_speed": float("nan")}, r"^max_speed: must be a positive number"),
         ({"render_mode": "video"}, r"^render_mode"),
         ({"shield_kwargs": {"k": 1}}, r"^shield_kwargs: given without a shield"),
-        ({"world": {"bounds": {"min": [0, 0, 0], "max": [5, 5, 5]}, "start": {"position": [1, 1, 1]}}},
-         r"^task: 'goal' needs a world with a goal"),
+        (
+            {"world": {"bounds": {"min": [0, 0, 0], "max": [5, 5, 5]}, "start": {"position": [1, 1, 1]}}},
+            r"^task: 'goal' needs a world with a goal",
+        ),
     ],
-)  # fmt: skip
+)
 def test_bad_arguments_raise_config_errors(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         gym.make(ENV_ID, **kwargs)

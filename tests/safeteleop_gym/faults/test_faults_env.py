@@ -46,10 +46,29 @@ def test_out_of_range_fault_setting_is_rejected_by_gym_make_naming_the_field(fau
 
 
 def test_bench_rejects_an_unknown_profile_naming_the_flag(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "safeteleop_gym.cli", "bench", "--pilots", "straight",
-                           "--shields", "none", "--worlds", "paper-wall", "--faults", "none,brutal",
-                           "--episodes", "1", "--out", str(tmp_path / "b")],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "safeteleop_gym.cli",
+            "bench",
+            "--pilots",
+            "straight",
+            "--shields",
+            "none",
+            "--worlds",
+            "paper-wall",
+            "--faults",
+            "none,brutal",
+            "--episodes",
+            "1",
+            "--out",
+            str(tmp_path / "b"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 2
     assert "faults: unknown name 'brutal'; choose from none, mild, harsh" in done.stderr
 
@@ -101,8 +120,9 @@ def test_latency_delays_the_frames_by_whole_periods():
 def test_harsh_faults_fastslam_still_stops_a_full_speed_straight_pilot_at_the_wall():
     """Must show (issue: faults): at least 9 of 10 seeds stop at the paper-wall, task free."""
     assert PROFILES["harsh"].active
-    env = gym.make(ENV_ID, world="paper-wall", task="free", shield="fastslam", faults="harsh",
-                   time_limit=20.0)  # fmt: skip
+    env = gym.make(
+        ENV_ID, world="paper-wall", task="free", shield="fastslam", faults="harsh", time_limit=20.0
+    )
     pilot = agents.make_pilot("straight")
     stopped = []
     try:

@@ -29,8 +29,17 @@ def test_writes_every_figure_and_the_json(reproduced):
         path = out / name
         assert path.stat().st_size > 10_000, name
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    sections = {"scenario1", "scenario2", "real_world", "table1", "table1_robustness", "paper", "meta",
-                "scenario1_seeds", "scenario2_seeds"}  # fmt: skip
+    sections = {
+        "scenario1",
+        "scenario2",
+        "real_world",
+        "table1",
+        "table1_robustness",
+        "paper",
+        "meta",
+        "scenario1_seeds",
+        "scenario2_seeds",
+    }
     assert sections <= set(doc)
     assert doc["paper"] == json.loads(json.dumps(PAPER))
 
@@ -105,8 +114,21 @@ def test_table1_five_stages(reproduced):
 
 
 def test_only_and_bad_flags(tmp_path):
-    assert main(["reproduce", "--out", str(tmp_path), "--only", "table1", "--robustness-seeds", "0",
-                 "--no-figures"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "reproduce",
+                "--out",
+                str(tmp_path),
+                "--only",
+                "table1",
+                "--robustness-seeds",
+                "0",
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
     doc = json.loads((tmp_path / RESULTS_FILE).read_text())
     assert "table1" in doc and "scenario1" not in doc and "table1_robustness" not in doc
     assert not list(tmp_path.glob("*.png"))

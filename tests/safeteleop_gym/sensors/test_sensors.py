@@ -10,8 +10,8 @@ import pytest
 from safeteleop_gym import SonarStatus
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.sensors import SonarArray, cone_pattern, load_sensors, validate_sensors
-from safeteleop_gym.sensors.registry import sensor_spec
 from safeteleop_gym.sensors.inertial import Altimeter, AttitudeSensor, FlowSensor
+from safeteleop_gym.sensors.registry import sensor_spec
 from safeteleop_gym.sensors.sonar import frame_of
 
 # --- cones ---------------------------------------------------------------------------------------

@@ -301,9 +301,14 @@ def test_floor_contact_stops_a_descent():
 
 @pytest.mark.parametrize(
     ("normal", "penetration", "field"),
-    [((0.0, 0.0, 0.0), 0.1, "normal"), ((1.0, 0.0), 0.1, "normal"), ((0.0, 0.0, 1.0), -0.1, "penetration"),
-     ((0.0, 0.0, 1.0), float("nan"), "penetration"), ((np.inf, 0.0, 1.0), 0.1, "normal")],
-)  # fmt: skip
+    [
+        ((0.0, 0.0, 0.0), 0.1, "normal"),
+        ((1.0, 0.0), 0.1, "normal"),
+        ((0.0, 0.0, 1.0), -0.1, "penetration"),
+        ((0.0, 0.0, 1.0), float("nan"), "penetration"),
+        ((np.inf, 0.0, 1.0), 0.1, "normal"),
+    ],
+)
 def test_resolve_contact_validates(normal, penetration, field):
     with pytest.raises(ValueError, match=field):
         Quadrotor().resolve_contact(normal, penetration)
@@ -314,9 +319,17 @@ def test_resolve_contact_validates(normal, penetration, field):
 
 @pytest.mark.parametrize(
     "command",
-    [(1.0, 0.0, 0.0), np.zeros((4, 1)), np.zeros(5), (0.0, np.nan, 0.0, 0.0), (np.inf, 0.0, 0.0, 0.0),
-     "abcd", (0.0, 0.0, "x", 0.0), None],
-)  # fmt: skip
+    [
+        (1.0, 0.0, 0.0),
+        np.zeros((4, 1)),
+        np.zeros(5),
+        (0.0, np.nan, 0.0, 0.0),
+        (np.inf, 0.0, 0.0, 0.0),
+        "abcd",
+        (0.0, 0.0, "x", 0.0),
+        None,
+    ],
+)
 def test_bad_commands_raise_action_error(command):
     quad = Quadrotor()
     quad.reset(START)
@@ -341,9 +354,13 @@ def test_bad_dt_raises(dt):
 
 @pytest.mark.parametrize(
     ("kwargs", "field"),
-    [({"position": (0.0, 0.0)}, "position"), ({"position": (0.0, np.nan, 1.0)}, "position"),
-     ({"position": START, "yaw": np.inf}, "yaw"), ({"position": START, "velocity": (1.0,)}, "velocity")],
-)  # fmt: skip
+    [
+        ({"position": (0.0, 0.0)}, "position"),
+        ({"position": (0.0, np.nan, 1.0)}, "position"),
+        ({"position": START, "yaw": np.inf}, "yaw"),
+        ({"position": START, "velocity": (1.0,)}, "velocity"),
+    ],
+)
 def test_bad_reset_raises(kwargs, field):
     with pytest.raises(ValueError, match=field):
         Quadrotor().reset(**kwargs)

@@ -43,11 +43,18 @@ num = st.one_of(st.floats(-40, 40, allow_nan=False), st.integers(-40, 40))
 pos = st.floats(0.05, 6)
 vec3 = st.lists(num, min_size=3, max_size=3)
 garbage = st.one_of(
-    st.none(), st.booleans(), st.text(max_size=6), st.integers(-(10**20), 10**20), st.floats(),
+    st.none(),
+    st.booleans(),
+    st.text(max_size=6),
+    st.integers(-(10**20), 10**20),
+    st.floats(),
     st.lists(st.floats(), max_size=5),
     st.dictionaries(st.text(KEY_CHARS, min_size=1, max_size=4), st.integers(), max_size=3),
-    st.just("1e-1"), st.just([1, 2]), st.just([math.nan, 0, 0]), st.just([math.inf, 0, 0]),
-)  # fmt: skip
+    st.just("1e-1"),
+    st.just([1, 2]),
+    st.just([math.nan, 0, 0]),
+    st.just([math.inf, 0, 0]),
+)
 
 box = st.fixed_dictionaries(
     {"center": vec3, "half_extents": st.lists(pos, min_size=3, max_size=3)},

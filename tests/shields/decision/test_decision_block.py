@@ -179,8 +179,17 @@ def test_outside_class_of_the_grid():
 
 def test_info_dict_has_the_contract_fields():
     info = decide(room(15.0), x=10.0, v=(3.0, 0, 0)).as_info()
-    for key in ("level", "overridden", "ttc", "distance", "cell", "pilot_action", "applied_action",
-                "active_perception", "fault"):  # fmt: skip
+    for key in (
+        "level",
+        "overridden",
+        "ttc",
+        "distance",
+        "cell",
+        "pilot_action",
+        "applied_action",
+        "active_perception",
+        "fault",
+    ):
         assert key in info
     assert isinstance(info["level"], str) and isinstance(info["overridden"], bool)
     assert isinstance(info["ttc"], float) and info["cell"] in ("F", "U", "O")

@@ -17,11 +17,10 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from safeteleop_gym.occupancy_grid import OccupancyGrid
+from safeteleop_gym.occupancy_grid import CLASS_LETTERS, OccupancyGrid
 from safeteleop_gym.sensors.presets import load_sensors
-from safeteleop_gym.vehicle.params import QuadrotorParams
-from safeteleop_gym.occupancy_grid import CLASS_LETTERS
 from safeteleop_gym.shield_info import THREAT_LEVELS as LEVELS
+from safeteleop_gym.vehicle.params import QuadrotorParams
 from shields.decision import DecisionBlock, DecisionConfig, _reference
 from shields.fastslam import FREE, OCCUPIED
 
@@ -106,8 +105,9 @@ def test_never_faster_toward_a_known_occupied_cell_than_the_stopping_bound(data)
         return
     u = va / speed
     step = 0.25 * grid.resolution
-    d_occ, _ = _reference.sweep(grid.data, grid.origin, grid.resolution, outside, p, u,
-                                0.5 * CFG.square_side, CFG.visibility, step)  # fmt: skip
+    d_occ, _ = _reference.sweep(
+        grid.data, grid.origin, grid.resolution, outside, p, u, 0.5 * CFG.square_side, CFG.visibility, step
+    )
     # The bound from its definition, not from the block's own inverse: the hull plus margin plus
     # the stopping distance D(v) = v L + B(v) must fit in the free run ahead.
     needed = CFG.hull_radius + CFG.margin + speed * CFG.latency + VEHICLE.braking_distance(speed)

@@ -121,8 +121,11 @@ def test_validation_names_the_field():
 def sweep_case(draw):
     shape = tuple(draw(st.integers(2, 9)) for _ in range(3))
     res = draw(st.sampled_from([0.25, 0.5, 1.0]))
-    cells = draw(st.lists(st.sampled_from([-1, -1, -1, 0, 1]), min_size=int(np.prod(shape)),
-                          max_size=int(np.prod(shape))))  # fmt: skip
+    cells = draw(
+        st.lists(
+            st.sampled_from([-1, -1, -1, 0, 1]), min_size=int(np.prod(shape)), max_size=int(np.prod(shape))
+        )
+    )
     data = np.array(cells, dtype=np.int8).reshape(shape)
     origin = np.array([draw(st.floats(-3, 0)) for _ in range(3)])
     extent = np.array(shape) * res

@@ -99,8 +99,17 @@ def test_noise_free_flight_maps_exactly_the_ground_truth():
     dirs = np.vstack([AXES, [[1, 1, 0], [1, -1, 0.4], [-1, 1, -0.5], [-1, -1, 0.2], [0.3, 1, 1]]])
     lay = make_layout(dirs, positions=0.1 * dirs / np.linalg.norm(dirs, axis=1)[:, None], max_range=4.0)
     res, tau, dt = 0.5, 0.4, 0.05
-    slam = FastSLAM(lay, num_particles=3, resolution=res, seed=2, cone_rings=0, ground_z=0.0, echo_margin=0.0,
-                    velocity_time_constant=tau, **still(map_size=(12.0, 10.0, 6.0)))  # fmt: skip
+    slam = FastSLAM(
+        lay,
+        num_particles=3,
+        resolution=res,
+        seed=2,
+        cone_rings=0,
+        ground_z=0.0,
+        echo_margin=0.0,
+        velocity_time_constant=tau,
+        **still(map_size=(12.0, 10.0, 6.0)),
+    )
     x, v = np.array([0.3, 0.1, 1.4]), np.zeros(3)
     slam.reset(x)
     for i in range(240):
@@ -122,8 +131,9 @@ def test_noise_free_narrow_cones_map_exactly_from_cell_centres():
     world = room()
     lay = make_layout(AXES, fov_deg=0.2, max_range=4.0)
     res = 0.5
-    slam = FastSLAM(lay, num_particles=2, resolution=res, seed=3, cone_rings=2, ground_z=0.0, echo_margin=0.0,
-                    **still())  # fmt: skip
+    slam = FastSLAM(
+        lay, num_particles=2, resolution=res, seed=3, cone_rings=2, ground_z=0.0, echo_margin=0.0, **still()
+    )
     rays = layout_rays(lay, 2)
     for centre in [(0.25, 0.25, 1.25), (-2.75, 1.75, 0.75), (2.75, -1.75, 2.25)]:
         slam.reset(centre)
@@ -139,8 +149,9 @@ def test_noise_free_narrow_cones_map_exactly_from_cell_centres():
 def run(seed, steps=30, **kw):
     world = room()
     lay = paper_sim_layout()
-    slam = FastSLAM(lay, num_particles=8, resolution=0.5, seed=seed, sigma_dist=0.3,
-                    map_size=(12.0, 10.0, 6.0), **kw)  # fmt: skip
+    slam = FastSLAM(
+        lay, num_particles=8, resolution=0.5, seed=seed, sigma_dist=0.3, map_size=(12.0, 10.0, 6.0), **kw
+    )
     slam.reset((0.0, 0.0, 1.5))
     rng = np.random.default_rng(100)
     x = np.array([0.0, 0.0, 1.5])
@@ -162,8 +173,15 @@ def test_same_seed_same_result_other_seed_other_result():
 def test_resampling_shares_tiles_instead_of_copying_maps():
     world = room()
     lay = paper_sim_layout()
-    slam = FastSLAM(lay, num_particles=8, resolution=0.25, seed=9, sigma_dist=0.2, velocity_noise=0.5,
-                    map_size=(12.0, 10.0, 6.0))  # fmt: skip
+    slam = FastSLAM(
+        lay,
+        num_particles=8,
+        resolution=0.25,
+        seed=9,
+        sigma_dist=0.2,
+        velocity_noise=0.5,
+        map_size=(12.0, 10.0, 6.0),
+    )
     x = np.array([0.0, 0.0, 1.5])
     slam.reset(x)
     rng = np.random.default_rng(0)
@@ -211,8 +229,17 @@ def test_command_model_velocity_follows_the_command_through_the_lag():
 
 def test_random_walk_spreads_particles_as_eq_8_says():
     lay = one_sonar()
-    slam = FastSLAM(lay, num_particles=400, resolution=1.0, seed=1, motion_model="random-walk",
-                    measurement_update=False, sigma_x=0.3, sigma_y=0.1, sigma_z=0.0)  # fmt: skip
+    slam = FastSLAM(
+        lay,
+        num_particles=400,
+        resolution=1.0,
+        seed=1,
+        motion_model="random-walk",
+        measurement_update=False,
+        sigma_x=0.3,
+        sigma_y=0.1,
+        sigma_z=0.0,
+    )
     slam.reset((1.0, 2.0, 3.0))
     nothing = frame_of(lay, [np.nan], [SonarStatus.INVALID])
     for _ in range(4):
@@ -225,8 +252,15 @@ def test_random_walk_spreads_particles_as_eq_8_says():
 def test_the_altimeter_pins_the_height():
     """Particles drift in z only; altimeter readings of the true height keep the best one close."""
     lay = paper_sim_layout()
-    kw = dict(num_particles=40, resolution=0.5, sigma_alt=0.05, ground_z=0.0, velocity_noise=(0.0, 0.0, 1.0),
-              position_noise=0.0, map_size=(8.0, 8.0, 8.0))  # fmt: skip
+    kw = dict(
+        num_particles=40,
+        resolution=0.5,
+        sigma_alt=0.05,
+        ground_z=0.0,
+        velocity_noise=(0.0, 0.0, 1.0),
+        position_noise=0.0,
+        map_size=(8.0, 8.0, 8.0),
+    )
     slam = FastSLAM(lay, seed=5, **kw)
     blind = FastSLAM(lay, seed=5, measurement_update=False, **kw)
     nothing = np.full(6, np.nan)
@@ -243,9 +277,18 @@ def fly(measure: bool, seed: int) -> float:
     """Mean position error over a 10 s loop in the box room, pushed by a gust the model knows nothing of."""
     world = room()
     lay = paper_sim_layout()
-    slam = FastSLAM(lay, num_particles=20, resolution=0.25, seed=seed, measurement_update=measure,
-                    velocity_time_constant=0.4, velocity_noise=0.3, position_noise=0.02, ground_z=0.0,
-                    map_size=(12.0, 10.0, 6.0))  # fmt: skip
+    slam = FastSLAM(
+        lay,
+        num_particles=20,
+        resolution=0.25,
+        seed=seed,
+        measurement_update=measure,
+        velocity_time_constant=0.4,
+        velocity_noise=0.3,
+        position_noise=0.02,
+        ground_z=0.0,
+        map_size=(12.0, 10.0, 6.0),
+    )
     x, v = np.array([0.0, -1.5, 1.5]), np.zeros(3)
     slam.reset(x)
     rng = np.random.default_rng(seed)
@@ -276,8 +319,9 @@ def test_window_is_a_cube_of_the_full_map_and_unknown_outside():
     assert win.data.shape == (2 * m + 1,) * 3 and win.resolution == 0.5
     lo = np.floor((centre - full.origin) / 0.5).astype(int) - m
     np.testing.assert_allclose(win.origin, full.origin + lo * 0.5)
-    np.testing.assert_array_equal(win.data, full.data[lo[0] : lo[0] + 2 * m + 1, lo[1] : lo[1] + 2 * m + 1,
-                                                      lo[2] : lo[2] + 2 * m + 1])  # fmt: skip
+    np.testing.assert_array_equal(
+        win.data, full.data[lo[0] : lo[0] + 2 * m + 1, lo[1] : lo[1] + 2 * m + 1, lo[2] : lo[2] + 2 * m + 1]
+    )
     assert win.data.any()
     far = slam.map_classes(window=(full.upper + 3.0, 2.0))
     assert not far.data.any()  # beyond the mapped extent: unknown

@@ -159,17 +159,40 @@ def test_observe_particle_equals_reference_and_copies_on_write(seed):
     altitude = float(rng.uniform(0.5, 2.0))
 
     m = K.max_cells_per_ray(3.0 + 0.3 + res, res)
-    buf = (np.zeros((6, n_rays, m), dtype=np.int64), np.zeros((6, n_rays, m)),
-           np.zeros((6, n_rays), dtype=np.int64), np.zeros((6, n_rays)),
-           np.zeros(1, dtype=np.int64))  # fmt: skip
+    buf = (
+        np.zeros((6, n_rays, m), dtype=np.int64),
+        np.zeros((6, n_rays, m)),
+        np.zeros((6, n_rays), dtype=np.int64),
+        np.zeros((6, n_rays)),
+        np.zeros(1, dtype=np.int64),
+    )
     maps.grow(6 * n_rays * K.max_tiles_per_ray(3.5, res))
     ll = K.observe_particle(
-        0, pos, maps.tables, maps.pool, maps.stamps, maps.refcount, maps.free_stack, maps.free_top,
-        ORIGIN, np.array(SHAPE), res, rays, offs, np.full(6, 3.0), ranges, codes, altitude, fp, True, *buf,
-    )  # fmt: skip
+        0,
+        pos,
+        maps.tables,
+        maps.pool,
+        maps.stamps,
+        maps.refcount,
+        maps.free_stack,
+        maps.free_top,
+        ORIGIN,
+        np.array(SHAPE),
+        res,
+        rays,
+        offs,
+        np.full(6, 3.0),
+        ranges,
+        codes,
+        altitude,
+        fp,
+        True,
+        *buf,
+    )
     expected = dense.copy()
-    rll = R.observe_particle(expected, pos[0], ORIGIN, res, rays, offs, np.full(6, 3.0), ranges, codes,
-                             altitude, fp, True)  # fmt: skip
+    rll = R.observe_particle(
+        expected, pos[0], ORIGIN, res, rays, offs, np.full(6, 3.0), ranges, codes, altitude, fp, True
+    )
     assert ll == pytest.approx(rll, rel=1e-12, abs=1e-12)
     np.testing.assert_array_equal(maps.log_odds(0), expected)
     np.testing.assert_array_equal(maps.log_odds(1), dense)  # the sharer's map is untouched
@@ -248,14 +271,26 @@ def test_filter_step_equals_the_reference_filter_over_a_flight():
     world = room()
     layout = make_layout(AXES, fov_deg=30.0, max_range=3.0)
     n, res, seed = 6, 0.5, 11
-    kw = dict(map_size=(12.0, 8.0, 4.0), sigma_dist=0.15, sigma_alt=0.3, cone_rings=1, ground_z=0.0,
-              velocity_noise=0.3, position_noise=0.05)  # fmt: skip
+    kw = dict(
+        map_size=(12.0, 8.0, 4.0),
+        sigma_dist=0.15,
+        sigma_alt=0.3,
+        cone_rings=1,
+        ground_z=0.0,
+        velocity_noise=0.3,
+        position_noise=0.05,
+    )
     slam = FastSLAM(layout, num_particles=n, resolution=res, seed=seed, **kw)
     start = np.array([0.25, 0.25, 1.25])
     slam.reset(start)
     rng = np.random.default_rng(seed)  # the filter's own draws, replayed
-    state = {"pos": np.tile(start, (n, 1)), "vel": np.zeros((n, 3)), "logw": np.zeros(n), "best": 0,
-             "maps": [np.zeros(slam.shape, dtype=np.float32) for _ in range(n)]}  # fmt: skip
+    state = {
+        "pos": np.tile(start, (n, 1)),
+        "vel": np.zeros((n, 3)),
+        "logw": np.zeros(n),
+        "best": 0,
+        "maps": [np.zeros(slam.shape, dtype=np.float32) for _ in range(n)],
+    }
     x = start.copy()
     resamples = 0
     for i in range(40):
@@ -271,9 +306,24 @@ def test_filter_step_equals_the_reference_filter_over_a_flight():
         slam.update(frame, (*u, 0.0), 0.05)
         noise = rng.standard_normal((n, 6))
         u0 = rng.random() / n
-        resamples += R.filter_step(state, u, 0.05, noise, u0, slam.grid_origin, slam._dirs_body,
-                                   slam._offs_body, slam._max_range, frame.sonar_range, frame.sonar_status,
-                                   frame.attitude, frame.altitude, slam._fp, K.COMMAND, True)  # fmt: skip
+        resamples += R.filter_step(
+            state,
+            u,
+            0.05,
+            noise,
+            u0,
+            slam.grid_origin,
+            slam._dirs_body,
+            slam._offs_body,
+            slam._max_range,
+            frame.sonar_range,
+            frame.sonar_status,
+            frame.attitude,
+            frame.altitude,
+            slam._fp,
+            K.COMMAND,
+            True,
+        )
         np.testing.assert_allclose(slam.particles, state["pos"], rtol=0, atol=1e-12)
         np.testing.assert_allclose(slam.particle_velocities, state["vel"], rtol=0, atol=1e-12)
         np.testing.assert_allclose(slam._logw, state["logw"], rtol=1e-9, atol=1e-9)

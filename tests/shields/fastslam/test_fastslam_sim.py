@@ -59,13 +59,25 @@ class BoxWorld:
         return out
 
 
-def make_layout(directions=AXES, positions=None, fov_deg: float = 30.0, max_range: float = 5.0,
-                min_range: float = 0.0, altimeter: bool = True) -> SensorLayout:  # fmt: skip
+def make_layout(
+    directions=AXES,
+    positions=None,
+    fov_deg: float = 30.0,
+    max_range: float = 5.0,
+    min_range: float = 0.0,
+    altimeter: bool = True,
+) -> SensorLayout:
     directions = np.asarray(directions, dtype=float)
     positions = np.zeros_like(directions) if positions is None else np.asarray(positions, dtype=float)
-    return SensorLayout(directions=directions, positions=positions, fov=math.radians(fov_deg),
-                        min_range=min_range, max_range=max_range, rate_hz=20.0,
-                        has_altimeter=altimeter)  # fmt: skip
+    return SensorLayout(
+        directions=directions,
+        positions=positions,
+        fov=math.radians(fov_deg),
+        min_range=min_range,
+        max_range=max_range,
+        rate_hz=20.0,
+        has_altimeter=altimeter,
+    )
 
 
 def paper_sim_layout() -> SensorLayout:
@@ -76,17 +88,31 @@ def paper_sim_layout() -> SensorLayout:
 
 def rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` as matrix products (independent of the filter's code)."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))  # fmt: skip
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1.0]])
     ry = np.array([[cp, 0, sp], [0, 1.0, 0], [-sp, 0, cp]])
     rx = np.array([[1.0, 0, 0], [0, cr, -sr], [0, sr, cr]])
     return rz @ ry @ rx
 
 
-def sense(world: BoxWorld, layout: SensorLayout, position, attitude=(0.0, 0.0, 0.0), rays=None,
-          noise: float = 0.0, rng=None, t: float = 0.0,
-          ground_z: float | None = 0.0) -> SensorFrame:  # fmt: skip
+def sense(
+    world: BoxWorld,
+    layout: SensorLayout,
+    position,
+    attitude=(0.0, 0.0, 0.0),
+    rays=None,
+    noise: float = 0.0,
+    rng=None,
+    t: float = 0.0,
+    ground_z: float | None = 0.0,
+) -> SensorFrame:
     """One frame at ``position``: each sonar reads the nearest hit over ``rays`` (S, K, 3) of its cone
     (body frame; default the boresight only), ``NO_ECHO`` beyond ``max_range``; the altimeter reads
     the height above ``ground_z``."""
@@ -116,11 +142,14 @@ def lag_step(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: float, tau: float)
 def room(floor: bool = True) -> BoxWorld:
     """A 8 x 6 x 3 m room with two box pillars, every face on a multiple of 0.5 m."""
     boxes = [
-        ((-4.5, -3.5, 0.0), (-4.0, 3.5, 3.0)), ((4.0, -3.5, 0.0), (4.5, 3.5, 3.0)),  # x walls
-        ((-4.5, -3.5, 0.0), (4.5, -3.0, 3.0)), ((-4.5, 3.0, 0.0), (4.5, 3.5, 3.0)),  # y walls
+        ((-4.5, -3.5, 0.0), (-4.0, 3.5, 3.0)),
+        ((4.0, -3.5, 0.0), (4.5, 3.5, 3.0)),  # x walls
+        ((-4.5, -3.5, 0.0), (4.5, -3.0, 3.0)),
+        ((-4.5, 3.0, 0.0), (4.5, 3.5, 3.0)),  # y walls
         ((-4.5, -3.5, 3.0), (4.5, 3.5, 3.5)),  # ceiling
-        ((1.0, 0.5, 0.0), (1.5, 1.0, 3.0)), ((-2.0, -1.5, 0.0), (-1.0, -1.0, 3.0)),  # pillars
-    ]  # fmt: skip
+        ((1.0, 0.5, 0.0), (1.5, 1.0, 3.0)),
+        ((-2.0, -1.5, 0.0), (-1.0, -1.0, 3.0)),  # pillars
+    ]
     return BoxWorld(boxes, floor_z=0.0 if floor else None)
 
 
@@ -150,6 +179,12 @@ def test_sense_reads_min_over_the_cone_and_no_echo():
     w = room()
     lay = make_layout(max_range=2.0)
     f = sense(w, lay, (0.0, 0.75, 1.5))
-    assert list(f.sonar_status) == [SonarStatus.VALID, SonarStatus.NO_ECHO, SonarStatus.NO_ECHO,
-                                    SonarStatus.NO_ECHO, SonarStatus.VALID, SonarStatus.VALID]  # fmt: skip
+    assert list(f.sonar_status) == [
+        SonarStatus.VALID,
+        SonarStatus.NO_ECHO,
+        SonarStatus.NO_ECHO,
+        SonarStatus.NO_ECHO,
+        SonarStatus.VALID,
+        SonarStatus.VALID,
+    ]
     assert f.sonar_range[0] == 1.0 and f.sonar_range[1] == 2.0
