@@ -133,6 +133,23 @@ class Registry:
         self._entries[key] = entry
         return entry
 
+    def register_spec(
+        self,
+        name: str,
+        spec: Mapping[str, Any] | Callable[[], Mapping[str, Any]],
+        summary: str = "",
+        *,
+        overwrite: bool = False,
+    ) -> Entry:
+        """Register a data spec (a dict, or a function returning one) whose factory hands out copies."""
+        return self.register(
+            name, spec if callable(spec) else SpecFactory(spec), summary, overwrite=overwrite
+        )
+
+    def spec(self, name: str, field_path: str | None = None) -> dict[str, Any]:
+        """A fresh copy of the spec registered as ``name``."""
+        return dict(self.resolve(name, field_path)())
+
     # ------------------------------------------------------------------ lookup
 
     def _discover(self) -> None:

@@ -1,4 +1,4 @@
-"""The vocabulary of ``info["shield"]``: the threat levels of the paper's Fig. 5.
+"""The vocabulary of ``info["shield"]``: its contract keys and the threat levels of the paper's Fig. 5.
 
 Every shield reports one of these levels per step, the environment's users (the benchmark,
 training, the flight log) count them, and the decision block computes them; all read them here.
@@ -7,6 +7,18 @@ training, the flight log) count them, and the decision block computes them; all 
 from __future__ import annotations
 
 from enum import IntEnum
+
+CONTRACT_KEYS: tuple[str, ...] = (
+    "level",
+    "overridden",
+    "ttc",
+    "distance",
+    "cell",
+    "pilot_action",
+    "applied_action",
+    "active_perception",
+)
+"""The keys of ``info["shield"]`` that every shield reports (more may follow them)."""
 
 
 class ThreatLevel(IntEnum):

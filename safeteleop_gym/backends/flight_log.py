@@ -64,6 +64,7 @@ import numpy as np
 from safeteleop_gym.backends.base import GroundTruth
 from safeteleop_gym.errors import BackendError, ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
+from safeteleop_gym.shield_info import CONTRACT_KEYS
 
 FORMAT = "safeteleop-flight-log"
 VERSION = 1
@@ -542,14 +543,5 @@ def decisions_equal(
     """
     if a is None or b is None:
         return a is None and b is None
-    keys = keys or (
-        "level",
-        "overridden",
-        "ttc",
-        "distance",
-        "cell",
-        "pilot_action",
-        "applied_action",
-        "active_perception",
-    )
+    keys = keys or CONTRACT_KEYS
     return all(to_jsonable(a.get(k)) == to_jsonable(b.get(k)) for k in keys)

@@ -10,22 +10,17 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from safeteleop_gym.registry import Entry, Registry, SpecFactory
+from safeteleop_gym.registry import Entry, Registry
 
 SENSORS = Registry("sensor suite", packages=("safeteleop_gym.sensors",))
 """Suite name -> spec."""
 
 
 def register_sensors(
-    name: str,
-    spec: Mapping[str, Any] | Callable[[], Mapping[str, Any]],
-    summary: str = "",
-    *,
-    overwrite: bool = False,
+    name: str, spec: Mapping[str, Any] | Callable[[], Mapping[str, Any]], summary: str = "", **kw: Any
 ) -> Entry:
     """Add a sensor suite: ``spec`` is a dict of the sensor schema, or a function returning one."""
-    factory = spec if callable(spec) else SpecFactory(spec)
-    return SENSORS.register(name, factory, summary, overwrite=overwrite)
+    return SENSORS.register_spec(name, spec, summary, **kw)
 
 
 def sensor_names() -> tuple[str, ...]:
@@ -35,4 +30,4 @@ def sensor_names() -> tuple[str, ...]:
 
 def sensor_spec(name: str, field_path: str = "sensors") -> dict[str, Any]:
     """A fresh copy of the suite ``name`` (ConfigError naming ``field_path`` if unknown)."""
-    return dict(SENSORS.resolve(name, field_path)())
+    return SENSORS.spec(name, field_path)

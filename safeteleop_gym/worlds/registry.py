@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from safeteleop_gym.registry import Entry, Registry, SpecFactory
+from safeteleop_gym.registry import Entry, Registry
 
 WORLDS = Registry("world", packages=("safeteleop_gym.worlds",))
 """Preset name -> world spec."""
@@ -22,15 +22,10 @@ GENERATORS = Registry("generator", packages=("safeteleop_gym.worlds",))
 
 
 def register_world(
-    name: str,
-    spec: Mapping[str, Any] | Callable[[], Mapping[str, Any]],
-    summary: str = "",
-    *,
-    overwrite: bool = False,
+    name: str, spec: Mapping[str, Any] | Callable[[], Mapping[str, Any]], summary: str = "", **kw: Any
 ) -> Entry:
     """Add a preset world: ``spec`` is a dict of the world schema, or a function returning one."""
-    factory = spec if callable(spec) else SpecFactory(spec)
-    return WORLDS.register(name, factory, summary, overwrite=overwrite)
+    return WORLDS.register_spec(name, spec, summary, **kw)
 
 
 def world_names() -> tuple[str, ...]:
@@ -40,7 +35,7 @@ def world_names() -> tuple[str, ...]:
 
 def world_spec(name: str) -> dict[str, Any]:
     """A fresh copy of the world dict of preset ``name`` (ConfigError listing the presets if unknown)."""
-    return dict(WORLDS.resolve(name, "world")())
+    return WORLDS.spec(name, "world")
 
 
 def register_generator(

@@ -13,21 +13,13 @@ import shields
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.occupancy_grid import CLASS_LETTERS
 from safeteleop_gym.sensors.presets import load_sensors
+from safeteleop_gym.shield_info import CONTRACT_KEYS
 from safeteleop_gym.shield_info import THREAT_LEVELS as LEVELS
 from safeteleop_gym.worlds import load_world
 from shields.base import Decision
 
 LAYOUT = load_sensors("paper-sim")[0]
-CONTRACT = (
-    "level",
-    "overridden",
-    "ttc",
-    "distance",
-    "cell",
-    "pilot_action",
-    "applied_action",
-    "active_perception",
-)
+CONTRACT = CONTRACT_KEYS
 
 
 def make_env(shield, **kwargs):

@@ -10,6 +10,7 @@ import pytest
 from safeteleop_gym.errors import ActionError
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensors.presets import load_sensors
+from safeteleop_gym.shield_info import CONTRACT_KEYS
 from shields.decision import DecisionBlock, DecisionConfig
 from shields.fastslam import FREE, OCCUPIED, UNKNOWN
 
@@ -179,17 +180,7 @@ def test_outside_class_of_the_grid():
 
 def test_info_dict_has_the_contract_fields():
     info = decide(room(15.0), x=10.0, v=(3.0, 0, 0)).as_info()
-    for key in (
-        "level",
-        "overridden",
-        "ttc",
-        "distance",
-        "cell",
-        "pilot_action",
-        "applied_action",
-        "active_perception",
-        "fault",
-    ):
+    for key in (*CONTRACT_KEYS, "fault"):
         assert key in info
     assert isinstance(info["level"], str) and isinstance(info["overridden"], bool)
     assert isinstance(info["ttc"], float) and info["cell"] in ("F", "U", "O")
