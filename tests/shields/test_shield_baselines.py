@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from conftest import frame_on
 
 import shields
-from safeteleop_gym.sensor_frame import SensorFrame, SonarStatus
+from safeteleop_gym.sensor_frame import SonarStatus
 from safeteleop_gym.sensors.presets import load_sensors
 from shields.fastslam.floor_echo import FloorEchoFilter
 from shields.px4 import RANGE_STREAM_TIMEOUT, max_speed_from_distance
@@ -17,11 +18,11 @@ LAYOUT = load_sensors("paper-sim")[0]  # front, left, back, right, up, down
 V, N, INV = SonarStatus.VALID, SonarStatus.NO_ECHO, SonarStatus.INVALID
 
 
-def frame(t=0.0, ranges=None, status=None, attitude=(0.0, 0.0, 0.0), altitude=1.5, velocity=(0.0, 0.0, 0.0)):
+def frame(t=0.0, ranges=None, status=None, **kw):
+    """A paper-sim frame: sideways and up NO_ECHO at 5 m, down an echo 1.44 m off the floor."""
     status = [N, N, N, N, N, V] if status is None else status
     ranges = [5.0, 5.0, 5.0, 5.0, 5.0, 1.44] if ranges is None else ranges
-    r = [x if s != INV else math.nan for x, s in zip(ranges, status, strict=True)]
-    return SensorFrame(t, r, status, altitude, attitude, velocity, LAYOUT)
+    return frame_on(LAYOUT, ranges, status, t=t, **kw)
 
 
 # --------------------------------------------------------------------------- reactive

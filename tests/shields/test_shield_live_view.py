@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from conftest import frame_on
 
 from safeteleop_gym.occupancy_grid import OccupancyGrid
-from safeteleop_gym.sensor_frame import SensorFrame, SonarStatus
+from safeteleop_gym.sensor_frame import SonarStatus
 from safeteleop_gym.sensors.presets import load_sensors
 from shields.base import Decision
 from shields.fastslam import FREE, OCCUPIED
@@ -37,7 +38,7 @@ def state(
 ):
     status = [front[0]] + [SonarStatus.INVALID] * 5
     ranges = [front[1]] + [math.nan] * 5
-    frame = SensorFrame(0.0, ranges, status, 1.5, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), LAYOUT)
+    frame = frame_on(LAYOUT, ranges, status)
     data = np.full((30, 30, 4), FREE, dtype=np.int8)
     data[20:22, 13:17, :] = OCCUPIED  # a block 5-7 m ahead (+x), y in [-2, 2)
     grid = OccupancyGrid(data, (-15.0, -15.0, 0.0), 1.0)
