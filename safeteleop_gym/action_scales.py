@@ -27,10 +27,6 @@ DEFAULT_DT = 0.05
 """The env's default control period, s (20 Hz): how long one action holds."""
 
 
-def _box(x: float) -> float:
-    return 1.0 if x > 1.0 else -1.0 if x < -1.0 else x
-
-
 class PilotCommand(NamedTuple):
     """A pilot's action as a shield reads it (:meth:`ActionScales.pilot`).
 
@@ -87,7 +83,7 @@ class ActionScales:
     def flown(self, action: Any) -> np.ndarray:
         """The command the vehicle flies for ``action``: clipped into the box, then the horizontal
         part clipped by its norm to ``max_speed`` as the vehicle does; m/s and rad/s."""
-        ax, ay, az, ar = (_box(x) for x in np.asarray(action).tolist())
+        ax, ay, az, ar = (1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in np.asarray(action).tolist())
         vx, vy = ax * self.max_speed, ay * self.max_speed
         h = math.hypot(vx, vy)
         if h > self.max_speed:
@@ -109,7 +105,9 @@ class ActionScales:
             fault = f"pilot_action: non-finite {', '.join(bad)}; hovering"
             return PilotCommand(given, [0.0, 0.0, 0.0, 0.0], (0.0, 0.0, 0.0, 0.0), fault)
         # Rounded through float32 as the env's action space holds it.
-        clipped = np.array([_box(x) for x in (ax, ay, az, ar)], dtype=np.float32).tolist()
+        clipped = np.array(
+            [1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in (ax, ay, az, ar)], dtype=np.float32
+        ).tolist()
         ax, ay, az, ar = clipped
         vx, vy = ax * self.max_speed, ay * self.max_speed
         h = math.hypot(vx, vy)
@@ -126,7 +124,10 @@ class ActionScales:
             vz / self.max_vertical_speed,
             yaw_rate / self.max_yaw_rate,
         )
-        return [float(np.float32(_box(x))) if math.isfinite(x) else 0.0 for x in vals]
+        return [
+            float(np.float32(1.0 if x > 1.0 else -1.0 if x < -1.0 else x)) if math.isfinite(x) else 0.0
+            for x in vals
+        ]
 
     def velocity_action(self, v: Any, yaw_rate: float = 0.0) -> np.ndarray:
         """A world-frame velocity (m/s) as an action, keeping its direction when it saturates.

@@ -40,6 +40,7 @@ import numpy as np
 from safeteleop_gym.action_scales import ActionScales, PilotCommand
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorLayout
+from safeteleop_gym.shield_info import THREAT_LEVELS
 from shields.base import Decision
 from shields.decision import _kernels
 from shields.decision.active_perception import INACTIVE, Perception, SonarRing, active_perception
@@ -190,7 +191,7 @@ def finish(
     if fault is not None:  # a hover replaced the pilot's command: at least Stop
         level = max(level, ThreatLevel.STOP)
     return Decision(
-        level=level.label,
+        level=THREAT_LEVELS[level],
         overridden=fault is not None or applied != clipped,
         ttc=min(arb.ttc_current, arb.ttc_command),
         distance=distance,
@@ -200,8 +201,8 @@ def finish(
         active_perception=perception.active,
         fault=fault,
         shield=name,
-        level_current=arb.level_current.label,
-        level_command=arb.level_command.label,
+        level_current=THREAT_LEVELS[arb.level_current],
+        level_command=THREAT_LEVELS[arb.level_command],
         ttc_current=arb.ttc_current,
         ttc_command=arb.ttc_command,
         speed_limit=arb.speed_limit,
