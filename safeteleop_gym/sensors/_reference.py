@@ -1,7 +1,7 @@
 """Plain-numpy twins of :mod:`safeteleop_gym.sensors._kernels`: same arguments, same results.
 
 Vectorised over rays and sonars; slower than the kernels only through numpy's per-call overhead
-on these small arrays. ``tests/test_sensors_kernels.py`` holds the two equal.
+on these small arrays. ``tests/safeteleop_gym/sensors/test_sensors_kernels.py`` holds the two equal.
 """
 
 from __future__ import annotations

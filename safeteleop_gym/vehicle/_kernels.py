@@ -2,7 +2,7 @@
 
 One call of :func:`step` advances the state by ``n_sub`` substeps of ``h = dt / n_sub`` under a
 velocity command held constant. The same function, written with numpy arrays, is
-``_reference.step``; ``tests/test_vehicle_kernels.py`` holds the two equal.
+``_reference.step``; ``tests/safeteleop_gym/vehicle/test_vehicle_kernels.py`` holds the two equal.
 
 This module also owns the flat layouts of the state and parameter arrays (the ``S_*`` and ``P_*``
 indices); :class:`~safeteleop_gym.vehicle.params.QuadrotorParams` packs into ``P_*``.

@@ -26,7 +26,7 @@ Inputs: a map of cell classes (Free/Unknown/Occupied, eq. 6), the vehicle's posi
 Every velocity sent along a direction is at most ``v_allow`` of the obstacle distance along that
 direction, so the shield never commands a speed toward a known obstacle from which it could not
 stop; the speed is non-decreasing in every obstacle distance, so a closer obstacle is never treated
-more leniently. ``tests/test_decision_properties.py`` checks both.
+more leniently. ``tests/shields/decision/test_decision_properties.py`` checks both.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """FastSLAM's Must-show measurements (issue 3), as benchmarks.
 
-Run with ``.venv/bin/python -m pytest -m benchmark -s tests/test_fastslam_benchmark.py``.
+Run with ``.venv/bin/python -m pytest -m benchmark -s tests/shields/fastslam/test_fastslam_benchmark.py``.
 
 A 60 s flight round the pillars of ``room`` in the simulator, replayed through the filter:
 accuracy against dead reckoning with the same motion model and map agreement with ground truth,
