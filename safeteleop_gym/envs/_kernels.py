@@ -1,7 +1,8 @@
 """numba kernel filling the observation vector; :mod:`safeteleop_gym.envs._reference` is its numpy twin.
 
 The layout is that of :mod:`safeteleop_gym.envs.observation`; the caller validates the inputs
-and owns the buffers. ``tests/safeteleop_gym/envs/test_env_observation.py`` holds the kernel equal to its reference.
+and owns the buffers. ``tests/safeteleop_gym/envs/test_env_observation.py`` holds the kernel equal
+to its reference.
 """
 
 from __future__ import annotations

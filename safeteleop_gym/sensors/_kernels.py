@@ -1,8 +1,8 @@
 """numba kernels of the sensor models; :mod:`safeteleop_gym.sensors._reference` holds the numpy twin.
 
 Callers (:mod:`safeteleop_gym.sensors.sonar`, :mod:`safeteleop_gym.backends.sim`) validate the
-inputs and own the buffers; the kernels only compute. ``tests/safeteleop_gym/sensors/test_sensors_kernels.py`` holds each
-kernel equal to its reference.
+inputs and own the buffers; the kernels only compute.
+``tests/safeteleop_gym/sensors/test_sensors_kernels.py`` holds each kernel equal to its reference.
 """
 
 from __future__ import annotations

@@ -47,7 +47,8 @@ to fall below ``v_stop`` is ``t_d + t_sat + tau ln(min(v0, v_s) / v_stop)``
 For the defaults, from 5 m/s (a steady 5 m/s cruise, then a zero command) the model predicts
 3.65 m and 2.08 s to below 0.1 m/s; the simulated vehicle stops in 2.93 m (2.94 m on the
 diagonal) and is below 0.1 m/s after 1.49 s. From 3 m/s: model 2.08 m, simulation 1.50 m;
-from 1 m/s: 0.69 m and 0.49 m. ``tests/safeteleop_gym/vehicle/test_vehicle.py`` holds the simulation within the model.
+from 1 m/s: 0.69 m and 0.49 m. ``tests/safeteleop_gym/vehicle/test_vehicle.py`` holds the
+simulation within the model.
 """
 
 from __future__ import annotations

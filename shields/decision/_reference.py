@@ -1,6 +1,7 @@
 """Plain-numpy twins of the kernels in :mod:`._kernels` (same algorithm, vectorised over the square).
 
-Slow and obvious on purpose; ``tests/shields/decision/test_decision_volume.py`` holds each kernel equal to its twin.
+Slow and obvious on purpose; ``tests/shields/decision/test_decision_volume.py`` holds each kernel
+equal to its twin.
 """
 
 from __future__ import annotations

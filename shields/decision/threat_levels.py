@@ -43,8 +43,8 @@ the shield keeps a further clearance ``m`` (``margin``). Hence, with TTC = d / v
 
 For the defaults (``r = 0.38 m``, the simulated hull; ``m = 0.5 m``; ``L = 0.05 s``; ``H = 0.5 s``)
 at 5 m/s: ``T_evasive = 0.86 s``, ``T_stop = 0.96 s``, ``T_slow = 1.46 s``; at 1 m/s: 1.12, 1.62 and
-2.12 s (``tests/shields/decision/test_decision_threat.py`` holds these figures, and the simulated vehicle within
-``D(v)``).
+2.12 s (``tests/shields/decision/test_decision_threat.py`` holds these figures, and the simulated
+vehicle within ``D(v)``).
 The thresholds depend on ``v`` because braking does: a single fixed TTC is either too late at full
 speed or needlessly early when creeping. They rise as ``v -> 0`` (the hull and clearance are
 constant distances), which is what lets a slow vehicle come close, but not into, an obstacle.

@@ -1,8 +1,8 @@
 """A real benchmark (the simulator, the fastslam shield, fault profiles) killed with SIGKILL mid-run
 and restarted completes every episode exactly once, with every row parseable.
 
-``tests/safeteleop_gym/bench/test_bench_kill.py`` holds the store's machinery to this on a fake env; here the episodes
-are real ones, with the fault-profile axis, the worker processes and their PyBullet clients.
+``tests/safeteleop_gym/bench/test_bench_kill.py`` holds the store's machinery to this on a fake env;
+here the episodes are real ones, with the fault-profile axis, the worker processes and their PyBullet clients.
 """
 
 from __future__ import annotations
