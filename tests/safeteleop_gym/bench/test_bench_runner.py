@@ -49,8 +49,10 @@ def test_a_raising_episode_function_and_a_dead_worker_become_error_rows():
 def test_an_overrunning_episode_is_abandoned():
     specs = build_matrix(["straight"], ["none"], ["fake"], episodes=3, max_steps=50)
     t0 = time.monotonic()
-    rows = _by_key(ProcessRunner(2, episode_timeout=3.0).run(specs, fake_slow_episode))
-    assert time.monotonic() - t0 < 30
+    # The clock of an episode includes its worker's start (spawn and imports): on a loaded machine
+    # that alone can take seconds, so the bound is well above it and far below the 60 s overrun.
+    rows = _by_key(ProcessRunner(2, episode_timeout=12.0).run(specs, fake_slow_episode))
+    assert time.monotonic() - t0 < 45
     assert [r["seed"] for r in rows.values() if r["error"]] == [1]
     assert "EpisodeTimeout" in next(r["error"] for r in rows.values() if r["error"])
 

@@ -22,6 +22,7 @@ from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.shield_info import THREAT_LEVELS as LEVELS
 from safeteleop_gym.vehicle.params import QuadrotorParams
 from shields.decision import DecisionBlock, DecisionConfig, _reference
+from shields.decision.block import MIN_SPEED
 from shields.fastslam import FREE, OCCUPIED
 
 LAYOUT = load_sensors("paper-sim")[0]
@@ -101,7 +102,7 @@ def test_never_faster_toward_a_known_occupied_cell_than_the_stopping_bound(data)
     d = BLOCK.decide(grid, p, v, yaw, action, outside=outside)
     va = applied_velocity(d.applied_action)
     speed = float(np.linalg.norm(va))
-    if speed < 1e-6:
+    if speed <= MIN_SPEED:  # the block's "no motion": such a command passes as the pilot gave it
         return
     u = va / speed
     step = 0.25 * grid.resolution
