@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.occupancy_grid import UNKNOWN
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
@@ -80,9 +81,7 @@ class FastSLAMShield(ShieldBase):
         self.slam = self._make_slam(seed)
         if map_window is None:  # the farthest point a volume check can reach
             map_window = self.config.visibility + 0.5 * self.config.square_side
-        if not (isinstance(map_window, (int, float)) and math.isfinite(map_window) and map_window > 0):
-            raise ConfigError(f"map_window: must be a positive number of metres, got {map_window!r}")
-        self.map_window = float(map_window)
+        self.map_window = validation.positive("map_window", map_window)
         if velocity_estimate not in ("mean", "best"):
             raise ConfigError(f"velocity_estimate: must be 'mean' or 'best', got {velocity_estimate!r}")
         self.velocity_estimate = velocity_estimate

@@ -44,6 +44,7 @@ import math
 
 import numpy as np
 
+from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.geometry import rotation
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
@@ -98,20 +99,19 @@ class PX4Shield(ShieldBase):
         bin_deg: float = 5.0,
     ) -> None:
         super().__init__(layout, DecisionConfig() if config is None else config)
-        for name, value, strict in (
-            ("cp_dist", cp_dist, False),
-            ("cp_delay", cp_delay, False),
-            ("cp_guide_ang_deg", cp_guide_ang_deg, False),
-            ("xy_p", xy_p, True),
-            ("acc_hor", acc_hor, True),
-            ("jerk_max", jerk_max, True),
-            ("bin_deg", bin_deg, True),
+        for name, value in (
+            ("cp_dist", cp_dist),
+            ("cp_delay", cp_delay),
+            ("cp_guide_ang_deg", cp_guide_ang_deg),
         ):
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-            if not (ok and (value > 0 if strict else value >= 0)):
-                raise ConfigError(
-                    f"{name}: must be a finite number {'> 0' if strict else '>= 0'}, got {value!r}"
-                )
+            validation.non_negative(name, value)
+        for name, value in (
+            ("xy_p", xy_p),
+            ("acc_hor", acc_hor),
+            ("jerk_max", jerk_max),
+            ("bin_deg", bin_deg),
+        ):
+            validation.positive(name, value)
         n_bins = 360.0 / bin_deg
         if abs(n_bins - round(n_bins)) > 1e-9 or bin_deg < 1.0:
             raise ConfigError(f"bin_deg: must divide 360 evenly and be >= 1, got {bin_deg!r}")

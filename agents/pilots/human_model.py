@@ -70,13 +70,13 @@ from agents.base import (
     velocity_to_action,
 )
 from agents.registry import register_pilot
+from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
 
 
 def _non_negative(owner: str, **values: float) -> None:
     for key, value in values.items():
-        if not (isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and value >= 0):
-            raise ConfigError(f"{owner}.{key}: must be a non-negative number, got {value!r}")
+        validation.non_negative(f"{owner}.{key}", value)
 
 
 class HumanModelPilot(BasePilot):

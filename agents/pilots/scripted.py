@@ -28,6 +28,7 @@ from agents.base import (
     velocity_to_action,
 )
 from agents.registry import register_pilot
+from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
 
 
@@ -39,9 +40,7 @@ def _direction(owner: str, value: Sequence[float]) -> np.ndarray:
 
 
 def _fraction(owner: str, value: float) -> float:
-    if not (isinstance(value, (int, float, np.floating)) and 0.0 <= value <= 1.0):
-        raise ConfigError(f"{owner}: must be a number in [0, 1], got {value!r}")
-    return float(value)
+    return validation.in_range(owner, value, 0.0, 1.0)
 
 
 def _sim_time(info: Mapping[str, Any], steps: int, dt: float) -> float:

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from safeteleop_gym import validation
 from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
 from safeteleop_gym.backends.pybullet_world import PyBulletWorld
 from safeteleop_gym.backends.registry import register_backend
@@ -131,8 +132,7 @@ class SimBackend(VehicleBackend):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (320, 240),
     ) -> None:
-        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ConfigError(f"dt: must be a positive number of seconds, got {dt!r}")
+        validation.positive("dt", dt)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ConfigError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
         w, h = render_size
