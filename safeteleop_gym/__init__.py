@@ -1,7 +1,11 @@
 """SafeTeleop-Gym: a Gymnasium testbed for shielded quadrotor teleoperation.
 
 ``import safeteleop_gym`` registers ``SafeTeleop/Quadrotor-v0`` (see
-:class:`safeteleop_gym.envs.quadrotor.QuadrotorEnv` for its manual).
+:class:`safeteleop_gym.envs.quadrotor.QuadrotorEnv` for its manual) and one id per world family,
+``SafeTeleop/Forest-v0``, ``SafeTeleop/Walls-v0``, ``SafeTeleop/Corridors-v0``,
+``SafeTeleop/Overhangs-v0`` and ``SafeTeleop/Clutter-v0``: the same environment on the family's
+preset, drawing a new world of the family from the *test* seeds at every reset
+(:mod:`safeteleop_gym.worlds.families`).
 """
 
 import gymnasium
@@ -9,6 +13,7 @@ import gymnasium
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 from safeteleop_gym.worlds import World, load_world
+from safeteleop_gym.worlds.families import FAMILIES
 
 ENV_ID = "SafeTeleop/Quadrotor-v0"
 
@@ -16,6 +21,22 @@ if ENV_ID not in gymnasium.registry:
     # No max_episode_steps: the env truncates itself after a time limit in simulated seconds,
     # because dt is an argument (a step count would mean a different duration for each dt).
     gymnasium.register(id=ENV_ID, entry_point="safeteleop_gym.envs.factory:make_env")
+for _family in FAMILIES.values():
+    if _family.env_id not in gymnasium.registry:
+        gymnasium.register(
+            id=_family.env_id,
+            entry_point="safeteleop_gym.envs.factory:make_env",
+            kwargs={"world": _family.preset, "split": "test"},
+        )
 
-__all__ = ["ENV_ID", "OccupancyGrid", "SensorFrame", "SensorLayout", "SonarStatus", "World", "load_world"]
+__all__ = [
+    "ENV_ID",
+    "FAMILIES",
+    "OccupancyGrid",
+    "SensorFrame",
+    "SensorLayout",
+    "SonarStatus",
+    "World",
+    "load_world",
+]
 __version__ = "0.1.0"

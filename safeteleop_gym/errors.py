@@ -18,6 +18,13 @@ class ConfigError(SafeTeleopError, ValueError):
     """
 
 
+class WorldGenerationError(ConfigError):
+    """A procedural world's settings leave no room for what they ask, within the draw budget.
+
+    Raised when a world is realised (at ``reset``), naming the settings to change.
+    """
+
+
 class ActionError(SafeTeleopError, ValueError):
     """An action has the wrong shape or holds non-finite values."""
 

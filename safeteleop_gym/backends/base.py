@@ -81,6 +81,11 @@ class VehicleBackend:
     world : World or None
         The concrete world of the current episode where the backend knows it (the simulator);
         None otherwise, and the env reports the world it was given.
+    world_seed : int or None
+        The seed the current episode's procedural world was drawn from; None for a fixed world.
+    draws_worlds : bool
+        Whether ``reset(seed, world_seed=...)`` draws a procedural world from ``world_seed`` (the
+        simulator); the env's ``split`` needs it.
     """
 
     layout: SensorLayout
@@ -94,6 +99,8 @@ class VehicleBackend:
     altitude_max: float = 10.0
     sensor_config: SensorConfig | None = None
     world: World | None = None
+    world_seed: int | None = None
+    draws_worlds: bool = False
 
     def reset(self, seed: int | None = None) -> SensorFrame:
         """Bring the vehicle to its start pose (or take over where it is) and return a first frame."""

@@ -19,7 +19,8 @@ One control period (``dt``) of :class:`SimBackend`:
    :class:`~safeteleop_gym.SensorFrame` is returned.
 
 Randomness: ``reset(seed)`` makes ``numpy.random.default_rng(seed)``; a procedural world is
-realized from an integer drawn from it first, and every sensor noise draw follows from it.
+realized from an integer drawn from it first (or from ``reset(seed, world_seed)``), and every
+sensor noise draw follows from it.
 """
 
 from __future__ import annotations
@@ -87,7 +88,8 @@ def _params(vehicle: Any, max_speed: float | None) -> QuadrotorParams:
 class SimBackend(VehicleBackend):
     """A simulated quadrotor with sonars, altimeter and IMU in a PyBullet world.
 
-    Implements :class:`~safeteleop_gym.backends.base.VehicleBackend`.
+    Implements :class:`~safeteleop_gym.backends.base.VehicleBackend`; draws procedural worlds
+    (``reset(seed, world_seed)``).
 
     Parameters
     ----------
@@ -121,6 +123,8 @@ class SimBackend(VehicleBackend):
         Largest altitude reading, m (the altimeter's ``max_range``; 1.0 without one).
     """
 
+    draws_worlds = True
+
     def __init__(
         self,
         world: World | str | Mapping[str, Any] = "room",
@@ -140,6 +144,7 @@ class SimBackend(VehicleBackend):
             raise ConfigError(f"render_size: must be two positive integers, got {render_size!r}")
         self.template = load_world(world)
         self.world = self.template if not self.template.is_procedural else None
+        self.world_seed: int | None = None
         self.layout, self.sensor_config = load_sensors(sensors)
         self.params = _params(vehicle, max_speed)
         self.dt = float(dt)
@@ -190,16 +195,19 @@ class SimBackend(VehicleBackend):
 
     # --- VehicleBackend ----------------------------------------------------------------------
 
-    def reset(self, seed: int | None = None) -> SensorFrame:
+    def reset(self, seed: int | None = None, world_seed: int | None = None) -> SensorFrame:
         """Start an episode: realize the world (procedural ones), place the vehicle at the start.
 
-        ``seed`` seeds everything random in the episode (see the module docstring); the
-        PyBullet bodies are rebuilt only if the world's geometry changed.
+        ``seed`` seeds everything random in the episode (see the module docstring); a procedural
+        world is drawn from ``world_seed`` when given. The PyBullet bodies are rebuilt only if
+        the world's geometry changed.
         """
         self._check_open()
         self._rng = rng = np.random.default_rng(seed)
         if self.template.is_procedural:
-            self.world = self.template.realize(int(rng.integers(2**63 - 1)))
+            drawn = int(rng.integers(2**63 - 1))  # drawn either way: the noise streams stay put
+            self.world_seed = drawn if world_seed is None else int(world_seed)
+            self.world = self.template.realize(self.world_seed)
         world = self.world
         assert world is not None
         self.geometry.load(world)

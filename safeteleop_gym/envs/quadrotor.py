@@ -20,6 +20,7 @@ from safeteleop_gym.errors import ActionError, ConfigError
 from safeteleop_gym.faults import FaultConfig, FaultInjector, resolve_faults
 from safeteleop_gym.sensor_frame import SensorFrame
 from safeteleop_gym.worlds import World, load_world
+from safeteleop_gym.worlds.splits import SeedSplit, resolve_split
 
 RENDER_MODES = ("human", "rgb_array")
 _T_EPS = 1e-9  # s: tolerance when comparing simulated time with the time limit
@@ -98,7 +99,13 @@ class QuadrotorEnv(gym.Env):
 
     Level and at rest at the world's start pose (``world.start``), rotors at hover speed. The
     start is deterministic; what the seed changes is the sensor noise and, for procedural worlds
-    (``clutter``), the obstacles themselves, drawn anew at every reset.
+    (``clutter`` and the families ``forest``, ``walls``, ``corridors``, ``overhangs``), the world
+    itself, drawn anew at every reset. With ``split`` (the family ids ``SafeTeleop/Forest-v0``
+    ... default to ``"test"``), ``reset(seed=i)`` flies world seed ``split.world_seed(i)`` of that
+    range and ``reset()`` draws ``i`` from the env's random stream; without it, the world seed is
+    drawn from the episode's stream (:mod:`safeteleop_gym.worlds.splits`). ``env.unwrapped.world``
+    is the world of the current episode and ``env.unwrapped.world_seed`` its seed (None for a
+    fixed world).
 
     ## Episode End
 
@@ -131,8 +138,11 @@ class QuadrotorEnv(gym.Env):
     ```
 
     * ``world`` (default ``"room"``): a registered preset
-      (:func:`~safeteleop_gym.worlds.world_names`: ``paper-wall``, ``room``, ``clutter``, ...), a
-      YAML/JSON file, a dict of the world schema, or a ``World``.
+      (:func:`~safeteleop_gym.worlds.world_names`: ``paper-wall``, ``room``, ``clutter``, the
+      families' presets of :mod:`safeteleop_gym.worlds.families`, ...), a YAML/JSON file, a dict
+      of the world schema, or a ``World``.
+    * ``split`` (``None``): ``"train"`` or ``"test"``, the range of world seeds a procedural world
+      is drawn from (ignored by a fixed world); see Starting State.
     * ``task`` (``"goal"``): ``"goal"`` or ``"free"``.
     * ``sensors`` (``"paper-sim"``): a registered suite
       (:func:`~safeteleop_gym.sensors.sensor_names`: ``paper-sim``, ``paper-real``,
@@ -181,8 +191,10 @@ class QuadrotorEnv(gym.Env):
         dt: float = 0.05,
         max_speed: float = 5.0,
         time_limit: float | None = None,
+        split: str | SeedSplit | None = None,
     ) -> None:
         super().__init__()
+        self.split = resolve_split(split)
         self.faults = resolve_faults(faults)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ConfigError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
@@ -218,6 +230,8 @@ class QuadrotorEnv(gym.Env):
             raise ConfigError(
                 f"backend: expected one of {', '.join(backend_names())} or a VehicleBackend, got {backend!r}"
             )
+        if self.split is not None and template.is_procedural and not self.backend.draws_worlds:
+            raise ConfigError(f"split: the {type(self.backend).__name__} backend does not draw worlds")
         if not math.isclose(self.backend.dt, self.dt):
             raise ConfigError(f"dt: the backend runs at {self.backend.dt} s, not {self.dt} s")
 
@@ -245,7 +259,12 @@ class QuadrotorEnv(gym.Env):
         if options:
             raise ConfigError(f"options: no reset options are supported yet, got {sorted(options)}")
         # Every random draw of the episode (procedural world, sensor noise) follows from np_random.
-        frame = self.backend.reset(seed=int(self.np_random.integers(0, 2**63 - 1)))
+        episode_seed = int(self.np_random.integers(0, 2**63 - 1))
+        if self.split is not None and self._template.is_procedural:
+            index = seed if seed is not None else int(self.np_random.integers(self.split.size))
+            frame = self.backend.reset(seed=episode_seed, world_seed=self.split.world_seed(index))
+        else:
+            frame = self.backend.reset(seed=episode_seed)
         frame = self._faults.reset(frame, self.np_random)
         truth = self.backend.ground_truth()
         self.task.reset(self.world, truth if truth is not None else _unknown_truth())
@@ -292,6 +311,11 @@ class QuadrotorEnv(gym.Env):
         """The world of the current episode (a procedural world as realized at the last reset)."""
         world = self.backend.world
         return world if world is not None else self._template
+
+    @property
+    def world_seed(self) -> int | None:
+        """The seed the current episode's procedural world was drawn from (None: a fixed world)."""
+        return self.backend.world_seed
 
     def _check_link(self) -> bool:
         """Whether the backend lost its link; then a hold is commanded and the episode truncated.

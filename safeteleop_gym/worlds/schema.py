@@ -10,7 +10,7 @@ The schema (YAML shown; JSON and dicts alike)::
       - {center: [8, 3, 2], radius: 0.3, height: 4} # center = middle of the axis
     start: {position: [0, 0, 1.5], yaw: 0.0}        # yaw optional
     goal: {position: [15, 0, 1.5], radius: 1.0}     # optional; radius optional (1 m)
-    procedural: {generator: clutter, ...}           # optional; see safeteleop_gym.worlds.clutter
+    procedural: {generator: forest, ...}            # optional; see safeteleop_gym.worlds.procedural
 
 Rules beyond the types: every number finite; ``bounds.min < bounds.max`` on every axis; half
 extents, radii and heights positive; start and goal inside the closed bounds, above the floor and
@@ -49,7 +49,7 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
     Returns
     -------
     World
-        Validated. A procedural world (``clutter``) is a template: call ``realize(seed)``.
+        Validated. A procedural world (``clutter``, ``forest``, ...) is a template: call ``realize(seed)``.
 
     Raises
     ------

@@ -168,8 +168,8 @@ class World:
     def realize(self, seed: int | np.random.Generator) -> World:
         """The concrete world drawn from ``np.random.default_rng(seed)``; ``self`` if not procedural.
 
-        Same seed, identical world (equal :attr:`key`); see :mod:`safeteleop_gym.worlds.clutter`
-        for what is drawn and the reachability guarantee.
+        Same seed, identical world (equal :attr:`key`); see :mod:`safeteleop_gym.worlds.procedural`
+        for the generators, what each draws and why its worlds are reachable.
         """
         if self.procedural is None:
             return self

@@ -62,15 +62,67 @@ box = st.fixed_dictionaries(
 )
 cylinder = st.fixed_dictionaries({"center": vec3, "radius": pos, "height": pos})
 interval = st.tuples(st.integers(0, 4), st.integers(0, 4)).map(sorted)
-procedural = st.fixed_dictionaries(
-    {"generator": st.just("clutter")},
-    optional={
-        "boxes": st.fixed_dictionaries({}, optional={"count": interval}),
-        "cylinders": st.fixed_dictionaries({}, optional={"count": interval}),
-        "min_gap": st.floats(0, 3),
-        "clear_radius": st.floats(0, 4),
-        "max_attempts": st.integers(1, 50),
-    },
+length = st.tuples(pos, pos).map(sorted)
+region = st.fixed_dictionaries(
+    {
+        "min": st.lists(st.floats(-20, 5), min_size=2, max_size=2),
+        "max": st.lists(st.floats(0, 25), min_size=2, max_size=2),
+    }
+)
+attempts = st.integers(1, 30)
+procedural = st.one_of(
+    st.fixed_dictionaries(
+        {"generator": st.just("clutter")},
+        optional={
+            "boxes": st.fixed_dictionaries({}, optional={"count": interval}),
+            "cylinders": st.fixed_dictionaries({}, optional={"count": interval}),
+            "min_gap": st.floats(0, 3),
+            "clear_radius": st.floats(0, 4),
+            "max_attempts": st.integers(1, 50),
+        },
+    ),
+    st.fixed_dictionaries(
+        {"generator": st.just("forest")},
+        optional={
+            "count": interval,
+            "radius": length,
+            "gap": length,
+            "region": region,
+            "start_region": region,
+            "max_attempts": attempts,
+        },
+    ),
+    st.fixed_dictionaries(
+        {"generator": st.just("walls")},
+        optional={
+            "walls": interval.map(lambda r: [max(r[0], 1), max(r[1], 1)]),
+            "spacing": pos,
+            "door": st.fixed_dictionaries({}, optional={"width": length, "height": length}),
+            "yaw": st.tuples(st.floats(-1, 0), st.floats(0, 1)).map(list),
+            "max_attempts": attempts,
+        },
+    ),
+    st.fixed_dictionaries(
+        {"generator": st.just("corridors")},
+        optional={
+            "shape": st.lists(st.sampled_from(["L", "T", "zigzag"]), min_size=1),
+            "width": length,
+            "legs": length,
+            "turn": st.tuples(st.floats(0, 45), st.floats(45, 90)).map(list),
+            "ceiling": st.floats(0, 1),
+            "max_attempts": attempts,
+        },
+    ),
+    st.fixed_dictionaries(
+        {"generator": st.just("overhangs")},
+        optional={
+            "width": length,
+            "items": interval.map(lambda r: [max(r[0], 1), max(r[1], 1)]),
+            "kinds": st.lists(st.sampled_from(["beam", "shelf", "ceiling"]), min_size=1),
+            "goal_region": region,
+            "max_attempts": attempts,
+        },
+    ),
 )
 
 

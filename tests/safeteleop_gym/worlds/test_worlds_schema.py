@@ -13,6 +13,7 @@ import yaml
 
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.worlds import Box, Cylinder, Goal, Pose, World, load_world, world_names
+from safeteleop_gym.worlds.families import FAMILIES, family_of
 
 BASE = {
     "bounds": {"min": [-2, -10, 0], "max": [30, 10, 4]},
@@ -150,18 +151,13 @@ def test_presets_load_with_goal(name: str) -> None:
     w = load_world(name)
     assert isinstance(w, World) and w.name == name
     assert w.goal is not None and w.goal.radius > 0
-    assert (w.procedural is not None) == (name == "clutter")
+    assert (w.procedural is not None) == (family_of(name) is not None)
 
 
-def test_six_presets() -> None:
-    assert set(world_names()) == {
-        "paper-wall",
-        "paper-wall-follow",
-        "room",
-        "warehouse",
-        "corridor",
-        "clutter",
-    }
+def test_the_contract_presets_and_every_family() -> None:
+    fixed = {"paper-wall", "paper-wall-follow", "room", "warehouse", "corridor"}
+    families = {p for f in FAMILIES.values() for p in f.presets}
+    assert "clutter" in families and set(world_names()) == fixed | families
 
 
 @pytest.mark.parametrize("name", list(world_names()))
