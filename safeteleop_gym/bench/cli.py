@@ -1,11 +1,13 @@
 """``safeteleop bench``: fly a matrix of pilots x shields x worlds x fault profiles x seeds.
 
-With none of ``--pilots/--shields/--worlds/--faults/--episodes`` it runs the headline matrix
-(:data:`HEADLINE`) into ``runs/headline``. Axes not given take the headline's values. Output in
-``--out``: ``episodes.jsonl`` (one row per episode, appended as episodes finish), ``summary.csv``,
-``summary.md``, ``collision_rate.png``, ``clearance.png``, ``trajectory.png`` and ``runs.jsonl``
-(one line per invocation: how many episodes, how long). A rerun into the same ``--out`` flies only
-the episodes that are missing.
+With none of ``--pilots/--shields/--worlds/--faults/--episodes/--split`` it runs the headline
+matrix (:data:`HEADLINE`: every world family on test seeds) into ``runs/headline``. Axes not given
+take the headline's values. Output in ``--out``: ``episodes.jsonl`` (one row per episode, appended
+as episodes finish), ``summary.csv``, ``summary.md``, ``collision_rate.png``,
+``collision_rate_by_pilot.png``, ``clearance.png``, ``trajectory.png`` and ``runs.jsonl`` (one
+line per invocation: how many episodes, how long). A rerun into the same ``--out`` flies only the
+episodes that are missing; episodes are keyed by the content of the world they fly and the model
+of a learned pilot, so an edited world file or a new model is flown again.
 """
 
 from __future__ import annotations
@@ -21,28 +23,43 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from safeteleop_gym.action_scales import DEFAULT_DT
+from safeteleop_gym.bench import identity
 from safeteleop_gym.bench.episode import run_episode, trace_episode
 from safeteleop_gym.bench.matrix import EpisodeSpec, build_matrix
 from safeteleop_gym.bench.runner import make_runner
 from safeteleop_gym.bench.store import EpisodeStore
-from safeteleop_gym.bench.summary import summarize, write_csv, write_markdown
+from safeteleop_gym.bench.summary import (
+    episodes_for_bound,
+    family_table,
+    summarize,
+    write_csv,
+    write_markdown,
+)
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
+from safeteleop_gym.worlds.families import FAMILIES
+from safeteleop_gym.worlds.splits import SPLITS
+from safeteleop_gym.worlds.world import World
 
-#: The README's main job. Learned pilots are skipped (with a note) when their models are not shipped.
+#: The README's main job: every world family (its mix preset) on test seeds. Learned pilots are
+#: skipped (with a note) when their models are not shipped; a shield of ``shields`` that is not
+#: registered (``fastslam-guard``, the improved shield, until it ships) is left out.
 HEADLINE: dict = {
     "pilots": ("straight", "waypoint", "random", "human-model", "reckless-ppo", "adversarial-ppo"),
-    "shields": ("none", "reactive", "px4", "fastslam", "oracle"),
-    "worlds": ("paper-wall", "room", "corridor", "clutter"),
+    "shields": ("none", "reactive", "px4", "fastslam", "fastslam-guard", "oracle"),
+    "worlds": tuple(f.preset for f in FAMILIES.values()),
     "faults": ("none",),
-    "min_episodes": 2000,
+    "split": "test",
+    # Seeds per cell: enough that each shield, pooled over worlds and pilots, has a Wilson 95 %
+    # upper bound of at most 3 % when it never collides (125 episodes).
+    "ci_high_at_zero": 0.03,
 }
-#: Episode time limit, simulated s. Long enough to reach every preset's goal at a cautious
+#: Episode time limit, simulated s. Long enough to reach every family's goal at a cautious
 #: pace; short enough that the headline matrix fits 15 minutes on 2 cores (docs/benchmark.md).
 DEFAULT_MAX_TIME_S = 30.0
 DEFAULT_EPISODES = 10
 LEARNED = ("reckless-ppo", "adversarial-ppo")
 NOT_BENCHMARKABLE = {"keyboard": "it needs a person at the keys"}
-AXIS_FLAGS = ("pilots", "shields", "worlds", "faults", "episodes")
+AXIS_FLAGS = ("pilots", "shields", "worlds", "faults", "episodes", "split")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,9 +70,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + ",".join(HEADLINE["pilots"])
         + "; shields "
         + ",".join(HEADLINE["shields"])
-        + "; worlds "
+        + " (those registered); worlds "
         + ",".join(HEADLINE["worlds"])
-        + f"; at least {HEADLINE['min_episodes']} episodes)."
+        + f"; {HEADLINE['split']} seeds; enough per shield for a Wilson upper bound of "
+        + f"{100 * HEADLINE['ci_high_at_zero']:g} % at 0 collisions)."
     )
     parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(known_names("pilots")) + ")")
     parser.add_argument("--shields", help="comma list of shields (" + ",".join(known_names("shields")) + ")")
@@ -71,6 +89,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--episodes",
         type=int,
         help=f"seeds per cell (default {DEFAULT_EPISODES}; headline: enough for its episode count)",
+    )
+    parser.add_argument(
+        "--split",
+        choices=tuple(SPLITS),
+        help=f"world seeds the seeds index: test (default; {SPLITS['test'].purpose}) or train "
+        f"({SPLITS['train'].purpose})",
     )
     parser.add_argument("--seed-offset", type=int, default=0, help="first seed (default 0)")
     parser.add_argument(
@@ -149,6 +173,34 @@ def _check_names(field: str, names: Sequence[str], known: Sequence[str]) -> None
             raise ConfigError(f"{field}: unknown name {n!r}; choose from {', '.join(known)}")
 
 
+def headline_shields() -> list[str]:
+    """The headline's shields that are registered here (the improved one may not be, yet)."""
+    known = known_names("shields")
+    return [s for s in HEADLINE["shields"] if s in known]
+
+
+def headline_episodes(cells_per_shield: int) -> int:
+    """Seeds per cell so that each shield, pooled over its cells, meets the headline's bound."""
+    return math.ceil(episodes_for_bound(HEADLINE["ci_high_at_zero"]) / max(cells_per_shield, 1))
+
+
+def _world_keys(split: str) -> Callable[[str, int], str]:
+    """``key(world, seed)`` for one matrix: each world read once, when the matrix is planned."""
+    from safeteleop_gym.worlds import load_world
+
+    templates: dict[str, World] = {}
+
+    def key(world: str, seed: int) -> str:
+        try:
+            if world not in templates:
+                templates[world] = load_world(world)
+            return identity.world_key(templates[world], SPLITS[split], seed)
+        except ConfigError as e:  # a generator that runs out of room for this seed says why
+            raise ConfigError(f"worlds: {world}, {split} seed {seed}: {e}") from None
+
+    return key
+
+
 def _check_worlds(worlds: Sequence[str]) -> None:
     presets = known_names("worlds")
     for w in worlds:
@@ -191,7 +243,7 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     headline = all(getattr(args, f) is None for f in AXIS_FLAGS)
     notes: list[str] = []
     pilots = _split(args.pilots, HEADLINE["pilots"])
-    shields = _split(args.shields, HEADLINE["shields"])
+    shields = _split(args.shields, headline_shields())
     worlds = _split(args.worlds, HEADLINE["worlds"])
     faults = _split(args.faults, HEADLINE["faults"])
     _check_names("pilots", pilots, known_names("pilots"))
@@ -218,10 +270,10 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
                 raise ConfigError(f"pilots: {p!r} is not available here ({reason})")
             pilots.remove(p)
             notes.append(f"pilot {p} skipped ({reason})")
-    cells = len(pilots) * len(shields) * len(worlds) * len(faults)
     episodes = args.episodes
     if episodes is None:
-        episodes = math.ceil(HEADLINE["min_episodes"] / cells) if headline else DEFAULT_EPISODES
+        episodes = headline_episodes(len(pilots) * len(worlds)) if headline else DEFAULT_EPISODES
+    split = args.split or HEADLINE["split"]
     max_steps = max(1, round(args.max_time / DEFAULT_DT))
     specs = build_matrix(
         pilots,
@@ -232,6 +284,9 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
         max_steps=max_steps,
         dt=DEFAULT_DT,
         seed_offset=args.seed_offset,
+        split=split,
+        world_key=_world_keys(split),
+        pilot_sha256=identity.pilot_sha256,
     )
     out = Path(args.out or ("runs/headline" if headline else "runs/bench"))
     order = {"pilot": pilots, "shield": shields, "world": worlds, "faults": faults}
@@ -259,18 +314,20 @@ def _check_time_limit(store: EpisodeStore, specs: Sequence[EpisodeSpec]) -> None
             )
 
 
-def _example_flights(specs: Sequence[EpisodeSpec]) -> list[EpisodeSpec]:
-    """The trajectory plot's flights: one pilot and world, unshielded and with the paper's shield."""
-    first = specs[0]
-    pick = next((s for s in specs if s.pilot == "straight" and s.world == "paper-wall"), first)
-    cell = [
-        s
-        for s in specs
-        if (s.pilot, s.world, s.faults, s.seed) == (pick.pilot, pick.world, pick.faults, pick.seed)
-    ]
-    shields = [s.shield for s in cell]
-    chosen = [sh for sh in ("fastslam", "none") if sh in shields] or shields[:2]
-    return [next(s for s in cell if s.shield == sh) for sh in chosen]
+def _example_flights(specs: Sequence[EpisodeSpec]) -> list[tuple[str, list[EpisodeSpec]]]:
+    """The trajectory plot's flights: for every world, its first seed flown by one pilot
+    unshielded and with the best sensor-based shield of the matrix."""
+    panels = []
+    for world in dict.fromkeys(s.world for s in specs):
+        here = [s for s in specs if s.world == world]
+        pick = next((s for s in here if s.pilot == "straight"), here[0])
+        cell = [s for s in here if (s.pilot, s.faults, s.seed) == (pick.pilot, pick.faults, pick.seed)]
+        shields = [s.shield for s in cell]
+        chosen = [sh for sh in ("fastslam-guard", "fastslam") if sh in shields][:1]
+        chosen += ["none"] if "none" in shields else []
+        chosen = chosen or shields[:2]
+        panels.append((world, [next(s for s in cell if s.shield == sh) for sh in chosen]))
+    return panels
 
 
 def write_outputs(
@@ -285,23 +342,28 @@ def write_outputs(
     """summary.csv, summary.md and (with ``plots``) the PNGs; returns the paths written."""
     cells = summarize(rows, order)
     paths = [write_csv(out / "summary.csv", cells)]
-    paths.append(write_markdown(out / "summary.md", cells, notes=notes))
+    paths.append(write_markdown(out / "summary.md", cells, notes=notes, rows=rows, order=order))
     if not plots or not cells:
         return paths
     from safeteleop_gym.bench import plots as P
 
-    paths.append(P.plot_collision_rates(cells, out / "collision_rate.png"))
+    paths.append(P.plot_family_rates(rows, out / "collision_rate.png", order))
+    paths.append(P.plot_collision_rates(cells, out / "collision_rate_by_pilot.png"))
     paths.append(P.plot_clearance(rows, out / "clearance.png"))
     if traces:
         try:
-            flights = []
-            examples = _example_flights(specs)
-            for s in examples:
-                row, trace = trace_episode(s)
-                trace["collision"] = row["collision"]
-                flights.append((f"{s.pilot}, shield {s.shield}, seed {s.seed}: {row['outcome']}", trace))
-            title = f"{examples[0].world}: example flights, top view"
-            paths.append(P.plot_trajectories(flights, out / "trajectory.png", title=title))
+            panels = []
+            for world, examples in _example_flights(specs):
+                flights = []
+                for s in examples:
+                    row, trace = trace_episode(s)
+                    trace["collision"] = row["collision"]
+                    flights.append((f"{s.pilot}, shield {s.shield}: {row['outcome']}", trace))
+                seed = examples[0].seed
+                panels.append(
+                    (f"{world}, {examples[0].split} seed {seed} (world seed {row['world_seed']})", flights)
+                )
+            paths.append(P.plot_trajectories(panels, out / "trajectory.png"))
         except Exception as e:  # noqa: BLE001  (the statistics are written; a failed example is a warning)
             print(f"bench: trajectory plot skipped: {type(e).__name__}: {e}", file=sys.stderr)
     return paths
@@ -341,8 +403,10 @@ def run(args: argparse.Namespace) -> int:
             f"running {len(todo)} on {where}",
             file=sys.stderr,
         )
+        version = identity.code_version()
         t0 = time.time()
         done = errors = collisions = 0
+        cpu = 0.0
         interrupted = False
         if todo:
             runner = make_runner(
@@ -357,8 +421,10 @@ def run(args: argparse.Namespace) -> int:
             )
             try:
                 for row in runner.run(todo, fn):
+                    row["code_version"] = version
                     store.append(row)
                     done += 1
+                    cpu += float(row.get("cpu_time_s") or 0.0)
                     errors += bool(row.get("error"))
                     collisions += bool(row.get("collision"))
                     bar.update()
@@ -378,10 +444,12 @@ def run(args: argparse.Namespace) -> int:
                     {
                         "started": t0,
                         "wall_time_s": wall,
+                        "episodes_cpu_time_s": cpu,
                         "episodes_run": done,
                         "errors": errors,
                         "matrix_episodes": len(specs),
                         "runner": where,
+                        "code_version": version,
                         "interrupted": interrupted,
                         "argv": sys.argv[1:],
                     }
@@ -397,19 +465,29 @@ def run(args: argparse.Namespace) -> int:
             return 130
         if done:
             print(
-                f"bench: {done} episodes in {wall:.1f} s ({wall / done:.3f} s each, wall clock)",
+                f"bench: {done} episodes in {wall:.1f} s ({wall / done:.3f} s each, wall clock; "
+                f"{cpu:.0f} s of CPU in the episodes)",
                 file=sys.stderr,
             )
+        wanted = {s.key for s in specs}
+        rows = [r for r in store.rows if r.get("key") in wanted]
+        seeds = sorted({s.seed for s in specs})
+        split = SPLITS[specs[0].split]
+        versions = sorted({str(r.get("code_version")) for r in rows})
         notes = [
             *notes,
             f"episode time limit {specs[0].max_time_s:g} s simulated; control period {specs[0].dt:g} s",
+            f"{split.name} seeds {seeds[0]}..{seeds[-1]} (procedural worlds: world seeds "
+            f"{split.world_seed(seeds[0])}..{split.world_seed(seeds[-1])}; {split.purpose})",
+            "code version" + ("s " if len(versions) > 1 else " ") + ", ".join(versions),
         ]
-        wanted = {s.key for s in specs}
-        rows = [r for r in store.rows if r.get("key") in wanted]
         # The example flights are deterministic: fly them again only when the matrix changed.
         traces = args.episode_fn is None and (done > 0 or not (out / "trajectory.png").exists())
         paths = write_outputs(out, rows, specs, order, notes, plots=not args.no_plots, traces=traces)
     print("bench: wrote " + ", ".join(str(p) for p in [out / "episodes.jsonl", *paths]), file=sys.stderr)
+    if rows:
+        print("\nCollision rate in % [Wilson 95 %] by world, every pilot pooled:\n")
+        print("\n".join(family_table(rows, order)))
     n_err = sum(bool(r.get("error")) for r in rows)
     if n_err:
         first = next(r for r in rows if r.get("error"))

@@ -9,6 +9,12 @@ Row fields (one JSON object per episode in ``episodes.jsonl``):
 ====================== ======================================================================
 ``key``                ``pilot|shield|world|faults|seed`` (:mod:`safeteleop_gym.bench.matrix`)
 ``pilot`` ... ``seed`` the cell and seed; ``pilot_seed`` the pilot's derived seed
+``split``              ``test`` or ``train``: the world seeds ``seed`` indexes
+``family``             the world family of the world preset, or null
+``world_key``          content hash of the concrete world flown (null: identified by name)
+``world_seed``         the seed the procedural world was drawn from; null for a fixed world
+``pilot_sha256``       SHA-256 of a learned pilot's model file; null for a scripted pilot
+``code_version``       the code that flew it (added by ``safeteleop bench``; see ``bench.identity``)
 ``max_time_s``, ``dt`` episode time limit and control period, s
 ``collision``          bool: the hull touched an obstacle at least once (``info["collision"]``)
 ``success``            bool: the goal was reached (``info["success"]``)
@@ -23,7 +29,9 @@ Row fields (one JSON object per episode in ``episodes.jsonl``):
 ``frac_none`` ...      fraction of steps at each threat level (``none``/``slow``/``stop``/``evasive``)
 ``mean_command_deviation`` mean over steps of ``|applied_action - pilot_action|`` (Euclidean norm
                        in the normalised action space [-1, 1]^4); 0 without a shield
-``wall_time_s``        wall-clock time of the episode, s (the only field that differs between runs)
+``wall_time_s``        wall-clock time of the episode, s (differs between runs, as does the next)
+``cpu_time_s``         CPU time of the process that flew it, during the episode, s (null for
+                       an episode whose worker died)
 ``error``              null, or ``"Type: message"``; then ``traceback`` holds the last frames and
                        the metric fields are null
 ====================== ======================================================================
@@ -205,6 +213,7 @@ def env_kwargs(spec: EpisodeSpec) -> dict[str, Any]:
         "task": "goal",
         "shield": None if spec.shield == "none" else spec.shield,
         "time_limit": spec.max_time_s,
+        "split": spec.split,
     }
     if spec.faults != "none":
         kw["faults"] = spec.faults
@@ -232,7 +241,7 @@ def make_pilot(name: str):
 def _env_for(spec: EpisodeSpec, reuse: bool):
     if not reuse:
         return make_env(spec)
-    key = (spec.world, spec.shield, spec.faults, spec.max_steps, spec.dt)
+    key = (spec.world, spec.shield, spec.faults, spec.max_steps, spec.dt, spec.split)
     if key in _envs:
         _envs.move_to_end(key)
         return _envs[key]
@@ -276,6 +285,8 @@ def close_cached() -> None:
 
 
 def _spec_fields(spec: EpisodeSpec) -> dict[str, Any]:
+    from safeteleop_gym.worlds.families import family_of
+
     return {
         "key": spec.key,
         "pilot": spec.pilot,
@@ -284,6 +295,11 @@ def _spec_fields(spec: EpisodeSpec) -> dict[str, Any]:
         "faults": spec.faults,
         "seed": spec.seed,
         "pilot_seed": pilot_seed(spec.seed),
+        "split": spec.split,
+        "family": family_of(spec.world),
+        "world_key": spec.world_key,
+        "world_seed": None,
+        "pilot_sha256": spec.pilot_sha256,
         "max_time_s": spec.max_time_s,
         "dt": spec.dt,
     }
@@ -312,6 +328,12 @@ def fly(env, pilot, spec: EpisodeSpec, trace: dict | None = None) -> dict[str, A
     dict), the ground-truth positions and threat levels of every step are appended to it.
     """
     obs, info = env.reset(seed=spec.seed)
+    world = getattr(env.unwrapped, "world", None)
+    if spec.world_key is not None and world is not None and world.key != spec.world_key:
+        raise RuntimeError(
+            f"world: the env flies world {world.key}, the benchmark planned {spec.world_key} "
+            f"({spec.world}, {spec.split} seed {spec.seed})"
+        )
     pilot.reset(seed=pilot_seed(spec.seed))
     dt = float(env.unwrapped.dt)
     stats = EpisodeStats(dt)
@@ -333,7 +355,7 @@ def fly(env, pilot, spec: EpisodeSpec, trace: dict | None = None) -> dict[str, A
             trace["positions"].append(np.asarray(info.get("position", np.full(3, np.nan)), float))
             trace["levels"].append(str((info.get("shield") or {}).get("level", "none")))
         if stop:
-            return stats.metrics()
+            return {**stats.metrics(), "world_seed": getattr(env.unwrapped, "world_seed", None)}
 
 
 def run_episode(
@@ -356,7 +378,7 @@ def run_episode(
         Build the environment from the spec and the pilot from its name instead of
         :func:`make_env` and :func:`make_pilot` (studies with custom envs; tests). Not cached.
     """
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     if not isinstance(spec, EpisodeSpec):
         spec = EpisodeSpec(**spec)
     env = None
@@ -370,12 +392,14 @@ def run_episode(
         if env is not None:
             _drop_cached(env)
         _pilots.pop(spec.pilot, None)
-        return error_row(spec, e, _traceback_summary(e), time.perf_counter() - t0)
+        row = error_row(spec, e, _traceback_summary(e), time.perf_counter() - t0)
+        row["cpu_time_s"] = time.process_time() - cpu0
+        return row
     if not reuse:
         _close(env)
     row = _spec_fields(spec)
     row.update(metrics)
-    row.update(wall_time_s=time.perf_counter() - t0, error=None)
+    row.update(wall_time_s=time.perf_counter() - t0, cpu_time_s=time.process_time() - cpu0, error=None)
     return row
 
 

@@ -1,19 +1,25 @@
 """The benchmark matrix: pilots x shields x worlds x fault profiles x seeds.
 
 One cell of the matrix is a (pilot, shield, world, faults) combination; each cell is flown for
-``episodes`` seeds. Every episode has a stable key (:attr:`EpisodeSpec.key`) built from its
-cell and seed alone, so a rerun into the same output directory can tell which episodes are
-already done, however the matrix was ordered or split between workers.
+``episodes`` seeds. Every episode has a stable key (:attr:`EpisodeSpec.key`) built from what it
+flies, so a rerun into the same output directory can tell which episodes are already done,
+however the matrix was ordered or split between workers: the pilot (with its model's hash, for a
+learned one), the shield, the world's *content* hash (of the concrete world the seed draws, see
+:mod:`safeteleop_gym.bench.identity`), the fault profile and the seed.
+
+A seed is an index into a split of world seeds (:mod:`safeteleop_gym.worlds.splits`): seed ``i``
+of the ``test`` split flies world seed ``1 000 000 + i`` of a procedural world.
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 
 from safeteleop_gym.action_scales import DEFAULT_DT
 from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.worlds.splits import SPLITS
 
 
 @dataclass(frozen=True)
@@ -26,12 +32,18 @@ class EpisodeSpec:
         Names as given on the command line (``shield="none"`` and ``faults="none"`` mean no
         shield and no faults). ``world`` may also be a path to a world file.
     seed : int
-        Seed of the environment reset; the pilot's seed is derived from it
-        (:func:`safeteleop_gym.bench.episode.pilot_seed`).
+        Seed of the environment reset, an index into ``split``; the pilot's seed is derived from
+        it (:func:`safeteleop_gym.bench.episode.pilot_seed`).
     max_steps : int
         Episode time limit in control periods (truncation after ``max_steps`` steps).
     dt : float
         Control period, s; the episode's time limit is ``max_steps * dt`` seconds.
+    split : str
+        The world seeds a procedural world is drawn from (``"test"`` or ``"train"``).
+    world_key : str or None
+        Content hash of the concrete world the episode flies; None: identify it by its name.
+    pilot_sha256 : str or None
+        SHA-256 of a learned pilot's model file; None for a scripted pilot.
     """
 
     pilot: str
@@ -41,6 +53,9 @@ class EpisodeSpec:
     seed: int
     max_steps: int
     dt: float = DEFAULT_DT
+    split: str = "test"
+    world_key: str | None = None
+    pilot_sha256: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("pilot", "shield", "world", "faults"):
@@ -53,6 +68,8 @@ class EpisodeSpec:
             raise ConfigError(f"max_steps: expected a positive integer, got {self.max_steps!r}")
         if not self.dt > 0:
             raise ConfigError(f"dt: expected a positive control period in s, got {self.dt!r}")
+        if self.split not in SPLITS:
+            raise ConfigError(f"split: expected one of {', '.join(SPLITS)}, got {self.split!r}")
 
     @property
     def cell(self) -> tuple[str, str, str, str]:
@@ -61,8 +78,18 @@ class EpisodeSpec:
 
     @property
     def key(self) -> str:
-        """Stable identity of the episode: ``pilot|shield|world|faults|seed``."""
-        return episode_key(self.pilot, self.shield, self.world, self.faults, self.seed)
+        """Stable identity of the episode: ``pilot|shield|world|faults|seed``.
+
+        ``pilot`` is ``name@<first 12 hex of the model's SHA-256>`` for a learned pilot, ``world``
+        the world's content hash when known (:attr:`world_key`).
+        """
+        return episode_key(
+            _pilot_id(self.pilot, self.pilot_sha256),
+            self.shield,
+            self.world_key or self.world,
+            self.faults,
+            self.seed,
+        )
 
     @property
     def max_time_s(self) -> float:
@@ -78,11 +105,21 @@ def episode_key(pilot: str, shield: str, world: str, faults: str, seed: int) -> 
     return f"{pilot}|{shield}|{world}|{faults}|{int(seed)}"
 
 
+def _pilot_id(pilot: str, sha256: str | None) -> str:
+    return f"{pilot}@{sha256[:12]}" if sha256 else pilot
+
+
 def row_key(row: dict) -> str:
     """The episode key of a stored row (its ``key`` field, or rebuilt from the cell fields)."""
     if "key" in row:
         return str(row["key"])
-    return episode_key(row["pilot"], row["shield"], row["world"], row.get("faults", "none"), row["seed"])
+    return episode_key(
+        _pilot_id(row["pilot"], row.get("pilot_sha256")),
+        row["shield"],
+        row.get("world_key") or row["world"],
+        row.get("faults", "none"),
+        row["seed"],
+    )
 
 
 def _unique(values: Iterable[str], field: str) -> tuple[str, ...]:
@@ -108,6 +145,9 @@ def build_matrix(
     max_steps: int,
     dt: float = DEFAULT_DT,
     seed_offset: int = 0,
+    split: str = "test",
+    world_key: Callable[[str, int], str | None] | None = None,
+    pilot_sha256: Callable[[str], str | None] | None = None,
 ) -> list[EpisodeSpec]:
     """Every episode of a matrix, grouped by environment configuration.
 
@@ -127,6 +167,13 @@ def build_matrix(
         Control period, s.
     seed_offset : int
         First seed.
+    split : str
+        The world seeds the seeds index (``"test"`` or ``"train"``).
+    world_key : callable, optional
+        ``world_key(world, seed)``: the content hash of the world an episode flies
+        (:func:`safeteleop_gym.bench.identity.world_key`); without it episodes are keyed by name.
+    pilot_sha256 : callable, optional
+        ``pilot_sha256(pilot)``: its model's hash (:func:`safeteleop_gym.bench.identity.pilot_sha256`).
     """
     if int(episodes) != episodes or episodes < 1:
         raise ConfigError(f"episodes: expected a positive integer, got {episodes!r}")
@@ -139,8 +186,21 @@ def build_matrix(
         _unique(pilots, "pilots"),
     )
     seeds = range(int(seed_offset), int(seed_offset) + int(episodes))
+    worlds_keys = {(w, seed): world_key(w, seed) if world_key else None for w in axes[0] for seed in seeds}
+    hashes = {p: pilot_sha256(p) if pilot_sha256 else None for p in axes[3]}
     return [
-        EpisodeSpec(pilot=p, shield=s, world=w, faults=f, seed=seed, max_steps=int(max_steps), dt=float(dt))
+        EpisodeSpec(
+            pilot=p,
+            shield=s,
+            world=w,
+            faults=f,
+            seed=seed,
+            max_steps=int(max_steps),
+            dt=float(dt),
+            split=split,
+            world_key=worlds_keys[w, seed],
+            pilot_sha256=hashes[p],
+        )
         for w, f, s, p in itertools.product(*axes)
         for seed in seeds
     ]

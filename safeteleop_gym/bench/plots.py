@@ -1,10 +1,12 @@
 """Figures of a benchmark (matplotlib, Agg backend: no display needed).
 
-- ``collision_rate.png``: collision rate per pilot and shield with Wilson 95 % intervals, one
-  panel per world (rows: fault profiles).
+- ``collision_rate.png``: collision rate per world family and shield, every pilot pooled, with
+  Wilson 95 % intervals, and every world pooled (rows: fault profiles).
+- ``collision_rate_by_pilot.png``: collision rate per pilot and shield with Wilson 95 % intervals,
+  one panel per world (rows: fault profiles).
 - ``clearance.png``: histograms of the per-episode minimum clearance, per shield, one panel per world.
-- ``trajectory.png``: example flights seen from above over the world's obstacles and, where the
-  shield keeps one, its map at flight altitude.
+- ``trajectory.png``: every world of the run seen from above, as it stands at flight height, with
+  example flights and, where the shield keeps one, its map at flight altitude.
 """
 
 from __future__ import annotations
@@ -22,11 +24,14 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 
+from safeteleop_gym.bench.summary import summarize  # noqa: E402
+
 _SHIELD_COLORS = {
     "none": "#7f7f7f",
     "reactive": "#ff7f0e",
     "px4": "#9467bd",
     "fastslam": "#1f77b4",
+    "fastslam-guard": "#17becf",
     "oracle": "#2ca02c",
 }
 _LEVEL_COLORS = {"none": "#1f77b4", "slow": "#e6b000", "stop": "#d62728", "evasive": "#9400d3"}
@@ -45,6 +50,56 @@ def _grid(n: int) -> tuple[int, int]:
     """Rows and columns for ``n`` panels: at most 2 columns, so each panel stays readable."""
     cols = 1 if n == 1 else 2
     return (n + cols - 1) // cols, cols
+
+
+def plot_family_rates(
+    rows: Sequence[Mapping], path: str | os.PathLike, order: Mapping[str, Sequence[str]] | None = None
+) -> Path:
+    """Bars: collision rate per world (family) and shield, every pilot pooled; whiskers: Wilson 95 %.
+
+    The last group pools every world. One panel per fault profile.
+    """
+    per_world = summarize(rows, order, by=("shield", "world", "faults"))
+    pooled = summarize(rows, order, by=("shield", "faults"))
+    worlds = _ordered(c["world"] for c in per_world)
+    faults = _ordered(c["faults"] for c in pooled)
+    shields = _ordered(c["shield"] for c in pooled)
+    groups = [*worlds, "all worlds"]
+    index = {(c["shield"], c["world"], c["faults"]): c for c in per_world}
+    index |= {(c["shield"], "all worlds", c["faults"]): c for c in pooled}
+    width = 0.8 / max(len(shields), 1)
+    fig, axes = plt.subplots(
+        len(faults),
+        1,
+        squeeze=False,
+        figsize=(max(6.0, 1.1 * len(groups) * len(shields) / 3 + 2), 3.6 * len(faults)),
+    )
+    for ax, f in zip(axes[:, 0], faults, strict=True):
+        for i, sh in enumerate(shields):
+            xs, ys, err = [], [], [[], []]
+            for j, g in enumerate(groups):
+                c = index.get((sh, g, f))
+                if c is None or not c["n"]:
+                    continue
+                xs.append(j + (i - (len(shields) - 1) / 2) * width)
+                ys.append(100 * c["collision_rate"])
+                err[0].append(100 * (c["collision_rate"] - c["collision_ci_low"]))
+                err[1].append(100 * (c["collision_ci_high"] - c["collision_rate"]))
+            ax.bar(xs, ys, width * 0.9, yerr=err, capsize=2, color=_color(sh, i), label=sh, ecolor="0.2")
+        ax.set_xticks(range(len(groups)), groups)
+        ax.set_ylim(0, 100)
+        ax.set_ylabel("collision rate, %")
+        ax.grid(axis="y", alpha=0.3)
+        ax.set_title("every pilot pooled" + (f"; faults {f}" if len(faults) > 1 else ""), fontsize=10)
+        ax.axvline(len(worlds) - 0.5, color="0.6", lw=0.8)
+    axes[0, 0].legend(
+        ncol=len(shields), fontsize=8, loc="upper right", title="shield (whiskers: Wilson 95 %)"
+    )
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_collision_rates(cells: Sequence[Mapping], path: str | os.PathLike) -> Path:
@@ -154,16 +209,36 @@ def plot_clearance(rows: Sequence[Mapping], path: str | os.PathLike, max_m: floa
     return path
 
 
-def _draw_world(ax, world) -> None:
+#: Half the height band drawn as "in the way" around the flight height, m (the hull's radius).
+FLIGHT_BAND = 0.38
+
+
+def _draw_world(ax, world, z: float | None = None) -> None:
+    """The world from above, as it stands at flight height ``z`` (default: the start's).
+
+    Obstacles that reach into ``z +- FLIGHT_BAND`` are filled; those wholly above it (ceilings,
+    beams, lintels) are hatched outlines and those wholly below (sills) dotted ones, so a ceiling
+    does not hide the floor plan under it.
+    """
+    z = float(world.start.position[2]) if z is None else float(z)
     lo, hi = np.asarray(world.bounds_min, float), np.asarray(world.bounds_max, float)
     ax.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], fill=False, ls="--", lw=0.8, ec="0.5"))
+
+    def style(z0: float, z1: float) -> dict:
+        if z1 < z - FLIGHT_BAND:
+            return {"fill": False, "ec": "0.55", "lw": 0.6, "ls": ":"}
+        if z0 > z + FLIGHT_BAND:
+            return {"fill": False, "ec": "#8c564b", "lw": 0.6, "hatch": "////", "alpha": 0.5}
+        return {"fc": "0.25", "ec": "k", "lw": 0.5, "alpha": 0.85}
+
     for b in world.boxes:
         c, h, yaw = np.asarray(b.center, float), np.asarray(b.half_extents, float), float(b.yaw)
         rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
         corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * h[:2]
-        ax.add_patch(Polygon(c[:2] + corners @ rot.T, closed=True, fc="0.25", ec="k", lw=0.5, alpha=0.85))
+        ax.add_patch(Polygon(c[:2] + corners @ rot.T, closed=True, **style(c[2] - h[2], c[2] + h[2])))
     for cyl in world.cylinders:
-        ax.add_patch(Circle(np.asarray(cyl.center, float)[:2], float(cyl.radius), fc="0.25", ec="k", lw=0.5))
+        c = np.asarray(cyl.center, float)
+        ax.add_patch(Circle(c[:2], float(cyl.radius), **style(c[2] - cyl.height / 2, c[2] + cyl.height / 2)))
     if world.goal is not None:
         g = np.asarray(world.goal.position, float)
         ax.add_patch(Circle(g[:2], float(world.goal.radius), fill=False, ec="#2ca02c", lw=1.5))
@@ -194,18 +269,33 @@ def _draw_map(ax, grid, z: float) -> None:
 
 
 def plot_trajectories(
-    flights: Sequence[tuple[str, Mapping[str, Any]]], path: str | os.PathLike, title: str = ""
+    panels: Sequence[tuple[str, Sequence[tuple[str, Mapping[str, Any]]]]], path: str | os.PathLike
 ) -> Path:
-    """Top-down view of example flights.
+    """Every world of a run from above, one panel each, with example flights.
 
     Parameters
     ----------
-    flights : sequence of (label, trace)
-        Traces from :func:`safeteleop_gym.bench.episode.trace_episode`: ``positions`` (T, 3) m,
-        ``levels`` (T,), optional ``world`` and ``map``. The first trace with a ``map`` draws it
-        (green free, red occupied, blank unknown) at the altitude of its start.
+    panels : sequence of (title, flights)
+        ``flights`` is a sequence of (label, trace), traces from
+        :func:`safeteleop_gym.bench.episode.trace_episode`: ``positions`` (T, 3) m, ``levels`` (T,),
+        optional ``world`` and ``map``. The panel draws the world at the start's height (overhead
+        obstacles as hatched outlines, so a ceiling hides nothing) and the first map among its
+        traces (green free, red occupied, blank unknown) at the median flight altitude.
     """
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    nrows, ncols = _grid(len(panels))
+    fig, axes = plt.subplots(nrows, ncols, squeeze=False, figsize=(7.0 * ncols, 4.6 * nrows))
+    for ax, (title, flights) in zip(axes.flat, panels, strict=False):
+        _trajectory_panel(ax, flights, title)
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _trajectory_panel(ax, flights: Sequence[tuple[str, Mapping[str, Any]]], title: str) -> None:
     world = next((t["world"] for _, t in flights if t.get("world") is not None), None)
     mapped = next((t for _, t in flights if t.get("map") is not None), None)
     if mapped is not None:
@@ -213,6 +303,8 @@ def plot_trajectories(
     if world is not None:
         _draw_world(ax, world)
     styles = ["-", "--", ":", "-."]
+    seen: set[str] = set()
+    points = [np.asarray(t["positions"], float)[:, :2] for _, t in flights]
     for i, (label, t) in enumerate(flights):
         p = np.asarray(t["positions"], float)
         ax.plot(p[:, 0], p[:, 1], styles[i % 4], color="0.2" if i else "k", lw=1.2, label=label, zorder=3)
@@ -220,29 +312,34 @@ def plot_trajectories(
         for lv, col in _LEVEL_COLORS.items():
             m = levels == lv
             if lv != "none" and m.any():
-                ax.scatter(
-                    p[m, 0],
-                    p[m, 1],
-                    s=6,
-                    color=col,
-                    zorder=4,
-                    label=f"shield: {lv}"
-                    if not any(h.get_label() == f"shield: {lv}" for h in ax.collections)
-                    else None,
-                )
+                name = f"shield: {lv}"
+                ax.scatter(p[m, 0], p[m, 1], s=6, color=col, zorder=4, label=None if name in seen else name)
+                seen.add(name)
         ax.plot(*p[0, :2], "o", color="k", ms=5, zorder=5)
         ax.plot(*p[-1, :2], "x", color="#d62728" if t.get("collision") else "k", ms=8, mew=2, zorder=5)
     if world is not None:
-        lo, hi = np.asarray(world.bounds_min, float), np.asarray(world.bounds_max, float)
-        ax.set_xlim(lo[0] - 0.5, hi[0] + 0.5)
-        ax.set_ylim(lo[1] - 0.5, hi[1] + 0.5)
+        lo, hi = _extent(world, points)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
     ax.set_xlabel("x, m")
     ax.set_ylabel("y, m")
-    ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="best", fontsize=7)
+
+
+def _extent(world, points: Sequence[np.ndarray], margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """What to show of a world: its obstacles, start, goal and the flights, within its bounds."""
+    xy = [np.asarray(world.start.position[:2], float)[None]]
+    if world.goal is not None:
+        xy.append(np.asarray(world.goal.position[:2], float)[None])
+    for b in world.boxes:
+        r = float(np.hypot(*b.half_extents[:2]))
+        xy.append(np.array([b.center[:2] - r, b.center[:2] + r]))
+    for c in world.cylinders:
+        xy.append(np.array([c.center[:2] - c.radius, c.center[:2] + c.radius]))
+    xy += [p[np.all(np.isfinite(p), axis=1)] for p in points]
+    allxy = np.concatenate(xy)
+    lo = np.maximum(allxy.min(axis=0) - margin, world.bounds_min[:2] - 0.5)
+    hi = np.minimum(allxy.max(axis=0) + margin, world.bounds_max[:2] + 0.5)
+    return lo, hi

@@ -1,7 +1,8 @@
-"""Per-cell statistics of a benchmark: ``summary.csv`` and ``summary.md``.
+"""Statistics of a benchmark: per cell (``summary.csv``), per world family and pooled (``summary.md``).
 
-A cell is one (pilot, shield, world, faults) combination. Error rows are counted (``n_errors``)
-but excluded from every statistic. The collision rate carries a Wilson score interval, which
+A cell is one (pilot, shield, world, faults) combination; :func:`summarize` also groups rows by
+any other fields (per shield and world, per shield over everything). Error rows are counted
+(``n_errors``) but excluded from every statistic. Rates carry a Wilson score interval, which
 (unlike the normal approximation) stays inside [0, 1] and is not degenerate at 0 or n
 collisions — the usual case for a good shield.
 """
@@ -16,10 +17,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import binomtest
 
 from safeteleop_gym.shield_info import THREAT_LEVELS
 
-Z_95 = 1.959963984540054  # standard normal quantile 0.975
 CELL_FIELDS = ("pilot", "shield", "world", "faults")
 CLEARANCE_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 
@@ -47,8 +48,8 @@ SUMMARY_COLUMNS = (
 )
 
 
-def wilson_interval(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion ``k / n``.
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``k / n`` (scipy's ``binomtest``).
 
     .. math::
         \\frac{\\hat p + z^2/2n \\pm z\\sqrt{\\hat p(1-\\hat p)/n + z^2/4n^2}}{1 + z^2/n}
@@ -63,14 +64,25 @@ def wilson_interval(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
         raise ValueError(f"k, n: need 0 <= k <= n, got k={k}, n={n}")
     if n == 0:
         return 0.0, 1.0
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    # Clamp rounding: the exact interval contains 0 when k == 0 and 1 when k == n.
-    low = 0.0 if k == 0 else max(0.0, centre - half)
-    high = 1.0 if k == n else min(1.0, centre + half)
-    return low, high
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def episodes_for_bound(high: float, confidence: float = 0.95) -> int:
+    """The fewest collision-free episodes whose Wilson upper bound is at most ``high``.
+
+    ``z^2 / (n + z^2) <= high``: 125 episodes for 3 %, 381 for 1 % (at 95 %).
+    """
+    if not 0.0 < high < 1.0:
+        raise ValueError(f"high: must lie in (0, 1), got {high!r}")
+    n = 1
+    while wilson_interval(0, n, confidence)[1] > high:
+        n *= 2
+    lo, hi = n // 2, n  # bisect: hi meets the bound, lo does not (or is 0)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if wilson_interval(0, mid, confidence)[1] <= high else (mid, hi)
+    return hi
 
 
 def _mean(values: Iterable[Any]) -> float | None:
@@ -84,31 +96,43 @@ def _rank(order: Sequence[str] | None, value: str) -> tuple[int, str]:
     return (len(order or ()), value)
 
 
-def summarize(rows: Iterable[Mapping], order: Mapping[str, Sequence[str]] | None = None) -> list[dict]:
-    """One dict per cell with the columns of :data:`SUMMARY_COLUMNS`.
+def summarize(
+    rows: Iterable[Mapping],
+    order: Mapping[str, Sequence[str]] | None = None,
+    by: Sequence[str] = CELL_FIELDS,
+) -> list[dict]:
+    """One dict per group of rows with the columns of :data:`SUMMARY_COLUMNS`.
 
     Parameters
     ----------
     rows : iterable of episode rows (as stored in ``episodes.jsonl``)
     order : dict, optional
-        Display order per axis (``{"pilot": [...], "shield": [...], ...}``); cells are sorted by
+        Display order per axis (``{"pilot": [...], "shield": [...], ...}``); groups are sorted by
         world, faults, pilot, shield in that order, names not listed after the listed ones,
         alphabetically (``safeteleop bench`` passes the order of its flags). Without an order
         for the shields, ``none`` (the unshielded baseline) comes first.
+    by : fields of :data:`CELL_FIELDS`
+        What a group shares: the cell (default), or fewer fields to pool over the rest (the
+        others are then ``None``), e.g. ``("shield", "world", "faults")`` per shield and world.
     """
     order = {"shield": ("none",), **(order or {})}
+    unknown = set(by) - set(CELL_FIELDS)
+    if unknown:
+        raise ValueError(f"by: fields must be among {CELL_FIELDS}, got {sorted(unknown)}")
     cells: dict[tuple, list[Mapping]] = {}
     for row in rows:
-        cell = (row["pilot"], row["shield"], row["world"], row.get("faults", "none"))
+        values = {"pilot": row["pilot"], "shield": row["shield"], "world": row["world"]}
+        values["faults"] = row.get("faults", "none")
+        cell = tuple(values[f] if f in by else None for f in CELL_FIELDS)
         cells.setdefault(cell, []).append(row)
 
     def sort_key(cell: tuple) -> tuple:
         p, s, w, f = cell
         return (
-            _rank(order.get("world"), w),
-            _rank(order.get("faults"), f),
-            _rank(order.get("pilot"), p),
-            _rank(order.get("shield"), s),
+            _rank(order.get("world"), w or ""),
+            _rank(order.get("faults"), f or ""),
+            _rank(order.get("pilot"), p or ""),
+            _rank(order.get("shield"), s or ""),
         )
 
     out = []
@@ -171,10 +195,10 @@ def _num(x: float | None, fmt: str = ".2f") -> str:
     return "–" if x is None else format(x, fmt)
 
 
-def _rate(c: Mapping) -> str:
+def _rate(c: Mapping, what: str = "collision") -> str:
     if not c["n"]:
         return "–"
-    return f"{_pct(c['collision_rate'])} [{_pct(c['collision_ci_low'])}–{_pct(c['collision_ci_high'])}]"
+    return f"{_pct(c[f'{what}_rate'])} [{_pct(c[f'{what}_ci_low'])}–{_pct(c[f'{what}_ci_high'])}]"
 
 
 def _table(header: Sequence[str], lines: Sequence[Sequence[str]], right_from: int) -> list[str]:
@@ -186,8 +210,60 @@ def _table(header: Sequence[str], lines: Sequence[Sequence[str]], right_from: in
     ]
 
 
-def markdown(cells: Sequence[Mapping], title: str = "Benchmark summary", notes: Sequence[str] = ()) -> str:
-    """A readable report: collision rates pivoted by shield, then every statistic per cell."""
+def family_table(rows: Sequence[Mapping], order: Mapping[str, Sequence[str]] | None = None) -> list[str]:
+    """Markdown lines: collision rate in % [Wilson 95 %] per shield (rows) and world (columns),
+    with every world and pilot pooled in the last column; ``n`` episodes per entry below."""
+    per_world = summarize(rows, order, by=("shield", "world", "faults"))
+    pooled = summarize(rows, order, by=("shield", "faults"))
+    worlds = list(dict.fromkeys(c["world"] for c in per_world))
+    many_faults = len({c["faults"] for c in pooled}) > 1
+    index = {(c["shield"], c["world"], c["faults"]): c for c in per_world}
+    lines = []
+    for c in pooled:
+        label = [c["shield"], *([c["faults"]] if many_faults else [])]
+        cols = [_rate(index[key]) if (key := (c["shield"], w, c["faults"])) in index else "" for w in worlds]
+        lines.append([*label, *cols, f"**{_rate(c)}**"])
+    n_world = {w: max(c["n"] for c in per_world if c["world"] == w) for w in worlds}
+    n_all = max((c["n"] for c in pooled), default=0)
+    head = ["shield", *(["faults"] if many_faults else []), *(f"{w} (n={n_world[w]})" for w in worlds)]
+    return _table([*head, f"all (n={n_all})"], lines, right_from=len(head) - len(worlds))
+
+
+def pooled_table(rows: Sequence[Mapping], order: Mapping[str, Sequence[str]] | None = None) -> list[str]:
+    """Markdown lines: per shield over every world and pilot, the collision and success rates with
+    their intervals, mean speed, time to goal and how often the shield intervened."""
+    pooled = summarize(rows, order, by=("shield", "faults"))
+    many_faults = len({c["faults"] for c in pooled}) > 1
+    lines = []
+    for c in pooled:
+        success = _rate(c, "success") if c["n"] else "–"
+        lines.append(
+            [
+                c["shield"],
+                *([c["faults"]] if many_faults else []),
+                f"{c['n']}" + (f" (+{c['n_errors']} err)" if c["n_errors"] else ""),
+                str(c["collisions"]),
+                _rate(c),
+                success,
+                _num(c["mean_speed_mps"]),
+                _num(c["time_to_goal_s"], ".1f"),
+                _pct(c["intervention_rate"]),
+            ]
+        )
+    head = ["shield", *(["faults"] if many_faults else []), "n", "collisions", "collision %", "success %"]
+    head += ["speed m/s", "time to goal s", "interv. %"]
+    return _table(head, lines, right_from=2 if many_faults else 1)
+
+
+def markdown(
+    cells: Sequence[Mapping],
+    title: str = "Benchmark summary",
+    notes: Sequence[str] = (),
+    rows: Sequence[Mapping] | None = None,
+    order: Mapping[str, Sequence[str]] | None = None,
+) -> str:
+    """A readable report: with ``rows``, collision rates per shield and world family and pooled;
+    then collision rates pivoted by shield per world and pilot, then every statistic per cell."""
     out = [f"# {title}", ""]
     n_total = sum(c["n"] for c in cells)
     n_err = sum(c["n_errors"] for c in cells)
@@ -199,6 +275,12 @@ def markdown(cells: Sequence[Mapping], title: str = "Benchmark summary", notes: 
     ]
     out += [f"- {note}" for note in notes]
     if notes:
+        out.append("")
+    if rows:
+        out += ["## Collision rate (%) by world family, every pilot pooled", ""]
+        out += family_table(rows, order)
+        out += ["", "## Every world and pilot pooled, per shield", ""]
+        out += pooled_table(rows, order)
         out.append("")
     shields = list(dict.fromkeys(c["shield"] for c in cells))
     many_faults = len({c["faults"] for c in cells}) > 1
@@ -267,7 +349,7 @@ def markdown(cells: Sequence[Mapping], title: str = "Benchmark summary", notes: 
     return "\n".join(out) + "\n"
 
 
-def write_markdown(path: str | os.PathLike, cells: Sequence[Mapping], **kw) -> Path:
+def write_markdown(path: str | os.PathLike, cells: Sequence[Mapping], **kw: Any) -> Path:
     """``summary.md``: :func:`markdown` written to ``path``."""
     path = Path(path)
     path.write_text(markdown(cells, **kw), encoding="utf-8")

@@ -80,7 +80,7 @@ def _run(argv) -> int:
 def _rows(out):
     rows, bad = read_rows(out / EPISODES_FILE)
     assert bad == 0
-    return {r["key"]: {k: v for k, v in r.items() if k != "wall_time_s"} for r in rows}
+    return {r["key"]: {k: v for k, v in r.items() if k not in ("wall_time_s", "cpu_time_s")} for r in rows}
 
 
 @pytest.fixture(scope="module")

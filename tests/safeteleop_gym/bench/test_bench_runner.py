@@ -22,7 +22,7 @@ def _specs(n=6):
 
 
 def _by_key(rows):
-    return {r["key"]: {k: v for k, v in r.items() if k != "wall_time_s"} for r in rows}
+    return {r["key"]: {k: v for k, v in r.items() if k not in ("wall_time_s", "cpu_time_s")} for r in rows}
 
 
 def test_processes_give_the_rows_of_an_in_process_run():
