@@ -3,7 +3,11 @@
 The backend is a ground-station client over pymavlink. Two threads do the link work:
 
 - a receiver keeps the newest ``HEARTBEAT``, ``ATTITUDE``, ``LOCAL_POSITION_NED``, ``ALTITUDE``,
-  ``DISTANCE_SENSOR`` (one per range sensor), ``POSITION_TARGET_LOCAL_NED`` and ``COMMAND_ACK``;
+  ``DISTANCE_SENSOR`` (one per range sensor), ``POSITION_TARGET_LOCAL_NED``, ``EXTENDED_SYS_STATE``
+  and ``COMMAND_ACK`` of the configured vehicle (``target_system``, default 1: the first system
+  heard is not trusted), through :mod:`~safeteleop_gym.backends.mavlink_link`, which frames UDP
+  datagrams one by one, drops messages older than the newest of their kind (by the vehicle's
+  ``time_boot_ms``), and checks MAVLink 2 signatures when ``signing_key`` is given;
 - a keep-alive streams the newest velocity + yaw-rate set-point
   (``SET_POSITION_TARGET_LOCAL_NED``, ``MAV_FRAME_LOCAL_NED``, type mask
   :data:`~safeteleop_gym.backends.mavlink_frames.VELOCITY_YAW_RATE_TYPE_MASK`) at a steady
@@ -12,7 +16,9 @@ The backend is a ground-station client over pymavlink. Two threads do the link w
 
 ``read_frame`` waits for the wall clock to end the control period and turns the newest messages
 into a :class:`~safeteleop_gym.SensorFrame` (frames and units:
-:mod:`~safeteleop_gym.backends.mavlink_frames`; world x = north, y = west, z = up).
+:mod:`~safeteleop_gym.backends.mavlink_frames`; world x = north, y = west, z = up). Flight modes
+are asked for and recognised as each firmware encodes them (:mod:`~safeteleop_gym.backends.mavlink_modes`):
+PX4 flies set-points in OFFBOARD, ArduPilot in GUIDED.
 
 Failsafes
 ---------
@@ -20,7 +26,13 @@ Failsafes
   streams at tens of Hz), or no ``HEARTBEAT`` for ``heartbeat_timeout`` (2.5 s: heartbeats come at
   1 Hz). The loss is latched until the next ``reset``: the keep-alive commands a hold (zero velocity
   and yaw rate) from then on, and :attr:`link_lost` tells the environment to truncate the episode.
-- **Stale sensor**: a range sensor silent for ``sensor_timeout`` (0.5 s) reads ``INVALID``.
+  Stale, foreign, unsigned or malformed packets do not count as messages.
+- **Silent sensor**: a range sensor silent for ``sensor_timeout`` (0.5 s) reads ``INVALID`` while
+  the rest of the link lives, and :meth:`link_info` names it (``silent_sensors``): no shield takes
+  a silent sonar for free space.
+- **Unexpected disarm**: a vehicle armed during the episode that reports itself disarmed without
+  this backend having landed or disarmed it (a crash detector, a forged command, a failsafe) is
+  latched in :attr:`disarmed_in_flight`; the environment truncates the episode.
 - **Stale command**: a set-point older than ``command_timeout`` (0.5 s: the environment stopped
   stepping) is replaced by a hold, so a hung program never leaves the vehicle flying on.
 - **Set-points not accepted**: where the vehicle echoes its target in ``POSITION_TARGET_LOCAL_NED``
@@ -37,7 +49,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import threading
 import time
 from collections import deque
@@ -47,54 +58,48 @@ from typing import Any
 import numpy as np
 
 from safeteleop_gym.backends import mavlink_frames as mf
+from safeteleop_gym.backends import mavlink_modes as modes
 from safeteleop_gym.backends.base import GroundTruth
+from safeteleop_gym.backends.mavlink_link import (
+    LinkCounters,
+    MessageGuard,
+    import_mavutil,
+    open_link,
+    receive,
+)
+from safeteleop_gym.backends.mavlink_modes import Autopilot
 from safeteleop_gym.backends.registry import register_backend
 from safeteleop_gym.backends.streamed_setpoint import StreamedSetpoint
-from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
+from safeteleop_gym.errors import BackendError, ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
+
+__all__ = ["LinkStatus", "MavlinkBackend", "import_mavutil", "resolve_layout"]
 
 log = logging.getLogger(__name__)
 
 # MAVLink constants used here (common.xml), so that this module reads without pymavlink at hand.
 MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_GENERIC = 0
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_INVALID = 8
-MAV_AUTOPILOT_PX4 = 12
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-_CUSTOM = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_RESULT_ACCEPTED = 0
+MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_COMP_ID_MISSIONPLANNER = 190
+MAV_LANDED_STATE_ON_GROUND = 1
+MAV_SEVERITY_WARNING = 4
+EKF_POS_HORIZ_ABS = 0x10  # EKF_STATUS_REPORT.flags: an absolute horizontal position (ArduPilot)
 
-# Custom modes: PX4 packs (main mode << 16) | (sub mode << 24); ArduCopter numbers its modes.
-PX4_MAIN_MODE_AUTO = 4
-PX4_MAIN_MODE_OFFBOARD = 6
-PX4_AUTO_SUB_MODE_LOITER = 3
-ARDUCOPTER_MODE_GUIDED = 4
-ARDUCOPTER_MODE_BRAKE = 17
-
-
-def import_mavutil():
-    """pymavlink's ``mavutil`` speaking MAVLink 2, or :class:`DependencyNotInstalled`.
-
-    MAVLink 2 carries DISTANCE_SENSOR's ``signal_quality`` and ``quaternion`` (extension fields
-    MAVLink 1 drops); PX4 and ArduPilot both speak it.
-    """
-    os.environ.setdefault("MAVLINK20", "1")
-    try:
-        from pymavlink import mavutil
-    except ImportError as e:  # pragma: no cover - pymavlink is a declared dependency of [hardware]
-        raise DependencyNotInstalled(
-            "the MAVLink backend needs pymavlink: pip install 'safeteleop-gym[hardware]'"
-        ) from e
-    if ".v20." not in mavutil.mavlink.__name__:
-        mavutil.set_dialect(mavutil.current_dialect)
-    return mavutil
+STREAMS_HZ: dict[str, tuple[int, float]] = {
+    "ATTITUDE": (30, 20.0),
+    "LOCAL_POSITION_NED": (32, 20.0),
+    "DISTANCE_SENSOR": (132, 20.0),
+    "POSITION_TARGET_LOCAL_NED": (85, 10.0),
+    "EXTENDED_SYS_STATE": (245, 2.0),
+}
+"""Messages the backend asks PX4 and ArduPilot to stream (``MAV_CMD_SET_MESSAGE_INTERVAL``): id, Hz."""
 
 
 @dataclass(frozen=True)
@@ -111,7 +116,10 @@ class LinkStatus:
     message_age, heartbeat_age : float
         Seconds since the last message / the last HEARTBEAT from the vehicle (inf before any).
     reason : str
-        Why the link is lost or the set-points are refused; empty when all is well.
+        Why the link is lost, the vehicle disarmed or the set-points are refused; empty when all
+        is well.
+    disarmed_in_flight : bool
+        Latched since the last reset: the vehicle disarmed without being told to by this backend.
     """
 
     link_lost: bool
@@ -119,6 +127,7 @@ class LinkStatus:
     message_age: float
     heartbeat_age: float
     reason: str = ""
+    disarmed_in_flight: bool = False
 
 
 def resolve_layout(layout: SensorLayout | None, sensors: Any) -> SensorLayout:
@@ -146,19 +155,32 @@ class MavlinkBackend(StreamedSetpoint):
     ----------
     url : str
         A pymavlink address: ``udpin:127.0.0.1:14550`` (listen; ``safeteleop sitl`` and PX4 SITL
-        send there), ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, ``/dev/ttyACM0`` (``baud`` applies).
+        send there), ``udpout:HOST:PORT``, ``tcp:HOST:PORT`` (ArduPilot SITL: ``tcp:127.0.0.1:5760``),
+        ``/dev/ttyACM0`` (``baud`` applies).
     layout, sensors
         The range sensors' geometry: a :class:`SensorLayout`, or a sensor suite (preset name or dict,
         default ``"paper-sim"``) whose layout is used. DISTANCE_SENSOR messages are matched to its
         sonars by ``sensor_ids`` or, by default, by orientation (nearest boresight within 22.5 deg).
     dt : float
         Control period, s.
+    target_system, target_component : int
+        The vehicle's MAVLink ids (PX4's ``MAV_SYS_ID``, ArduPilot's ``SYSID_THISMAV``; the autopilot
+        is component 1). Only messages from them are believed: another vehicle or a forger heard
+        first is ignored (and counted in :meth:`link_info`).
+    signing_key : str or bytes, optional
+        MAVLink 2 signing secret (32 bytes, 64 hex digits, or a passphrase hashed by SHA-256 as
+        MAVProxy's ``signing setup`` does). Every packet sent is signed and unsigned packets are
+        refused; configure the same key on the vehicle (ArduPilot: ``signing setup`` in MAVProxy;
+        ``safeteleop sitl --signing-key``).
     setpoint_rate_hz : float
         Keep-alive streaming rate of set-points.
     link_timeout, heartbeat_timeout, sensor_timeout, command_timeout, feedback_timeout : float
         Failsafe times, s (module docstring).
     connect_timeout : float
         How long ``reset`` waits for the vehicle's HEARTBEAT and first ATTITUDE, s.
+    position_timeout : float
+        How long ``reset`` waits for a position estimate before arming (ArduPilot's EKF takes
+        ~40 s after boot), s.
     sensor_ids : dict, optional
         ``{DISTANCE_SENSOR id: sonar index}``; sensors not listed are matched by orientation.
     min_signal_quality : int
@@ -169,12 +191,13 @@ class MavlinkBackend(StreamedSetpoint):
         or ``auto``: the former while the vehicle streams ALTITUDE, else the latter.
     offboard : bool
         On reset, ask PX4 for OFFBOARD or ArduPilot for GUIDED mode (the modes that follow
-        set-points). A generic autopilot (the project's sitl) follows them as it is.
+        set-points). A generic autopilot follows them as it is.
     takeoff_altitude : float, optional
         On reset, arm and take off to this height (m) if the vehicle is disarmed. Without it a
         disarmed vehicle is left on the ground.
-    target_system : int, optional
-        The vehicle's system id; default: the first autopilot heard.
+    request_streams : bool
+        On reset, ask PX4 and ArduPilot for the messages of :data:`STREAMS_HZ` by
+        ``MAV_CMD_SET_MESSAGE_INTERVAL`` (ArduPilot streams little by default).
     connection : optional
         An open pymavlink connection to use instead of opening ``url``.
     world, max_speed, render_mode
@@ -189,6 +212,9 @@ class MavlinkBackend(StreamedSetpoint):
         layout: SensorLayout | None = None,
         sensors: Any = "paper-sim",
         dt: float = 0.05,
+        target_system: int = 1,
+        target_component: int = MAV_COMP_ID_AUTOPILOT1,
+        signing_key: str | bytes | None = None,
         setpoint_rate_hz: float = 20.0,
         link_timeout: float = 0.5,
         heartbeat_timeout: float = 2.5,
@@ -196,12 +222,13 @@ class MavlinkBackend(StreamedSetpoint):
         command_timeout: float = 0.5,
         feedback_timeout: float = 1.0,
         connect_timeout: float = 10.0,
+        position_timeout: float = 90.0,
         sensor_ids: dict[int, int] | None = None,
         min_signal_quality: int = 0,
         altitude_source: str = "auto",
         offboard: bool = True,
         takeoff_altitude: float | None = None,
-        target_system: int | None = None,
+        request_streams: bool = True,
         source_system: int = 255,
         source_component: int = MAV_COMP_ID_MISSIONPLANNER,
         baud: int = 57600,
@@ -219,14 +246,19 @@ class MavlinkBackend(StreamedSetpoint):
         self.command_timeout = _positive("command_timeout", command_timeout)
         self.feedback_timeout = _positive("feedback_timeout", feedback_timeout)
         self.connect_timeout = _positive("connect_timeout", connect_timeout)
+        self.position_timeout = _positive("position_timeout", position_timeout)
         if altitude_source not in ("auto", "altitude", "local_position", "none"):
             raise ConfigError(
                 "backend_kwargs.altitude_source: must be 'auto', 'altitude', 'local_position' or 'none', "
                 f"got {altitude_source!r}"
             )
+        for name, v in (("target_system", target_system), ("target_component", target_component)):
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 255:
+                raise ConfigError(f"backend_kwargs.{name}: must be a MAVLink id 1..255, got {v!r}")
         self.altitude_source = altitude_source
         self.min_signal_quality = int(min_signal_quality)
         self.offboard = bool(offboard)
+        self.request_streams = bool(request_streams)
         self.takeoff_altitude = (
             None if takeoff_altitude is None else _positive("takeoff_altitude", takeoff_altitude)
         )
@@ -237,14 +269,18 @@ class MavlinkBackend(StreamedSetpoint):
                 raise ConfigError(f"backend_kwargs.sensor_ids[{sid}]: sonar index {idx} outside 0..{n - 1}")
             self._sensor_ids[int(sid)] = int(idx)
         self.url = url
-        self._target_system = target_system
-        self._target_component = 1
+        self.target_system = int(target_system)
+        self.target_component = int(target_component)
         self.autopilot: int | None = None
+        """The vehicle's ``MAV_AUTOPILOT`` (from its HEARTBEAT); None before one is heard."""
 
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
         self._ack = threading.Condition(self._lock)
         self._stop = threading.Event()
+        self.counters = LinkCounters()
+        """Packets the link dropped since the last reset (malformed, unsigned, foreign, stale)."""
+        self._guard = MessageGuard(self.target_system, self.target_component, self.counters)
         # Telemetry, guarded by _lock. Times are time.monotonic().
         self._last_msg = -math.inf
         self._last_heartbeat = -math.inf
@@ -257,6 +293,8 @@ class MavlinkBackend(StreamedSetpoint):
         self._local_t = -math.inf
         self._altitude = math.nan
         self._altitude_t = -math.inf
+        self._landed_state = 0
+        self._ekf_flags: int | None = None
         self._sonar_range = np.full(n, np.nan)
         self._sonar_status = np.full(n, int(SonarStatus.INVALID), dtype=np.int8)
         self._sonar_t = np.full(n, -math.inf)
@@ -277,20 +315,28 @@ class MavlinkBackend(StreamedSetpoint):
         self._mode_wanted: str | None = None
         self._lost_latched = False
         self._lost_reason = ""
+        self._expect_armed = False
+        self._disarmed_latched = False
         self._rejected_logged = False
         self._t0 = time.monotonic()
         self._next_tick = self._t0
         self._closed = False
 
-        mavutil = import_mavutil()
-        self._mavutil = mavutil
         if connection is None:
             try:
-                connection = mavutil.mavlink_connection(
-                    url, baud=baud, source_system=source_system, source_component=source_component
+                connection = open_link(
+                    url,
+                    baud=baud,
+                    source_system=source_system,
+                    source_component=source_component,
+                    signing_key=signing_key,
                 )
-            except (OSError, ValueError) as e:
-                raise BackendError(f"backend_kwargs.url: cannot open MAVLink link {url!r}: {e}") from e
+            except ConfigError as e:
+                raise BackendError(f"backend_kwargs.{e}") from None
+        elif signing_key is not None:
+            from safeteleop_gym.backends.mavlink_link import signing_secret
+
+            connection.setup_signing(signing_secret(signing_key), sign_outgoing=True)
         self.conn = connection
         self._receiver = threading.Thread(target=self._receive_loop, name="mavlink-rx", daemon=True)
         self._keepalive = threading.Thread(target=self._keepalive_loop, name="mavlink-keepalive", daemon=True)
@@ -302,41 +348,29 @@ class MavlinkBackend(StreamedSetpoint):
     def _receive_loop(self) -> None:
         while not self._stop.is_set():
             try:
-                msg = self.conn.recv_match(blocking=True, timeout=0.05)
-            except Exception as e:  # a closed socket on shutdown, a corrupt packet
+                msgs = receive(self.conn, 0.05, self.counters)
+            except Exception as e:  # a closed socket on shutdown
                 if self._stop.is_set():
                     return
                 log.debug("mavlink receive error: %s", e)
                 time.sleep(0.01)
                 continue
-            if msg is None:
-                continue
-            try:
-                self._handle(msg, time.monotonic())
-            except Exception:  # never let one odd message kill the receiver
-                log.exception("mavlink: cannot handle %s", msg.get_type())
+            now = time.monotonic()
+            for msg in msgs:
+                try:
+                    self._handle(msg, now)
+                except Exception:  # never let one odd message kill the receiver
+                    log.exception("mavlink: cannot handle %s", msg.get_type())
 
     def _handle(self, msg: Any, now: float) -> None:
         mtype = msg.get_type()
-        if mtype == "BAD_DATA":
-            return
-        src = msg.get_srcSystem()
-        if mtype == "HEARTBEAT":
-            if msg.type == MAV_TYPE_GCS or msg.autopilot == MAV_AUTOPILOT_INVALID:
-                return  # another ground station, not a vehicle
-            with self._lock:
-                if self._target_system is None:
-                    self._target_system = src
-                if src != self._target_system:
-                    return
-                self._target_component = msg.get_srcComponent()
-                self.autopilot = int(msg.autopilot)
-                self._base_mode = int(msg.base_mode)
-                self._custom_mode = int(msg.custom_mode)
-                self._last_heartbeat = self._last_msg = now
-            return
         with self._lock:
-            if self._target_system is None or src != self._target_system:
+            if not self._guard.accept(msg):
+                return
+            if mtype == "HEARTBEAT":
+                if msg.type == MAV_TYPE_GCS or msg.autopilot == MAV_AUTOPILOT_INVALID:
+                    return  # a ground station speaking with the vehicle's ids is no vehicle
+                self._on_heartbeat(msg, now)
                 return
             self._last_msg = now
             if mtype == "ATTITUDE":
@@ -354,6 +388,10 @@ class MavlinkBackend(StreamedSetpoint):
                 self._on_distance(msg, now)
             elif mtype == "POSITION_TARGET_LOCAL_NED":
                 self._on_feedback(msg, now)
+            elif mtype == "EXTENDED_SYS_STATE":
+                self._landed_state = int(msg.landed_state)
+            elif mtype == "EKF_STATUS_REPORT":
+                self._ekf_flags = int(msg.flags)
             elif mtype == "COMMAND_ACK":
                 self._acks[int(msg.command)] = int(msg.result)
                 self._ack.notify_all()
@@ -361,6 +399,21 @@ class MavlinkBackend(StreamedSetpoint):
                 text = str(msg.text).rstrip("\x00")
                 self.status_texts.append((now, int(msg.severity), text))
                 log.info("vehicle: %s", text)
+
+    def _on_heartbeat(self, msg: Any, now: float) -> None:
+        """A vehicle HEARTBEAT (caller holds ``_lock``): mode, armed state, unexpected disarm."""
+        self.autopilot = int(msg.autopilot)
+        self._base_mode = int(msg.base_mode)
+        self._custom_mode = int(msg.custom_mode)
+        self._last_heartbeat = self._last_msg = now
+        armed = bool(self._base_mode & modes.MAV_MODE_FLAG_SAFETY_ARMED)
+        if armed:
+            return
+        if self._expect_armed and not self._disarmed_latched:
+            self._disarmed_latched = True
+            self._hold = True
+            log.warning("the vehicle disarmed in flight without being told to: holding")
+        self._expect_armed = False
 
     def _sonar_index(self, sensor_id: int, orientation: int, quaternion) -> int:
         """The layout sonar a DISTANCE_SENSOR feeds (cached per (id, orientation)), or -1."""
@@ -419,12 +472,16 @@ class MavlinkBackend(StreamedSetpoint):
         self.signal_quality[i] = quality
 
     def _on_feedback(self, msg: Any, now: float) -> None:
+        """A POSITION_TARGET_LOCAL_NED echo: does it match a recent set-point, on the fields it uses?"""
         self._feedback_ever = True
-        fb = np.array([msg.vx, msg.vy, msg.vz, msg.yaw_rate], dtype=np.float64)
+        used = [not msg.type_mask & bit for bit in (8, 16, 32)] + [not msg.type_mask & 2048]
+        if not any(used[:3]):
+            return  # not a velocity target: the vehicle is not following our set-points
+        fb = np.array([msg.vx, msg.vy, msg.vz, msg.yaw_rate], dtype=np.float64)[used]
         for t, sent in reversed(self._sent):
             if now - t > self.feedback_timeout:
                 break
-            if np.allclose(fb, sent, atol=0.02, rtol=0.01):
+            if np.allclose(fb, np.asarray(sent)[used], atol=0.02, rtol=0.01):
                 self._feedback_t = now
                 return
 
@@ -432,27 +489,26 @@ class MavlinkBackend(StreamedSetpoint):
         mav = self.conn.mav
         next_t = time.monotonic()
         last_hb = -math.inf
-        hb_target = None  # the vehicle the last heartbeat reached (udpin sends nowhere before one is heard)
+        hb_heard = False  # udpin sends nowhere before the vehicle is heard: greet it at once then
         while not self._stop.is_set():
             now = time.monotonic()
             with self._lock:
                 self._update_link(now)
                 fresh = now - self._command_t <= self.command_timeout
-                hold = self._hold or self._lost_latched or not fresh
+                hold = self._hold or self._lost_latched or self._disarmed_latched or not fresh
                 cmd = np.zeros(4) if hold else self._command
-                target = self._target_system
-                comp = self._target_component
+                heard = self._last_heartbeat > -math.inf
             ned = mf.command_world_to_ned(cmd)
             try:
                 with self._send_lock:
-                    if now - last_hb >= 1.0 or hb_target != target:
+                    if now - last_hb >= 1.0 or heard != hb_heard:
                         mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                        last_hb, hb_target = now, target
-                    if target is not None:
+                        last_hb, hb_heard = now, heard
+                    if heard:
                         mav.set_position_target_local_ned_send(
                             int((now - self._t0) * 1000) & 0xFFFFFFFF,
-                            target,
-                            comp,
+                            self.target_system,
+                            self.target_component,
                             mf.MAV_FRAME_LOCAL_NED,
                             mf.VELOCITY_YAW_RATE_TYPE_MASK,
                             0.0,
@@ -480,7 +536,7 @@ class MavlinkBackend(StreamedSetpoint):
 
     def _update_link(self, now: float) -> None:
         """Latch a link loss (caller holds ``_lock``)."""
-        if self._lost_latched or self._target_system is None:
+        if self._lost_latched or self._last_heartbeat == -math.inf:
             return
         if now - self._last_msg > self.link_timeout:
             reason = f"no message from the vehicle for {now - self._last_msg:.2f} s"
@@ -502,16 +558,58 @@ class MavlinkBackend(StreamedSetpoint):
             self._update_link(now)
             accepted = self._setpoints_accepted(now)
             reason = self._lost_reason if self._lost_latched else ""
+            if not reason and self._disarmed_latched:
+                reason = "the vehicle disarmed in flight without being told to"
             if not reason and accepted is False:
                 reason = self._rejection_reason(now)
             return LinkStatus(
-                self._lost_latched, accepted, now - self._last_msg, now - self._last_heartbeat, reason
+                self._lost_latched,
+                accepted,
+                now - self._last_msg,
+                now - self._last_heartbeat,
+                reason,
+                self._disarmed_latched,
             )
+
+    def link_info(self) -> dict[str, Any]:
+        """What the environment reports in ``info["link"]`` each step (all plain values).
+
+        ``reason`` (str, empty when all is well), ``armed`` (bool), ``mode`` (the flight mode's
+        name, e.g. ``"OFFBOARD"``, ``"GUIDED"``), ``disarmed_in_flight`` (bool),
+        ``setpoints_accepted`` (bool or None), ``silent_sensors`` (names of the sonars silent for
+        ``sensor_timeout`` while the link lives), ``foreign_systems`` (other system ids heard), and
+        the packets dropped since the reset: ``stale``, ``foreign``, ``unsigned``, ``malformed``.
+        """
+        status = self.link_status()
+        now = time.monotonic()
+        with self._lock:
+            silent = (now - self._sonar_t > self.sensor_timeout) & (now - self._t0 > self.sensor_timeout)
+            names = [self.layout.names[i] for i in np.flatnonzero(silent)] if not status.link_lost else []
+            c = self.counters
+            return {
+                "reason": status.reason,
+                "armed": bool(self._base_mode & modes.MAV_MODE_FLAG_SAFETY_ARMED),
+                "mode": self._mode_name(),
+                "disarmed_in_flight": status.disarmed_in_flight,
+                "setpoints_accepted": status.setpoints_accepted,
+                "silent_sensors": names,
+                "foreign_systems": sorted(self._guard.foreign_systems),
+                "stale": c.stale,
+                "foreign": c.foreign,
+                "unsigned": c.unsigned,
+                "malformed": c.malformed,
+            }
 
     @property
     def link_lost(self) -> bool:
         """True once the link was lost since the last reset (the environment truncates)."""
         return self.link_status().link_lost
+
+    @property
+    def disarmed_in_flight(self) -> bool:
+        """True once the vehicle disarmed since the last reset without being told to (truncate)."""
+        with self._lock:
+            return self._disarmed_latched
 
     @property
     def setpoints_accepted(self) -> bool | None:
@@ -522,16 +620,30 @@ class MavlinkBackend(StreamedSetpoint):
     def armed(self) -> bool:
         """The vehicle's HEARTBEAT says it is armed."""
         with self._lock:
-            return bool(self._base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            return bool(self._base_mode & modes.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def flight_mode(self) -> str:
+        """The vehicle's flight mode as its firmware names it (``"OFFBOARD"``, ``"GUIDED"``, ...)."""
+        with self._lock:
+            return self._mode_name()
+
+    def _mode_name(self) -> str:
+        if self.autopilot is None:
+            return ""
+        return modes.mode_name(self.autopilot, self._custom_mode)
+
+    def _firmware(self) -> Autopilot | None:
+        """PX4 or ArduPilot (the autopilots with custom modes), else None."""
+        if self.autopilot in (Autopilot.PX4, Autopilot.ARDUPILOT):
+            return Autopilot(self.autopilot)
+        return None
 
     def _in_wanted_mode(self) -> bool:
-        if self._mode_wanted is None:
+        fw = self._firmware()
+        if self._mode_wanted is None or fw is None:
             return True
-        if self.autopilot == MAV_AUTOPILOT_PX4:
-            return (self._custom_mode >> 16) & 0xFF == PX4_MAIN_MODE_OFFBOARD
-        if self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-            return self._custom_mode == ARDUCOPTER_MODE_GUIDED
-        return True
+        return modes.is_mode(fw, self._custom_mode, self._mode_wanted)
 
     def _setpoints_accepted(self, now: float) -> bool | None:
         if not self._in_wanted_mode():
@@ -548,7 +660,7 @@ class MavlinkBackend(StreamedSetpoint):
 
     def _rejection_reason(self, now: float) -> str:
         if not self._in_wanted_mode():
-            return f"the vehicle left {'OFFBOARD' if self.autopilot == MAV_AUTOPILOT_PX4 else 'GUIDED'} mode"
+            return f"the vehicle left {self._mode_wanted} mode (now {self._mode_name()})"
         return f"no POSITION_TARGET_LOCAL_NED echoing a set-point for {now - self._feedback_t:.2f} s"
 
     # ---- VehicleBackend -------------------------------------------------------------------------
@@ -556,7 +668,11 @@ class MavlinkBackend(StreamedSetpoint):
     def reset(self, seed: int | None = None) -> SensorFrame:
         """Wait for the vehicle, take over where it is, and return a first frame.
 
-        ``seed`` is accepted for the protocol and ignored (a real vehicle has no seed).
+        ``seed`` is accepted for the protocol and ignored (a real vehicle has no seed). With
+        ``takeoff_altitude`` a vehicle on the ground is armed and taken off: ArduPilot waits for
+        its EKF's position first, is put in GUIDED just before arming (its mode switch may have
+        moved it) and climbs by ``MAV_CMD_NAV_TAKEOFF``; PX4 and the generic sitl climb on velocity
+        set-points.
 
         Raises
         ------
@@ -568,37 +684,54 @@ class MavlinkBackend(StreamedSetpoint):
         with self._lock:
             self._hold = True
             self._command = np.zeros(4)
+            self._disarmed_latched = False
+            self._expect_armed = False
+            self.counters.__init__()
+            self._guard.foreign_systems.clear()
             if self._lost_latched:
-                # Start afresh: require the vehicle to be heard again.
+                # Start afresh: require the vehicle to be heard again, on its clock as it is now.
                 self._lost_latched = False
                 self._lost_reason = ""
                 self._last_msg = self._last_heartbeat = -math.inf
-        deadline = time.monotonic() + self.connect_timeout
-        while True:
-            now = time.monotonic()
-            with self._lock:
-                heard = (
-                    now - self._last_heartbeat <= self.heartbeat_timeout
-                    and now - self._attitude_t <= self.link_timeout
-                )
-            if heard:
-                break
-            if now > deadline:
-                raise BackendError(
-                    f"no vehicle on {self.url!r}: no HEARTBEAT and ATTITUDE within {self.connect_timeout:g} s"
-                )
-            time.sleep(0.02)
-        if self.offboard and self.autopilot in (MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_ARDUPILOTMEGA):
+                self._guard.reset()
+        self._wait_for(
+            lambda now: (
+                now - self._last_heartbeat <= self.heartbeat_timeout
+                and now - self._attitude_t <= self.link_timeout
+            ),
+            self.connect_timeout,
+            f"no vehicle on {self.url!r}: no HEARTBEAT and ATTITUDE from system "
+            f"{self.target_system} within {self.connect_timeout:g} s",
+        )
+        fw = self._firmware()
+        if fw is not None and self.request_streams:
+            self.request_message_rates()
+        if self.offboard and fw is not None:
             # PX4 refuses OFFBOARD unless set-points already stream: the keep-alive has been sending them.
             self.set_mode_offboard()
         if self.takeoff_altitude is not None and not self.armed:
-            self.arm()
+            if fw == Autopilot.ARDUPILOT:
+                self.wait_for_position()
+                self.set_mode_offboard()
+            self.arm(retry_for=30.0 if fw == Autopilot.ARDUPILOT else 0.0)
             self.takeoff(self.takeoff_altitude)
         with self._lock:
             self._hold = False
+            self._expect_armed = bool(self._base_mode & modes.MAV_MODE_FLAG_SAFETY_ARMED)
             self._start_clock()
             self._feedback_t = self._t0  # give the vehicle a feedback period to start echoing
         return self._frame(time.monotonic())
+
+    def _wait_for(self, ready, timeout: float, message: str) -> None:
+        deadline = time.monotonic() + timeout
+        while True:
+            now = time.monotonic()
+            with self._lock:
+                if ready(now):
+                    return
+            if now > deadline:
+                raise BackendError(message)
+            time.sleep(0.02)
 
     def _frame(self, now: float) -> SensorFrame:
         with self._lock:
@@ -666,7 +799,7 @@ class MavlinkBackend(StreamedSetpoint):
     # ---- vehicle commands -----------------------------------------------------------------------
 
     def command_long(self, command: int, *params: float, timeout: float = 3.0) -> int:
-        """Send COMMAND_LONG and wait for its COMMAND_ACK; returns the MAV_RESULT.
+        """Send COMMAND_LONG to the vehicle and wait for its COMMAND_ACK; returns the MAV_RESULT.
 
         Raises
         ------
@@ -676,11 +809,8 @@ class MavlinkBackend(StreamedSetpoint):
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         with self._lock:
             self._acks.pop(int(command), None)
-            target, comp = self._target_system, self._target_component
-        if target is None:
-            raise BackendError("no vehicle heard yet: cannot send a command")
         with self._send_lock:
-            self.conn.mav.command_long_send(target, comp, int(command), 0, *p)
+            self.conn.mav.command_long_send(self.target_system, self.target_component, int(command), 0, *p)
         deadline = time.monotonic() + timeout
         with self._ack:
             while int(command) not in self._acks:
@@ -692,46 +822,122 @@ class MavlinkBackend(StreamedSetpoint):
 
     def _require(self, result: int, what: str) -> None:
         if result != MAV_RESULT_ACCEPTED:
-            raise BackendError(f"the vehicle refused to {what} (MAV_RESULT {result})")
+            hint = self._last_warning()
+            raise BackendError(
+                f"the vehicle refused to {what} (MAV_RESULT {result})" + (f": {hint}" if hint else "")
+            )
+
+    def _last_warning(self, within: float = 2.0) -> str:
+        """The vehicle's newest warning-or-worse STATUSTEXT of the last ``within`` s (why it refused)."""
+        now = time.monotonic()
+        for t, severity, text in reversed(self.status_texts):
+            if now - t > within:
+                break
+            if severity <= MAV_SEVERITY_WARNING:
+                return text
+        return ""
+
+    def request_message_rates(self, rates: dict[str, tuple[int, float]] | None = None) -> None:
+        """Ask the vehicle to stream each message of ``rates`` (default :data:`STREAMS_HZ`).
+
+        Sent without waiting for the acknowledgements: a vehicle that refuses, or streams the
+        message anyway, costs the reset nothing.
+        """
+        with self._send_lock:
+            for msg_id, hz in (rates or STREAMS_HZ).values():
+                self.conn.mav.command_long_send(
+                    self.target_system,
+                    self.target_component,
+                    MAV_CMD_SET_MESSAGE_INTERVAL,
+                    0,
+                    msg_id,
+                    1e6 / hz,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                )
+
+    def set_mode(self, name: str) -> None:
+        """Ask PX4 or ArduPilot for flight mode ``name`` (as the firmware names it: ``"LAND"``...).
+
+        Raises
+        ------
+        BackendError
+            If the vehicle refuses, or it is a generic autopilot without custom modes.
+        ValueError
+            If the firmware has no mode of that name.
+        """
+        fw = self._firmware()
+        if fw is None:
+            raise BackendError(f"the vehicle (MAV_AUTOPILOT {self.autopilot}) has no custom flight modes")
+        res = self.command_long(MAV_CMD_DO_SET_MODE, *modes.set_mode_params(fw, name))
+        self._require(res, f"enter {name} mode")
+        with self._lock:
+            self._mode_wanted = name if name == modes.OFFBOARD_MODE[fw] else None
 
     def set_mode_offboard(self) -> None:
         """PX4: OFFBOARD; ArduPilot: GUIDED (the modes that follow velocity set-points)."""
-        if self.autopilot == MAV_AUTOPILOT_PX4:
-            res = self.command_long(MAV_CMD_DO_SET_MODE, _CUSTOM, PX4_MAIN_MODE_OFFBOARD)
-        elif self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-            res = self.command_long(MAV_CMD_DO_SET_MODE, _CUSTOM, ARDUCOPTER_MODE_GUIDED)
-        else:
-            return
-        self._require(res, "enter offboard/GUIDED mode")
-        with self._lock:
-            self._mode_wanted = "offboard"
+        fw = self._firmware()
+        if fw is not None:
+            self.set_mode(modes.OFFBOARD_MODE[fw])
 
-    def arm(self, timeout: float = 5.0) -> None:
-        """Arm the motors and wait until the HEARTBEAT says so."""
-        self._require(self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1), "arm")
-        deadline = time.monotonic() + timeout
+    def wait_for_position(self) -> None:
+        """Wait until the vehicle has a position estimate it will arm on.
+
+        ArduPilot: its EKF reports an absolute horizontal position (``EKF_STATUS_REPORT``) where it
+        sends the report, and ``LOCAL_POSITION_NED`` streams. Others: ``LOCAL_POSITION_NED`` streams.
+        """
+
+        def ready(now: float) -> bool:
+            ekf_ok = self._ekf_flags is None or bool(self._ekf_flags & EKF_POS_HORIZ_ABS)
+            return ekf_ok and now - self._local_t <= self.link_timeout
+
+        self._wait_for(
+            ready, self.position_timeout, f"no position estimate within {self.position_timeout:g} s"
+        )
+
+    def arm(self, timeout: float = 5.0, retry_for: float = 0.0) -> None:
+        """Arm the motors and wait until the HEARTBEAT says so.
+
+        ``retry_for``: seconds to keep asking while the vehicle refuses (its pre-arm checks may
+        pass a little after its position estimate does).
+        """
+        deadline = time.monotonic() + retry_for
+        while True:
+            res = self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            if res == MAV_RESULT_ACCEPTED or time.monotonic() > deadline:
+                break
+            time.sleep(1.0)
+        self._require(res, "arm")
+        t_end = time.monotonic() + timeout
         while not self.armed:
-            if time.monotonic() > deadline:
+            if time.monotonic() > t_end:
                 raise BackendError(f"the vehicle acknowledged arming but is not armed after {timeout:g} s")
             time.sleep(0.05)
 
     def disarm(self) -> None:
         """Disarm the motors (only on the ground: autopilots refuse it in the air)."""
+        with self._lock:
+            self._expect_armed = False
         self._require(self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 0), "disarm")
 
     def takeoff(self, altitude: float, climb_rate: float = 0.5, timeout: float = 30.0) -> None:
         """Climb to ``altitude`` m above the local origin, then hold.
 
-        ArduPilot takes off only by ``MAV_CMD_NAV_TAKEOFF`` (relative altitude); PX4 in OFFBOARD and
-        the generic sitl climb on an upward velocity set-point, which is streamed until the height
-        is reached.
+        ArduPilot takes off only by ``MAV_CMD_NAV_TAKEOFF`` (relative altitude, in GUIDED); PX4 in
+        OFFBOARD and the generic sitl climb on an upward velocity set-point, which is streamed
+        until the height is reached.
         """
-        if self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-            res = self.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, altitude)
+        by_command = self._firmware() == Autopilot.ARDUPILOT
+        if by_command:
+            res = self.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, altitude)
             self._require(res, "take off")
         deadline = time.monotonic() + timeout
         with self._lock:
             self._hold = False
+            self._expect_armed = True
         try:
             while True:
                 z = self.local_position()[2]
@@ -743,7 +949,9 @@ class MavlinkBackend(StreamedSetpoint):
                     )
                 if self.link_lost:
                     raise BackendError("link lost during take-off")
-                if self.autopilot != MAV_AUTOPILOT_ARDUPILOTMEGA:
+                if self.disarmed_in_flight:
+                    raise BackendError("the vehicle disarmed during take-off")
+                if not by_command:
                     self.send_command(np.array([0.0, 0.0, climb_rate, 0.0]))
                 time.sleep(0.05)
         finally:
@@ -757,25 +965,16 @@ class MavlinkBackend(StreamedSetpoint):
         with self._lock:
             self._hold = True
             self._command = np.zeros(4)
-        if not autopilot_mode:
-            return
-        if self.autopilot == MAV_AUTOPILOT_PX4:
-            res = self.command_long(
-                MAV_CMD_DO_SET_MODE, _CUSTOM, PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_MODE_LOITER
-            )
-        elif self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-            res = self.command_long(MAV_CMD_DO_SET_MODE, _CUSTOM, ARDUCOPTER_MODE_BRAKE)
-        else:
-            return
-        self._require(res, "hold")
-        with self._lock:
-            self._mode_wanted = None
+        fw = self._firmware()
+        if autopilot_mode and fw is not None:
+            self.set_mode(modes.HOLD_MODE[fw])
 
     def land(self) -> None:
         """Land where the vehicle is (``MAV_CMD_NAV_LAND``; the autopilot disarms on touchdown)."""
         with self._lock:
             self._hold = True
             self._mode_wanted = None
+            self._expect_armed = False
         self._require(
             self.command_long(MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan), "land"
         )

@@ -295,7 +295,7 @@ def test_px4_mode_loss_means_set_points_refused():
         vehicle.alive()
         cli.reset()
         with cli._lock:
-            cli._mode_wanted = "offboard"  # as after set_mode_offboard()
+            cli._mode_wanted = "OFFBOARD"  # as after set_mode_offboard()
         vehicle.conn.mav.heartbeat_send(2, 12, 129, 6 << 16, 4)  # in OFFBOARD
         time.sleep(0.1)
         assert cli.setpoints_accepted is not False
