@@ -311,6 +311,7 @@ class MavlinkBackend(StreamedSetpoint):
         self._command = np.zeros(4)
         self._command_t = -math.inf
         self._hold = True
+        self._paused = False  # no set-points at all (ArduPilot's take-off yields to any set-point)
         self._sent: deque[tuple[float, tuple[float, float, float, float]]] = deque(maxlen=64)
         self._mode_wanted: str | None = None
         self._lost_latched = False
@@ -498,13 +499,14 @@ class MavlinkBackend(StreamedSetpoint):
                 hold = self._hold or self._lost_latched or self._disarmed_latched or not fresh
                 cmd = np.zeros(4) if hold else self._command
                 heard = self._last_heartbeat > -math.inf
+                streaming = heard and not self._paused
             ned = mf.command_world_to_ned(cmd)
             try:
                 with self._send_lock:
                     if now - last_hb >= 1.0 or heard != hb_heard:
                         mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
                         last_hb, hb_heard = now, heard
-                    if heard:
+                    if streaming:
                         mav.set_position_target_local_ned_send(
                             int((now - self._t0) * 1000) & 0xFFFFFFFF,
                             self.target_system,
@@ -694,18 +696,23 @@ class MavlinkBackend(StreamedSetpoint):
                 self._lost_reason = ""
                 self._last_msg = self._last_heartbeat = -math.inf
                 self._guard.reset()
+        no_vehicle = f"no vehicle on {self.url!r}: no HEARTBEAT from system {self.target_system}"
         self._wait_for(
-            lambda now: (
-                now - self._last_heartbeat <= self.heartbeat_timeout
-                and now - self._attitude_t <= self.link_timeout
-            ),
+            lambda now: now - self._last_heartbeat <= self.heartbeat_timeout,
             self.connect_timeout,
-            f"no vehicle on {self.url!r}: no HEARTBEAT and ATTITUDE from system "
-            f"{self.target_system} within {self.connect_timeout:g} s",
+            f"{no_vehicle} within {self.connect_timeout:g} s",
         )
         fw = self._firmware()
         if fw is not None and self.request_streams:
-            self.request_message_rates()
+            self.request_message_rates()  # ArduPilot streams next to nothing until asked
+        self._wait_for(
+            lambda now: now - self._attitude_t <= self.link_timeout,
+            self.connect_timeout,
+            f"{no_vehicle.replace('HEARTBEAT', 'ATTITUDE')} within {self.connect_timeout:g} s",
+        )
+        with self._lock:  # heard and streaming now, whatever a quiet boot latched meanwhile
+            self._lost_latched = False
+            self._lost_reason = ""
         if self.offboard and fw is not None:
             # PX4 refuses OFFBOARD unless set-points already stream: the keep-alive has been sending them.
             self.set_mode_offboard()
@@ -931,6 +938,8 @@ class MavlinkBackend(StreamedSetpoint):
         until the height is reached.
         """
         by_command = self._firmware() == Autopilot.ARDUPILOT
+        with self._lock:
+            self._paused = by_command  # a velocity set-point would cancel ArduPilot's take-off
         if by_command:
             res = self.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, altitude)
             self._require(res, "take off")
@@ -958,6 +967,7 @@ class MavlinkBackend(StreamedSetpoint):
             self.send_command(np.zeros(4))
             with self._lock:
                 self._hold = True
+                self._paused = False
 
     def hold(self, autopilot_mode: bool = False) -> None:
         """Stream a zero set-point (hover in place); with ``autopilot_mode`` also ask the autopilot's
