@@ -11,8 +11,12 @@ reading of the sonar whose cone contains the motion direction, and nothing else:
   best aligned;
 * a ``VALID`` echo is an obstacle at ``range + (R p_i) . u`` from the centre (``p_i`` the sonar's
   mounting point), cell ``"O"``; ``NO_ECHO`` is free space up to the range, ``"F"``;
-* an ``INVALID`` reading, or no sonar covering ``u``, is no information: the shield does not act
-  (cell ``"U"``, distance ``inf``).
+* an ``INVALID`` reading of the covering sonar (a dropout, a sensor gone silent) is no evidence of
+  free space: the pilot may not move into it (cell ``"U"``, distance 0 along the command; the
+  current motion is not reversed on it, distance ``inf``), so a vehicle whose sonars fall silent
+  stops rather than flies on blind;
+* no sonar covering ``u`` is the blind spot the paper describes: the shield does not act (cell
+  ``"U"``, distance ``inf``).
 
 There is no active perception and no unknown-space rule. The current velocity is the frame's
 estimate where the backend has one, otherwise the first-order response of the vehicle to the
@@ -87,8 +91,11 @@ class ReactiveShield(ShieldBase):
         self.last_decision = None
         self.last_readings = {}
 
-    def reading(self, frame: SensorFrame, rot: np.ndarray, u: np.ndarray) -> tuple[float, str]:
-        """``(distance, cell)`` along unit ``u`` from the sonar whose cone contains it."""
+    def reading(
+        self, frame: SensorFrame, rot: np.ndarray, u: np.ndarray, no_data: float = 0.0
+    ) -> tuple[float, str]:
+        """``(distance, cell)`` along unit ``u`` from the sonar whose cone contains it
+        (``no_data``: the distance an INVALID reading of that sonar stands for)."""
         dirs_w = self._dirs @ rot.T
         cosines = dirs_w @ u
         inside = cosines >= self._cos_half
@@ -103,7 +110,7 @@ class ReactiveShield(ShieldBase):
             return max(0.0, r + float((rot @ self._pos[i]) @ u)), "O"
         if status == SonarStatus.NO_ECHO:
             return math.inf, "F"
-        return math.inf, "U"
+        return no_data, "U"
 
     def step(self, frame: SensorFrame, pilot_action) -> Decision:
         c = self.config
@@ -126,7 +133,7 @@ class ReactiveShield(ShieldBase):
             d_p, cell_p = self.reading(frame, rot, np.array(vp) / sp)
         d_c, cell_c = (math.inf, "U")
         if sc > MIN_SPEED:
-            d_c, cell_c = self.reading(frame, rot, vc / sc)
+            d_c, cell_c = self.reading(frame, rot, vc / sc, no_data=math.inf)
         self.last_readings = {"command": (d_p, cell_p), "current": (d_c, cell_c)}
 
         def along(u: tuple[float, float, float]) -> float:

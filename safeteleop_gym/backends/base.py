@@ -15,7 +15,7 @@ set-point from a keep-alive thread and waits for the wall clock. Backends are re
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -125,6 +125,12 @@ class VehicleBackend:
     def link_lost(self) -> bool:
         """Whether the link to the vehicle is gone (the env then holds and truncates the episode)."""
         return False
+
+    def link_info(self) -> dict[str, Any] | None:
+        """What the env reports in ``info["link"]`` each step, for a backend with a link to report
+        (MAVLink: armed state, mode, silent sensors, dropped packets); None otherwise. A report with
+        ``disarmed_in_flight`` True ends the episode (truncated), as a lost link does."""
+        return None
 
     def render(self) -> np.ndarray | None:
         """An RGB image (H, W, 3) uint8 of the vehicle for ``render_mode="rgb_array"``, else None."""

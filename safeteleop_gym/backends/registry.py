@@ -48,6 +48,7 @@ def make_backend(
     """Build the backend registered as ``name`` for the env's arguments and ``backend_kwargs``."""
     factory = BACKENDS.resolve(name)
     kwargs = dict(backend_kwargs or {})
+    _check_copyable(kwargs)
     for key in ENV_ARGUMENTS:
         if key in kwargs:
             raise ConfigError(f"backend_kwargs.{key}: set it as the env's own argument {key}=")
@@ -68,3 +69,22 @@ def make_backend(
     if not isinstance(backend, VehicleBackend):
         raise ConfigError(f"backend: {name!r} made a {type(backend).__name__}, not a VehicleBackend")
     return backend
+
+
+def _check_copyable(kwargs: dict[str, Any]) -> None:
+    """A one-line ConfigError for a ``backend_kwargs`` value gymnasium cannot deep-copy.
+
+    gymnasium keeps ``gym.make``'s arguments in ``env.spec`` and deep-copies that spec in every
+    wrapper; an open socket or radio cannot be copied. The backend object itself can (a live link
+    shares itself): pass it as ``backend=``.
+    """
+    import copy
+
+    for key, value in kwargs.items():
+        try:
+            copy.deepcopy(value)
+        except Exception:
+            raise ConfigError(
+                f"backend_kwargs.{key}: a live {type(value).__name__} cannot go in gym.make's arguments "
+                f"(gymnasium copies them); pass the backend itself, e.g. backend=MavlinkBackend({key}=...)"
+            ) from None

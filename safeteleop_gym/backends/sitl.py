@@ -627,7 +627,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     print(
-        f"sitl: serving {args.world} as a {args.personality} MAVLink vehicle on {args.mavlink} (Ctrl-C: stop)",
+        f"sitl: serving {args.world} as a {args.personality} vehicle on {args.mavlink} (Ctrl-C to stop)",
         file=sys.stderr,
         flush=True,
     )

@@ -37,6 +37,10 @@ class StreamedSetpoint(VehicleBackend):
         self._command_t = self._t0 = time.monotonic()
         self._next_tick = self._t0 + self.dt
 
+    def __deepcopy__(self, memo: dict) -> StreamedSetpoint:
+        """A live link is one vehicle: deep copies (gymnasium copies the env's spec) share it."""
+        return self
+
     def send_command(self, command: np.ndarray) -> None:
         """Set the streamed set-point ``(vx, vy, vz, yaw_rate)`` (world frame, m/s, rad/s)."""
         c = np.asarray(command, dtype=np.float64)

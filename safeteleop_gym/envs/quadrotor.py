@@ -272,6 +272,9 @@ class QuadrotorEnv(gym.Env):
         outcome = StepOutcome(reward=0.0, terminated=False, success=False, progress=0.0)
         obs, info = self._observe(frame, truth, outcome)
         info["link_lost"] = False
+        link = self.backend.link_info()
+        if link is not None:
+            info["link"] = link
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -284,10 +287,14 @@ class QuadrotorEnv(gym.Env):
         truth = self.backend.ground_truth()
         outcome = self.task.step(truth if truth is not None else _unknown_truth())
         link_lost = self._check_link()
-        truncated = not outcome.terminated and (link_lost or frame.t >= self.time_limit - _T_EPS)
+        link = self.backend.link_info()
+        fault = link_lost or bool(link is not None and link.get("disarmed_in_flight"))
+        truncated = not outcome.terminated and (fault or frame.t >= self.time_limit - _T_EPS)
         self._last_action = a
         obs, info = self._observe(frame, truth, outcome)
         info["link_lost"] = link_lost
+        if link is not None:
+            info["link"] = link
         if self.render_mode == "human":
             self.render()
         return obs, outcome.reward, outcome.terminated, truncated, info

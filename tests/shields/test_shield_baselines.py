@@ -41,7 +41,7 @@ def test_reactive_caps_the_speed_toward_the_echo_of_the_facing_sonar():
 
 @pytest.mark.parametrize(
     ("status", "direction", "cell"),
-    [([N, N, N, N, N, V], 0.0, "F"), ([INV, N, N, N, N, V], 0.0, "U"), ([V, V, V, V, V, V], 45.0, "U")],
+    [([N, N, N, N, N, V], 0.0, "F"), ([V, V, V, V, V, V], 45.0, "U")],
 )
 def test_reactive_does_not_act_without_an_echo_ahead(status, direction, cell):
     s = shields.make_shield("reactive", LAYOUT)
@@ -50,6 +50,18 @@ def test_reactive_does_not_act_without_an_echo_ahead(status, direction, cell):
     a = [math.cos(math.radians(direction)), math.sin(math.radians(direction)), 0.0, 0.0]
     d = s.step(f, a)
     assert d.level == "none" and not d.overridden and d.cell == cell and d.distance == math.inf
+
+
+def test_reactive_stops_before_moving_into_a_silent_sonar():
+    """INVALID (a dropout, a sensor gone silent) is no evidence of free space: no motion into it."""
+    s = shields.make_shield("reactive", LAYOUT)
+    f = frame(ranges=[1.0, 1.0, 1.0, 1.0, 1.0, 1.44], status=[INV, N, N, N, N, V])
+    s.reset(f)
+    d = s.step(f, [1.0, 0.0, 0.0, 0.0])
+    assert d.level == "stop" and d.overridden and d.cell == "U" and d.distance == 0.0
+    assert abs(float(d.applied_action[0])) < 1e-6
+    sideways = s.step(f, [0.0, 1.0, 0.0, 0.0])  # the left sonar sees free space: that way is open
+    assert sideways.level == "none" and sideways.cell == "F"
 
 
 def test_reactive_uses_the_true_tilt_of_its_cones():
