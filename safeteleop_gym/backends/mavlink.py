@@ -319,7 +319,7 @@ class MavlinkBackend(StreamedSetpoint):
         self._expect_armed = False
         self._disarmed_latched = False
         self._rejected_logged = False
-        self._t0 = time.monotonic()
+        self._t0 = self._reset_t = time.monotonic()
         self._next_tick = self._t0
         self._closed = False
 
@@ -579,8 +579,10 @@ class MavlinkBackend(StreamedSetpoint):
         ``reason`` (str, empty when all is well), ``armed`` (bool), ``mode`` (the flight mode's
         name, e.g. ``"OFFBOARD"``, ``"GUIDED"``), ``disarmed_in_flight`` (bool),
         ``setpoints_accepted`` (bool or None), ``silent_sensors`` (names of the sonars silent for
-        ``sensor_timeout`` while the link lives), ``foreign_systems`` (other system ids heard), and
-        the packets dropped since the reset: ``stale``, ``foreign``, ``unsigned``, ``malformed``.
+        ``sensor_timeout`` while the link lives), ``foreign_systems`` (other system ids heard),
+        ``vehicle_warnings`` (the vehicle's newest warning-or-worse STATUSTEXTs since the reset,
+        up to five: what it refused and why), and the packets dropped since the reset: ``stale``,
+        ``foreign``, ``unsigned``, ``malformed``.
         """
         status = self.link_status()
         now = time.monotonic()
@@ -596,6 +598,11 @@ class MavlinkBackend(StreamedSetpoint):
                 "setpoints_accepted": status.setpoints_accepted,
                 "silent_sensors": names,
                 "foreign_systems": sorted(self._guard.foreign_systems),
+                "vehicle_warnings": [
+                    text
+                    for t, sev, text in self.status_texts
+                    if sev <= MAV_SEVERITY_WARNING and t >= self._reset_t
+                ][-5:],
                 "stale": c.stale,
                 "foreign": c.foreign,
                 "unsigned": c.unsigned,
@@ -684,6 +691,7 @@ class MavlinkBackend(StreamedSetpoint):
         """
         self._check_open()
         with self._lock:
+            self._reset_t = time.monotonic()
             self._hold = True
             self._command = np.zeros(4)
             self._disarmed_latched = False
