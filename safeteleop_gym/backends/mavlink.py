@@ -887,10 +887,18 @@ class MavlinkBackend(StreamedSetpoint):
         fw = self._firmware()
         if fw is None:
             raise BackendError(f"the vehicle (MAV_AUTOPILOT {self.autopilot}) has no custom flight modes")
+        offboard = name == modes.OFFBOARD_MODE[fw]
+        if offboard:  # PX4 takes OFFBOARD only while set-points stream: let a few go out first
+            self._wait_for(lambda now: len(self._sent) >= 5, 2.0, "no set-point could be streamed")
         res = self.command_long(MAV_CMD_DO_SET_MODE, *modes.set_mode_params(fw, name))
         self._require(res, f"enter {name} mode")
+        self._wait_for(
+            lambda now: modes.is_mode(fw, self._custom_mode, name),
+            self.heartbeat_timeout,
+            f"the vehicle acknowledged {name} mode but its HEARTBEAT still shows {self.flight_mode}",
+        )
         with self._lock:
-            self._mode_wanted = name if name == modes.OFFBOARD_MODE[fw] else None
+            self._mode_wanted = name if offboard else None
 
     def set_mode_offboard(self) -> None:
         """PX4: OFFBOARD; ArduPilot: GUIDED (the modes that follow velocity set-points)."""
@@ -948,8 +956,10 @@ class MavlinkBackend(StreamedSetpoint):
         by_command = self._firmware() == Autopilot.ARDUPILOT
         with self._lock:
             self._paused = by_command  # a velocity set-point would cancel ArduPilot's take-off
-        if by_command:
-            res = self.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, altitude)
+        if by_command:  # param7 is relative to where it stands: ask for the height above the origin
+            z0 = float(self.local_position()[2])
+            climb = altitude - z0 if math.isfinite(z0) else altitude
+            res = self.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, climb)
             self._require(res, "take off")
         deadline = time.monotonic() + timeout
         with self._lock:

@@ -9,8 +9,9 @@ MAVLink backend, MAVSDK, MAVProxy or QGroundControl each fly it as they fly the 
 Every control period it reads the link, flies the vehicle, and sends (rates changeable by
 ``MAV_CMD_SET_MESSAGE_INTERVAL``):
 
-- ``HEARTBEAT`` (1 Hz; type quadrotor, the personality's ``MAV_AUTOPILOT``, ``base_mode`` and
-  ``custom_mode`` as that firmware fills them), ``SYS_STATUS`` and ``EXTENDED_SYS_STATE`` (1 Hz);
+- ``HEARTBEAT`` (1 Hz, and at once after a command; type quadrotor, the personality's
+  ``MAV_AUTOPILOT``, ``base_mode`` and ``custom_mode`` as that firmware fills them), ``SYS_STATUS``,
+  ``EXTENDED_SYS_STATE`` and ``GPS_RAW_INT`` (1 Hz; an ideal 3D fix);
 - ``ATTITUDE`` (the IMU's reading), ``LOCAL_POSITION_NED`` (the true position and velocity: an
   ideal estimator), ``ALTITUDE`` (``altitude_terrain`` is the altimeter's reading),
   ``GLOBAL_POSITION_INT`` (the local position placed at ``origin`` on a flat earth), and
@@ -83,6 +84,7 @@ STREAMS = {
     0: ("HEARTBEAT", 1.0),
     1: ("SYS_STATUS", 1.0),
     245: ("EXTENDED_SYS_STATE", 1.0),
+    24: ("GPS_RAW_INT", 1.0),
     30: ("ATTITUDE", 0.0),
     32: ("LOCAL_POSITION_NED", 0.0),
     141: ("ALTITUDE", 0.0),
@@ -270,6 +272,7 @@ class SitlVehicle:
                 )
             result = self.firmware.command(fw.MAV_CMD_DO_SET_MODE, params, self._state(), now)
             self.conn.mav.command_ack_send(MSG_SET_MODE, result)
+            self._once.add(0)
         elif mtype == "PARAM_REQUEST_LIST":
             for i in range(len(self.firmware.params)):
                 self._send_param(i)
@@ -327,6 +330,7 @@ class SitlVehicle:
             result = self.firmware.command(cmd, params, self._state(), now)
             if self.firmware.armed and not was_armed:
                 self._home = self.truth.position.copy()  # as both firmwares set home on arming
+            self._once.add(0)  # a HEARTBEAT at once shows the new mode or armed state
         self.conn.mav.command_ack_send(cmd, result)
 
     def _send_param(self, index: int) -> None:
@@ -372,6 +376,10 @@ class SitlVehicle:
         if self._due(1, now):
             s = SENSORS_PRESENT
             mav.sys_status_send(s, s, s, 0, 65535, -1, -1, 0, 0, 0, 0, 0, 0)
+        if self._due(24, now):  # the ideal estimator's GNSS: a 3D fix, good geometry
+            lat, lon, alt_mm = self._geodetic(truth.position)
+            speed = int(round(math.hypot(*truth.velocity[:2]) * 100))
+            mav.gps_raw_int_send(int(f.t * 1e6), 3, lat, lon, alt_mm, 80, 120, speed, 65535, 12)
         if self._due(245, now):
             mav.extended_sys_state_send(0, firm.landed_state(state))
         if self._due(148, now):
