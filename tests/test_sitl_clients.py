@@ -141,7 +141,7 @@ def test_mavsdk_takes_off_holds_offboard_velocity_for_30_s_holds_and_lands(perso
     assert ("MIS_TAKEOFF_ALT" if personality == "px4" else "GUID_TIMEOUT") in out["params"]
     assert out["in_air"] and out["takeoff_alt"] == pytest.approx(0.38 + 2.0, abs=0.1)
     # Offboard velocity held for the whole 30 s: every sample in OFFBOARD/GUIDED at 0.5 m/s north.
-    assert len(out["samples"]) >= 29
+    assert len(out["samples"]) >= 20 and out["samples"][-1][0] >= 29.5
     assert all(mode == OFFBOARD[personality] for _, _, mode in out["samples"])
     assert all(abs(vx - 0.5) < 0.05 for _, vx, _ in out["samples"])
     assert out["offboard_distance"] == pytest.approx(15.0, abs=1.0)

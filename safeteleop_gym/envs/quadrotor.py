@@ -116,7 +116,9 @@ class QuadrotorEnv(gym.Env):
     *Truncation*: when the simulated time reaches the task's limit (60 s for ``goal``, 180 s
     for ``free``, or ``time_limit``). The env counts simulated seconds and truncates itself
     instead of registering ``max_episode_steps``: the control period ``dt`` is an argument, so
-    a step count would mean different durations.
+    a step count would mean different durations. On hardware also when the link is lost
+    (``info["link_lost"]``) or the vehicle disarms in flight unasked
+    (``info["link"]["disarmed_in_flight"]``).
 
     ## Info
 
@@ -126,7 +128,9 @@ class QuadrotorEnv(gym.Env):
     contact), ``position`` (3,) and ``velocity`` (3,) (true, world frame), ``goal`` (3,) (goal
     position, NaN for ``task="free"``), ``t`` (simulated s), ``out_of_bounds`` (bool),
     ``progress`` (m), and ``sensors``, the :class:`~safeteleop_gym.SensorFrame` the observation
-    was built from (what a shield sees). With a shield, also ``shield``.
+    was built from (what a shield sees). With a shield, also ``shield``. With a backend that
+    reports its link (MAVLink), also ``link``: armed state, flight mode, silent sensors, and the
+    stale, foreign, unsigned and malformed packets dropped (``MavlinkBackend.link_info``).
 
     ## Arguments
 
