@@ -301,3 +301,82 @@ def test_log_blocks_fit_a_cflib_log_packet():
         for var, t in block:
             lc.add_variable(var, t)
         assert [v.name for v in lc.variables] == [v for v, _ in block]
+
+
+# ---- the backend through cflib's own Crazyflie, Log, Param, Commander and Supervisor ---------------
+
+
+@pytest.fixture
+def firmware(monkeypatch, tmp_path):
+    """A fake Crazyflie firmware behind a cflib link driver (``tests/cflib_firmware.py``) at fake://0."""
+    crtp = pytest.importorskip("cflib.crtp")
+    from cflib_firmware import FIRMWARES, Firmware, FirmwareDriver
+
+    monkeypatch.chdir(tmp_path)  # cflib's TOC cache goes to ./cache
+    monkeypatch.setattr(crtp, "CLASSES", [FirmwareDriver])  # init_drivers adds the real ones after it
+    fw = Firmware()
+    fw.values.update(
+        {"range.front": 1234, "range.zrange": 500, "stabilizer.yaw": 90.0, "stateEstimate.vx": 0.25}
+    )
+    FIRMWARES["0"] = fw
+    yield fw
+    fw.close()
+    FIRMWARES.pop("0", None)
+
+
+def test_cflib_connects_logs_and_reads_parameters_through_the_link(firmware):
+    backend = CrazyflieBackend("fake://0", takeoff_height=None, connect_timeout=10.0)
+    try:
+        frame = backend.reset()
+        names = backend.layout.names
+        assert frame.sonar_range[names.index("front")] == pytest.approx(1.234)
+        assert frame.sonar_status[names.index("back")] == SonarStatus.NO_ECHO  # 8190 mm: cflib's None
+        assert frame.attitude[2] == pytest.approx(math.pi / 2)
+        assert frame.velocity[0] == pytest.approx(0.25)
+        assert backend.cf.param.get_value("deck.bcMultiranger") == "1"
+        firmware.values["range.front"] = 600
+        time.sleep(0.2)
+        assert backend.read_frame().sonar_range[names.index("front")] == pytest.approx(0.6)
+        assert not [s for s in firmware.setpoints if s[1] == "hover"]  # motors-off: nothing commanded
+    finally:
+        backend.close()
+
+
+def test_cflib_commander_streams_hover_set_points_that_beat_the_watchdogs(firmware):
+    backend = CrazyflieBackend("fake://0", takeoff_height=0.5, estimator_settle=0.1, climb_rate=3.0)
+    try:
+        backend.reset()
+        assert firmware.armed and backend.flying
+        assert firmware.params["kalman.resetEstimation"] == 0  # set to 1 and back through Param
+        t0 = time.monotonic()
+        backend.send_command(np.array([1.0, 0.0, 0.0, 0.0]))  # world +x; the vehicle faces +y
+        time.sleep(0.3)
+        vx, vy, rate, z = firmware.setpoints[-1][2]
+        assert abs(vx) < 1e-6 and vy == pytest.approx(-1.0) and z == pytest.approx(0.5, abs=0.31)
+        time.sleep(1.2)  # the program stops stepping for longer than both firmware watchdogs
+        gaps = firmware.hover_gaps(since=t0)
+        assert len(gaps) > 10 and max(gaps) < 0.3  # never 0.5 s (level) nor 2 s (motors cut)
+        assert firmware.setpoints[-1][2][:3] == (0.0, 0.0, 0.0)  # the stale command became a hover
+    finally:
+        backend.close()
+    assert [kind for _, kind, _ in firmware.setpoints[-2:]] == ["stop", "notify_stop"]
+
+
+def test_cflib_radio_silence_is_link_loss(firmware):
+    backend = CrazyflieBackend("fake://0", takeoff_height=None, connect_timeout=10.0)
+    try:
+        backend.reset()
+        firmware.silent.set()
+        t0 = time.monotonic()
+        while not backend.link_lost:
+            assert time.monotonic() - t0 < 1.5
+            time.sleep(0.01)
+        assert "no log packet" in backend.link_lost_reason
+    finally:
+        backend.close()
+
+
+def test_cflib_a_missing_deck_is_refused(firmware):
+    firmware.params["deck.bcFlow2"] = 0
+    with pytest.raises(BackendError, match="no Flow2 deck"):
+        CrazyflieBackend("fake://0", takeoff_height=None, connect_timeout=10.0)
