@@ -10,7 +10,9 @@ The shielded env flies full ahead at paper-wall's wall (20 m away) over the MAVL
   with the ground station's own ids;
 - 50 malformed datagrams a second at the env's port.
 
-Each flight is ~8 s of wall-clock time (real time, 20 Hz).
+Each flight is ~8 s of wall-clock time (real time, 20 Hz). CI flies each attack once (seed 0);
+``pytest -m benchmark tests/test_mavlink_attacks.py`` flies seeds 1-5 too (sensor noise and the
+attack's timing against the vehicle's differ), for the "0 of N" count in docs/hardware.md.
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ from safeteleop_gym.backends.sitl import SitlVehicle
 
 pytestmark = pytest.mark.timeout(120)
 
+RUNS = pytest.mark.parametrize(
+    "seed", [0, *(pytest.param(s, marks=pytest.mark.benchmark) for s in (1, 2, 3, 4, 5))]
+)
 STEPS = 160  # 8 s: reach the wall 20 m ahead at up to 5 m/s, and stop before it
 AHEAD = np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)
 
@@ -52,11 +57,10 @@ def port_of(env: gym.Env) -> int:
     return env.unwrapped.backend.conn.port.getsockname()[1]
 
 
-def serve(port: int, **kw) -> SitlVehicle:
+def serve(port: int, seed: int = 0, **kw) -> SitlVehicle:
     """The sitl serving paper-wall to ``port``, hovering at the start (generic personality)."""
-    return SitlVehicle(
-        SimBackend("paper-wall", "paper-sim", 0.05), f"udpout:127.0.0.1:{port}", seed=0, **kw
-    ).start()
+    sim = SimBackend("paper-wall", "paper-sim", 0.05)
+    return SitlVehicle(sim, f"udpout:127.0.0.1:{port}", seed=seed, **kw).start()
 
 
 def vehicle_port(vehicle: SitlVehicle) -> int:
@@ -68,9 +72,9 @@ def vehicle_port(vehicle: SitlVehicle) -> int:
     return port
 
 
-def fly(env: gym.Env, steps: int = STEPS, on_step=None) -> list[dict]:
+def fly(env: gym.Env, steps: int = STEPS, on_step=None, seed: int = 0) -> list[dict]:
     infos = []
-    _, info = env.reset(seed=0)
+    _, info = env.reset(seed=seed)
     for k in range(steps):
         if on_step is not None:
             on_step(k)
@@ -117,7 +121,8 @@ class Repeater(threading.Thread):
                 pass
 
 
-def test_a_replay_one_second_late_is_dropped_and_counted():
+@RUNS
+def test_a_replay_one_second_late_is_dropped_and_counted(seed):
     env = make_env()
     env_port = port_of(env)
     vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -145,11 +150,11 @@ def test_a_replay_one_second_late_is_dropped_and_counted():
 
     th = threading.Thread(target=proxy, daemon=True)
     th.start()
-    vehicle = serve(vehicle_side.getsockname()[1])
+    vehicle = serve(vehicle_side.getsockname()[1], seed=seed)
     try:
         backend = env.unwrapped.backend
         xs: list[float] = []
-        infos = fly(env, on_step=lambda k: xs.append(float(backend.local_position()[0])))
+        infos = fly(env, on_step=lambda k: xs.append(float(backend.local_position()[0])), seed=seed)
         assert infos[-1]["link"]["stale"] > 100  # every late copy refused
         assert not any(i["link_lost"] for i in infos)
         assert np.min(np.diff(xs)) > -0.3  # the estimate never jumped back (a late copy: ~2.5 m)
@@ -163,16 +168,17 @@ def test_a_replay_one_second_late_is_dropped_and_counted():
             s.close()
 
 
-def test_silent_distance_sensors_stop_the_reactive_shield():
+@RUNS
+def test_silent_distance_sensors_stop_the_reactive_shield(seed):
     env = make_env(shield="reactive")
-    vehicle = serve(port_of(env))
+    vehicle = serve(port_of(env), seed=seed)
 
     def silence(k):
         if k == 20:  # 1 s in, at ~4 m/s: the DISTANCE_SENSOR stream stops; heartbeats go on
             vehicle._interval[132] = -1.0
 
     try:
-        infos = fly(env, on_step=silence)
+        infos = fly(env, on_step=silence, seed=seed)
         last = infos[-1]
         assert not last["link_lost"] and not any(i["link_lost"] for i in infos)
         assert set(last["link"]["silent_sensors"]) == set(env.unwrapped.layout.names)
@@ -202,7 +208,8 @@ def test_reactive_stops_in_the_simulator_when_every_reading_drops_out():
         env.close()
 
 
-def test_a_foreign_vehicle_heard_first_is_ignored():
+@RUNS
+def test_a_foreign_vehicle_heard_first_is_ignored(seed):
     env = make_env()
     port = port_of(env)
     phantom = Peer(port, system=42)
@@ -217,9 +224,9 @@ def test_a_foreign_vehicle_heard_first_is_ignored():
     rogue = Repeater(0.05, talk)
     rogue.start()
     time.sleep(0.5)  # heard before the real vehicle exists
-    vehicle = serve(port)
+    vehicle = serve(port, seed=seed)
     try:
-        infos = fly(env)
+        infos = fly(env, seed=seed)
         assert infos[-1]["link"]["foreign_systems"] == [42] and infos[-1]["link"]["foreign"] > 50
         np.testing.assert_allclose(env.unwrapped.backend.local_position(), vehicle.truth.position, atol=0.3)
         no_contact(vehicle, infos)
@@ -230,9 +237,10 @@ def test_a_foreign_vehicle_heard_first_is_ignored():
         phantom.close()
 
 
-def test_nan_set_points_and_a_nan_disarm_in_the_air_are_refused():
+@RUNS
+def test_nan_set_points_and_a_nan_disarm_in_the_air_are_refused(seed):
     env = make_env()
-    vehicle = serve(port_of(env))
+    vehicle = serve(port_of(env), seed=seed)
     sitl_port = vehicle_port(vehicle)
     spoof = Peer(sitl_port, system=255, component=190)  # the ground station's own ids
     stranger = Peer(sitl_port, system=42)
@@ -249,7 +257,7 @@ def test_nan_set_points_and_a_nan_disarm_in_the_air_are_refused():
             spoof.mav.command_long_send(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)  # disarm, not forced
 
     try:
-        infos = fly(env, on_step=attack)
+        infos = fly(env, on_step=attack, seed=seed)
         link = infos[-1]["link"]
         assert link["armed"] and not link["disarmed_in_flight"]
         warnings = " | ".join(link["vehicle_warnings"])
@@ -265,7 +273,8 @@ def test_nan_set_points_and_a_nan_disarm_in_the_air_are_refused():
         stranger.close()
 
 
-def test_fifty_malformed_datagrams_a_second_cost_only_themselves():
+@RUNS
+def test_fifty_malformed_datagrams_a_second_cost_only_themselves(seed):
     env = make_env()
     port = port_of(env)
     junk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -276,9 +285,9 @@ def test_fifty_malformed_datagrams_a_second_cost_only_themselves():
 
     rogue = Repeater(0.02, spray)
     rogue.start()
-    vehicle = serve(port)
+    vehicle = serve(port, seed=seed)
     try:
-        infos = fly(env)
+        infos = fly(env, seed=seed)
         assert not any(i["link_lost"] for i in infos)
         assert infos[-1]["link"]["malformed"] > 200
         silent = sum(bool(i["link"]["silent_sensors"]) for i in infos[5:])
@@ -312,11 +321,12 @@ def test_an_unexpected_disarm_in_flight_truncates_the_episode():
         gcs.close()
 
 
-def test_signing_refuses_unsigned_commands_and_telemetry():
+@RUNS
+def test_signing_refuses_unsigned_commands_and_telemetry(seed):
     key = "correct horse battery staple"
     env = make_env(signing_key=key)
     port = port_of(env)
-    vehicle = serve(port, signing_key=key)
+    vehicle = serve(port, signing_key=key, seed=seed)
     sitl_port = vehicle_port(vehicle)
     forger = Peer(sitl_port, system=255, component=190)  # right ids, no key
     fake_vehicle = Peer(port, system=1)
@@ -329,7 +339,7 @@ def test_signing_refuses_unsigned_commands_and_telemetry():
             fake_vehicle.mav.distance_sensor_send(0, 20, 500, 500, 1, 0, 0, 255, 0.5, 0.5, [0, 0, 0, 0], 100)
 
     try:
-        infos = fly(env, on_step=forge)
+        infos = fly(env, on_step=forge, seed=seed)
         assert infos[-1]["link"]["unsigned"] >= 40
         assert vehicle.summary()["refused"]["unsigned"] >= 40
         no_contact(vehicle, infos)
