@@ -70,6 +70,7 @@ MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
 MSG_SET_MODE = 11
 # SYS_STATUS sensors: gyro, accel, mag, baro, GPS (the ideal estimator), laser/sonar ranging, AHRS, pre-arm.
 SENSORS_PRESENT = 1 | 2 | 4 | 8 | 32 | 256 | 0x200000 | 0x10000000
+GEOFENCE_OK = 0x100000
 # AUTOPILOT_VERSION capabilities: PARAM_FLOAT, COMMAND_INT, SET_POSITION_TARGET_LOCAL_NED, MAVLINK2.
 CAPABILITIES = 2 | 8 | 128 | 8192
 EARTH_RADIUS = 6378137.0
@@ -375,7 +376,8 @@ class SitlVehicle:
             mav.heartbeat_send(MAV_TYPE_QUADROTOR, int(firm.autopilot), base, custom, status)
         if self._due(1, now):
             s = SENSORS_PRESENT
-            mav.sys_status_send(s, s, s, 0, 65535, -1, -1, 0, 0, 0, 0, 0, 0)
+            # No geofence, so none breached: its health bit is set, as ArduPilot reports it.
+            mav.sys_status_send(s, s, s | GEOFENCE_OK, 0, 65535, -1, -1, 0, 0, 0, 0, 0, 0)
         if self._due(24, now):  # the ideal estimator's GNSS: a 3D fix, good geometry
             lat, lon, alt_mm = self._geodetic(truth.position)
             speed = int(round(math.hypot(*truth.velocity[:2]) * 100))
