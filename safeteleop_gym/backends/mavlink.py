@@ -696,7 +696,7 @@ class MavlinkBackend(StreamedSetpoint):
             self._command = np.zeros(4)
             self._disarmed_latched = False
             self._expect_armed = False
-            self.counters.__init__()
+            self.counters.reset()
             self._guard.foreign_systems.clear()
             if self._lost_latched:
                 # Start afresh: require the vehicle to be heard again, on its clock as it is now.

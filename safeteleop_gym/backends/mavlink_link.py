@@ -121,6 +121,10 @@ class LinkCounters:
     stale: int = 0
     """Packets older (by the sender's boot time) than the newest of their kind already taken."""
 
+    def reset(self) -> None:
+        """Count from zero again."""
+        self.malformed = self.unsigned = self.foreign = self.stale = 0
+
 
 def _is_udp(conn: Any) -> bool:
     return type(conn).__name__ == "mavudp"
