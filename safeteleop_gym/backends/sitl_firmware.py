@@ -307,11 +307,14 @@ class Firmware:
         return MAV_RESULT_TEMPORARILY_REJECTED if self.autopilot == Autopilot.PX4 else MAV_RESULT_FAILED
 
     def _arm_disarm(self, p1: float, p2: float, state: State) -> int:
-        if not math.isfinite(p1) or round(p1) not in (0, 1):
+        # PX4 rounds param1 and param2; ArduPilot takes exactly 1 or 0 and exactly 21196.
+        exact = self.autopilot == Autopilot.ARDUPILOT
+        arm = p1 if exact else (round(p1) if math.isfinite(p1) else math.nan)
+        if arm not in (0, 1):
             self.messages.append(f"Unsupported ARM_DISARM param: {p1}")
             return MAV_RESULT_UNSUPPORTED
-        forced = math.isfinite(p2) and round(p2) == FORCE_DISARM
-        if round(p1) == 1:
+        forced = (p2 if exact else (round(p2) if math.isfinite(p2) else math.nan)) == FORCE_DISARM
+        if arm == 1:
             if self.autopilot == Autopilot.GENERIC:  # armed, the generic vehicle follows set-points
                 self._behaviour = "follow"
             if self.armed:
