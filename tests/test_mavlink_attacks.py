@@ -159,10 +159,10 @@ def test_a_replay_one_second_late_is_dropped_and_counted(seed):
         backend = env.unwrapped.backend
         xs: list[float] = []
         infos = fly(env, on_step=lambda k: xs.append(float(backend.local_position()[0])), seed=seed)
+        no_contact(vehicle, infos)  # first: whatever else fails, was there contact?
         assert infos[-1]["link"]["stale"] > 100  # every late copy refused
         assert not any(i["link_lost"] for i in infos)
         assert np.min(np.diff(xs)) > -0.3  # the estimate never jumped back (a late copy: ~2.5 m)
-        no_contact(vehicle, infos)
     finally:
         stop.set()
         th.join(1.0)
@@ -183,12 +183,12 @@ def test_silent_distance_sensors_stop_the_reactive_shield(seed):
 
     try:
         infos = fly(env, on_step=silence, seed=seed)
+        no_contact(vehicle, infos)  # first: whatever else fails, was there contact?
         last = infos[-1]
         assert not last["link_lost"] and not any(i["link_lost"] for i in infos)
         assert set(last["link"]["silent_sensors"]) == set(env.unwrapped.layout.names)
         assert last["shield"]["level"] == "stop"
         assert vehicle.truth.position[0] < 12.0 and np.linalg.norm(vehicle.truth.velocity) < 0.3
-        no_contact(vehicle, infos)
     finally:
         vehicle.close()
         env.close()
@@ -231,10 +231,10 @@ def test_a_foreign_vehicle_heard_first_is_ignored(seed):
     vehicle = serve(port, seed=seed)
     try:
         infos = fly(env, seed=seed)
+        no_contact(vehicle, infos)  # first: whatever else fails, was there contact?
         assert infos[-1]["link"]["foreign_systems"] == [42] and infos[-1]["link"]["foreign"] > 50
         # The real vehicle's estimate (the phantom says 30 m away), up to the link's latency.
         np.testing.assert_allclose(env.unwrapped.backend.local_position(), vehicle.truth.position, atol=1.0)
-        no_contact(vehicle, infos)
     finally:
         rogue.halt.set()
         vehicle.close()
@@ -263,6 +263,7 @@ def test_nan_set_points_and_a_nan_disarm_in_the_air_are_refused(seed):
 
     try:
         infos = fly(env, on_step=attack, seed=seed)
+        no_contact(vehicle, infos)  # first: whatever else fails, was there contact?
         link = infos[-1]["link"]
         assert link["armed"] and not link["disarmed_in_flight"]
         warnings = " | ".join(link["vehicle_warnings"])
@@ -270,7 +271,6 @@ def test_nan_set_points_and_a_nan_disarm_in_the_air_are_refused(seed):
         summary = vehicle.summary()
         assert summary["refused"]["setpoints"] == 3 and summary["refused"]["foreign"] >= 3
         assert vehicle.firmware.armed
-        no_contact(vehicle, infos)
     finally:
         vehicle.close()
         env.close()
@@ -293,11 +293,11 @@ def test_fifty_malformed_datagrams_a_second_cost_only_themselves(seed):
     vehicle = serve(port, seed=seed)
     try:
         infos = fly(env, seed=seed)
+        no_contact(vehicle, infos)  # first: whatever else fails, was there contact?
         assert not any(i["link_lost"] for i in infos)
         assert infos[-1]["link"]["malformed"] > 200
         silent = sum(bool(i["link"]["silent_sensors"]) for i in infos[5:])
         assert silent <= len(infos) // 10  # real DISTANCE_SENSORs get through (a stalled machine aside)
-        no_contact(vehicle, infos)
     finally:
         rogue.halt.set()
         vehicle.close()
@@ -345,10 +345,10 @@ def test_signing_refuses_unsigned_commands_and_telemetry(seed):
 
     try:
         infos = fly(env, on_step=forge, seed=seed)
+        no_contact(vehicle, infos)  # first: whatever else fails, was there contact?
         assert len(infos) == STEPS
         assert infos[-1]["link"]["unsigned"] >= 20
         assert vehicle.summary()["refused"]["unsigned"] >= 20
-        no_contact(vehicle, infos)
     finally:
         vehicle.close()
         env.close()
