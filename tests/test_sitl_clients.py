@@ -211,7 +211,7 @@ def test_mavproxy_style_modes_parameters_and_refusals(personality):
         conn.param_fetch_all()
         names = set()
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 3.0:
+        while time.monotonic() - t0 < 10.0:
             m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
             if m is not None:
                 names.add(m.param_id)

@@ -239,7 +239,10 @@ class SitlVehicle:
                     self._ignored.add(src)
                     log.warning("sitl: ignoring system %d (the ground station is %d)", src, self.gcs_system)
                 continue
-            self._handle(msg, now)
+            try:
+                self._handle(msg, now)
+            except Exception:  # one odd message never stops the vehicle
+                log.exception("sitl: cannot handle %s", msg.get_type())
 
     def _handle(self, msg: Any, now: float) -> None:
         mtype = msg.get_type()
