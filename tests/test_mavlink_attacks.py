@@ -194,12 +194,14 @@ def test_silent_distance_sensors_stop_the_reactive_shield(seed):
         env.close()
 
 
-def test_reactive_stops_in_the_simulator_when_every_reading_drops_out():
+@pytest.mark.parametrize("shield", ["reactive", "px4", "fastslam"])
+def test_no_shield_flies_on_when_every_reading_drops_out_in_the_simulator(shield):
+    """A silent sonar is no data, never free space: with every reading lost no shield moves."""
     env = gym.make(
         "SafeTeleop/Quadrotor-v0",
         world="paper-wall",
         task="free",
-        shield="reactive",
+        shield=shield,
         faults={"sonar_dropout": 1.0},
     )
     try:
@@ -207,7 +209,7 @@ def test_reactive_stops_in_the_simulator_when_every_reading_drops_out():
         for _ in range(200):
             _, _, terminated, truncated, info = env.step(AHEAD)
             assert not info["collision"] and not terminated
-        assert info["shield"]["level"] == "stop" and info["position"][0] < 1.0
+        assert info["shield"]["overridden"] and info["position"][0] < 1.0
     finally:
         env.close()
 
