@@ -378,3 +378,20 @@ def test_sitl_command_prints_a_summary_on_sigterm():
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["steps"] >= 10 and summary["collisions"] == 0 and summary["gcs_heard"]
     assert summary["final_position"][0] > 0.1  # flew north = world +x
+
+
+def test_a_live_connection_goes_in_as_the_backend_not_in_gym_makes_arguments():
+    import gymnasium as gym
+
+    import safeteleop_gym  # noqa: F401 - registers the environment
+
+    conn = import_mavutil().mavlink_connection("udpin:127.0.0.1:0")
+    kw = dict(world="paper-wall", task="free", shield="fastslam")
+    try:
+        with pytest.raises(ConfigError, match=r"^backend_kwargs\.connection: .*backend=MavlinkBackend\("):
+            gym.make("SafeTeleop/Quadrotor-v0", backend="mavlink", backend_kwargs={"connection": conn}, **kw)
+        env = gym.make("SafeTeleop/Quadrotor-v0", backend=MavlinkBackend(connection=conn), **kw)
+        assert env.spec is not None and env.unwrapped.backend.conn is conn
+        env.close()
+    finally:
+        conn.close()
