@@ -208,10 +208,15 @@ def test_mavproxy_style_modes_parameters_and_refusals(personality):
         time.sleep(1.5)
         assert float(vehicle.truth.position[2]) < z0 - 0.4
         # Parameters, as MAVProxy's "param fetch" / "param set".
-        conn.param_fetch_all()
+        # A slow reader's UDP buffer overflows with telemetry and drops datagrams, so MAVProxy asks
+        # again for what has not come; so does this station, every 2 s.
         names = set()
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 10.0:
+        t0 = asked = time.monotonic()
+        conn.param_fetch_all()
+        while time.monotonic() - t0 < 20.0:
+            if time.monotonic() - asked > 2.0:
+                conn.param_fetch_all()
+                asked = time.monotonic()
             m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
             if m is not None:
                 names.add(m.param_id)
@@ -220,8 +225,14 @@ def test_mavproxy_style_modes_parameters_and_refusals(personality):
         assert len(names) == 5
         timeout_param = "COM_OF_LOSS_T" if personality == "px4" else "GUID_TIMEOUT"
         conn.param_set_send(timeout_param, 2.0)
-        m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2.0)
-        assert m.param_id == timeout_param and m.param_value == 2.0
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 10.0:  # skip the answers to the list's repeats
+            m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2.0)
+            if m is None:
+                conn.param_set_send(timeout_param, 2.0)
+            elif m.param_id == timeout_param and m.param_value == 2.0:
+                break
+        assert m is not None and m.param_id == timeout_param and m.param_value == 2.0
         # Message intervals.
         conn.mav.command_long_send(1, 1, 511, 0, 33, 1e6, 0, 0, 0, 0, 0)  # GLOBAL_POSITION_INT at 1 Hz
         assert gcs.ack(511) == 0

@@ -35,7 +35,8 @@ def names_a_field(msg: str, spec: Any) -> bool:
     if m is None:
         return False
     top = m.group("top")
-    return top in TOP or (isinstance(spec, dict) and top in map(str, spec))
+    # An odd key is quoted in the message (``' ': unknown field``).
+    return top in TOP or (isinstance(spec, dict) and (top in map(str, spec) or top in map(repr, spec)))
 
 
 KEY_CHARS = string.ascii_letters + string.digits + "_- "
