@@ -21,8 +21,10 @@ Rotor ``i`` at speed ``w_i`` gives thrust ``f_i = k_f w_i^2`` along body z and d
 
 Integration: semi-implicit Euler (velocities first, positions with the new velocities), the
 attitude by the exact quaternion exponential of the new body rate (then renormalised), the motor
-lag by its exact first-order discretisation. The controller runs every ``P_DECIMATION``
-substeps and holds its rotor commands in between:
+lag by its exact first-order discretisation. :func:`step` runs the onboard controller every
+``P_DECIMATION`` substeps and holds its rotor commands in between; :func:`step_motors` skips the
+controller and takes the rotor commands from an external autopilot instead (see there). The
+controller:
 
 1. velocity loop: ``a = K_v (v_cmd - v) + R D(R^T v_cmd) / m`` (drag feed-forward; its vertical
    part at the actual velocity ``v``) plus a vertical integrator ``K_i int (vz_cmd - vz) dt``, vertical
@@ -380,3 +382,47 @@ def step(state, command, dt, n_sub, p):
         state[S_YAW_SP] = _wrap(state[S_YAW_SP] + h * cmd[3])
         _substep(state, h, a_up, a_down, p, R)
     state[S_PHASE] = phase
+
+
+@numba.njit(cache=True)
+def motor_speed_commands(motors, p, state):
+    """Rotor speed commands ``state[S_ROTOR_CMD:]`` from normalised ESC inputs ``motors`` (4,).
+
+    The ESC model: rotor speed command ``w_cmd = clip(u, 0, 1) * w_max``, linear in the input
+    (0 stops the rotor, 1 is ``max_rotor_speed``); the thrust is then ``k_f w_max^2 u^2``.
+    """
+    w_max = p[P_W_MAX]
+    for i in range(4):
+        state[S_ROTOR_CMD + i] = _clip(motors[i], 0.0, 1.0) * w_max
+
+
+@numba.njit(cache=True)
+def step_motors(state, motors, dt, n_sub, p):
+    """Advance ``state`` in place by ``dt`` s in ``n_sub`` substeps with the rotors driven directly.
+
+    The motor-level input path: an external flight controller (an autopilot in the loop) sets the
+    four ESC inputs and the onboard velocity controller is bypassed; the rigid body, the motor lag
+    and the drag are those of :func:`step`.
+
+    Parameters
+    ----------
+    state : ndarray (S_SIZE,)
+        The vehicle state (layout ``S_*``), modified in place.
+    motors : ndarray (4,)
+        ESC inputs in [0, 1] (clipped), rotor order of ``params.py`` (front-right CCW, rear-left
+        CCW, front-left CW, rear-right CW): see :func:`motor_speed_commands`.
+    dt : float
+        Duration, s (> 0).
+    n_sub : int
+        Number of substeps (>= 1); each lasts ``dt / n_sub``.
+    p : ndarray (P_SIZE,)
+        Packed :class:`QuadrotorParams`.
+    """
+    h = dt / n_sub
+    a_up = 1.0 - math.exp(-h / p[P_TAU_UP])
+    a_down = 1.0 - math.exp(-h / p[P_TAU_DOWN])
+    motor_speed_commands(motors, p, state)
+    R = np.empty((3, 3))
+    for _ in range(n_sub):
+        _rotation(state, R)
+        _substep(state, h, a_up, a_down, p, R)

@@ -231,3 +231,16 @@ def step(state: np.ndarray, command: np.ndarray, dt: float, n_sub: int, p: np.nd
         state[S_YAW_SP] = wrap(state[S_YAW_SP] + h * cmd[3])
         substep(state, h, p)
     state[S_PHASE] = phase
+
+
+def motor_speed_commands(motors: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Rotor speed commands (4,) of ESC inputs ``motors``: ``clip(u, 0, 1) * w_max``."""
+    return np.clip(np.asarray(motors, dtype=np.float64), 0.0, 1.0) * p[P_W_MAX]
+
+
+def step_motors(state: np.ndarray, motors: np.ndarray, dt: float, n_sub: int, p: np.ndarray) -> None:
+    """Same contract as ``_kernels.step_motors``: the rigid body under directly commanded rotors."""
+    h = dt / n_sub
+    state[S_ROTOR_CMD : S_ROTOR_CMD + 4] = motor_speed_commands(motors, p)
+    for _ in range(n_sub):
+        substep(state, h, p)

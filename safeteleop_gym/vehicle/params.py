@@ -317,6 +317,15 @@ class QuadrotorParams:
         return math.sqrt(self.mass * self.gravity / (4.0 * self.motor_constant))
 
     @property
+    def hover_motor_input(self) -> float:
+        """ESC input in [0, 1] at which four rotors carry the weight (0.722 for the defaults).
+
+        The motor-level path maps an input ``u`` to the rotor speed ``u * max_rotor_speed``
+        (:meth:`Quadrotor.step_motors`), so this is ``hover_rotor_speed / max_rotor_speed``.
+        """
+        return self.hover_rotor_speed / self.max_rotor_speed
+
+    @property
     def max_horizontal_accel(self) -> float:
         """Largest horizontal acceleration the controller commands in level flight, m/s^2.
 

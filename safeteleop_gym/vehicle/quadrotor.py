@@ -147,6 +147,58 @@ class Quadrotor:
         n_sub = max(1, math.ceil(dt * self._params.physics_hz - 1e-9))
         k.step(self._state, cmd, dt, n_sub, self._p)
 
+    def step_motors(self, motors: Sequence[float] | np.ndarray, dt: float) -> None:
+        """Fly ``dt`` seconds with the four ESC inputs ``motors`` held, the onboard controller bypassed.
+
+        The motor-level input path for an external flight controller (an autopilot in the loop):
+        each input in [0, 1] (clipped) sets its rotor's speed command to ``input * max_rotor_speed``
+        (rotor order of :attr:`rotor_speeds`); the rigid body is integrated in
+        ``ceil(dt * physics_hz)`` substeps (``_kernels.step_motors``).
+
+        Raises
+        ------
+        ActionError
+            ``motors`` is not 4 finite numbers.
+        ValueError
+            ``dt`` is not a finite positive number.
+        """
+        try:
+            arr = np.asarray(motors, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ActionError(f"motors: expected 4 numbers (ESC inputs in [0, 1]), got {motors!r}") from None
+        if arr.shape != (4,):
+            raise ActionError(f"motors: expected shape (4,) (ESC inputs in [0, 1]), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ActionError(f"motors: must be finite, got {arr.tolist()}")
+        dt = _finite_scalar(dt, "dt")
+        if not dt > 0:
+            raise ValueError(f"dt: must be positive, got {dt!r}")
+        n_sub = max(1, math.ceil(dt * self._params.physics_hz - 1e-9))
+        k.step_motors(self._state, arr, dt, n_sub, self._p)
+
+    def stand(self, height: float) -> bool:
+        """The landing gear on a level floor: keep the centre of mass at or above ``height`` (m).
+
+        Below ``height`` the vehicle is lifted back to it and its downward velocity removed. While
+        it touches the floor and its rotors cannot lift it (total thrust at most the weight) it
+        stands: level with its heading kept, at rest, without body rates (the gear's friction).
+        Returns whether it touches the floor.
+        """
+        h = _finite_scalar(height, "height")
+        s = self._state
+        if s[k.S_POS + 2] > h + 1e-9:
+            return False
+        s[k.S_POS + 2] = h
+        s[k.S_VEL + 2] = max(s[k.S_VEL + 2], 0.0)
+        rotors = s[k.S_ROTOR : k.S_ROTOR + 4]
+        thrust = self._params.motor_constant * float(rotors @ rotors)
+        if thrust <= self._params.mass * self._params.gravity:
+            yaw = float(self.attitude[2])
+            s[k.S_VEL : k.S_VEL + 3] = 0.0
+            s[k.S_RATE : k.S_RATE + 3] = 0.0
+            s[k.S_QUAT : k.S_QUAT + 4] = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+        return True
+
     def resolve_contact(self, normal: Sequence[float] | np.ndarray, penetration: float) -> None:
         """Push the vehicle out of an obstacle and stop its motion into it.
 

@@ -385,3 +385,71 @@ def test_height_holds_while_pressed_against_a_wall_at_full_tilt():
         heights.append(quad.position[2])
     assert np.degrees(quad.tilt) > 25.0  # still pushing at (almost) full tilt
     assert np.max(np.abs(np.array(heights) - START[2])) < 0.1
+
+
+# --- the motor-level input path (an autopilot in the loop) ---------------------------------
+
+
+def test_hover_motor_input_holds_the_vehicle_still():
+    quad = Quadrotor()
+    quad.reset(START)
+    u = PARAMS.hover_motor_input
+    for _ in range(2000):  # 2 s at 1 kHz
+        quad.step_motors((u, u, u, u), 0.001)
+    assert np.allclose(quad.position, START, atol=1e-6)
+    assert np.allclose(quad.rotor_speeds, PARAMS.hover_rotor_speed)
+
+
+def test_motor_inputs_roll_pitch_yaw_and_climb_the_documented_way():
+    u = PARAMS.hover_motor_input
+    du = 0.02
+    # Rotors: 0 front-right CCW, 1 rear-left CCW, 2 front-left CW, 3 rear-right CW.
+    cases = {
+        "climb": ((u + du, u + du, u + du, u + du), lambda q: q.velocity[2] > 0.05),
+        # Rear rotors faster: nose down (positive pitch), accelerating forward.
+        "pitch": ((u - du, u + du, u - du, u + du), lambda q: q.body_rates[1] > 0.5),
+        # Left rotors faster: right side down (positive roll).
+        "roll": ((u - du, u + du, u + du, u - du), lambda q: q.body_rates[0] > 0.5),
+        # CW rotors faster: their reaction torque turns the body counter-clockwise (positive yaw).
+        "yaw": ((u - du, u - du, u + du, u + du), lambda q: q.body_rates[2] > 0.05),
+    }
+    for name, (motors, check) in cases.items():
+        quad = Quadrotor()
+        quad.reset(START)
+        for _ in range(300):
+            quad.step_motors(motors, 0.001)
+        assert check(quad), name
+
+
+def test_zero_motor_input_stops_the_rotors_and_the_vehicle_falls():
+    quad = Quadrotor()
+    quad.reset(START)
+    for _ in range(20):
+        quad.step_motors((0.0, -1.0, 0.0, 0.0), 0.01)  # below 0 is clipped to 0
+    assert quad.rotor_speeds.max() < 1.0
+    assert quad.velocity[2] < -1.0
+
+
+@pytest.mark.parametrize("motors", [(0.5, 0.5, 0.5), (0.5, np.nan, 0.5, 0.5), "four", None])
+def test_bad_motor_inputs_raise_action_error(motors):
+    quad = Quadrotor()
+    quad.reset(START)
+    with pytest.raises(ActionError, match="motors"):
+        quad.step_motors(motors, 0.001)
+
+
+def test_stand_holds_the_vehicle_on_the_floor_until_the_rotors_lift_it():
+    quad = Quadrotor()
+    quad.reset((0.0, 0.0, 0.1), yaw=1.0)
+    for _ in range(500):  # idle rotors: it stands, level, at rest, heading kept
+        quad.step_motors((0.2, 0.2, 0.2, 0.2), 0.002)
+        assert quad.stand(0.1)
+    assert quad.position[2] == pytest.approx(0.1)
+    assert np.allclose(quad.velocity, 0.0) and np.allclose(quad.attitude, [0.0, 0.0, 1.0])
+    u = PARAMS.hover_motor_input + 0.05
+    touching = []
+    for _ in range(500):  # above hover thrust: it lifts off and climbs
+        quad.step_motors((u, u, u, u), 0.002)
+        touching.append(quad.stand(0.1))
+    assert touching[0] and not touching[-1]
+    assert quad.position[2] > 0.3

@@ -42,6 +42,26 @@ def test_kernel_matches_reference(params):
     assert np.abs(fast[_kernels.S_VEL : _kernels.S_VEL + 3]).max() > 1.0  # it did move
 
 
+def test_motor_kernel_matches_reference():
+    params = QuadrotorParams()
+    p = params.packed
+    rng = np.random.default_rng(3)
+    fast = _start_state(params)
+    slow = fast.copy()
+    u_hover = params.hover_motor_input
+    # Inputs around hover with a spread that rolls, pitches and yaws the body hard, some outside
+    # [0, 1] (clipped), and a dt that is not a whole number of physics steps.
+    for i in range(40):
+        motors = u_hover + rng.uniform(-0.4, 0.4, 4)
+        dt = 1.0 / 1200.0 if i % 4 else 0.0031
+        n_sub = int(np.ceil(dt * params.physics_hz - 1e-9))
+        _kernels.step_motors(fast, motors, dt, n_sub, p)
+        _reference.step_motors(slow, motors, dt, n_sub, p)
+        np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9, err_msg=f"after step {i}")
+    rates = fast[_kernels.S_RATE : _kernels.S_RATE + 3]
+    assert np.abs(rates).max() > 0.1  # the spread did turn the body
+
+
 def test_clip_command_matches_reference():
     p = QuadrotorParams().packed
     rng = np.random.default_rng(5)
