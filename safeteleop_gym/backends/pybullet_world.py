@@ -227,7 +227,7 @@ class PyBulletWorld:
         return fraction, np.array([r[4] for r in res], dtype=np.float64).reshape(-1, 3)
 
     def closest(
-        self, position: np.ndarray, max_distance: float
+        self, position: np.ndarray, max_distance: float, *, floor: bool = True
     ) -> tuple[float, list[tuple[np.ndarray, float]]]:
         """Hull clearance at ``position`` and the contacts to resolve.
 
@@ -237,6 +237,8 @@ class PyBulletWorld:
             Centre of the hull sphere, world frame, m.
         max_distance : float
             Obstacles farther than this (hull surface to obstacle, m) are not looked at.
+        floor : bool
+            Count the floor as an obstacle (False: a vehicle standing on its gear is not in contact).
 
         Returns
         -------
@@ -248,11 +250,11 @@ class PyBulletWorld:
             towards the hull, and the signed distance.
         """
         near: list[tuple[np.ndarray, float]] = []
-        floor = float(position[2]) - self.floor_z - self.hull_radius
+        height = float(position[2]) - self.floor_z - self.hull_radius
         best = math.inf
-        if floor < max_distance:
-            near.append((np.array([0.0, 0.0, 1.0]), floor))
-            best = floor
+        if floor and height < max_distance:
+            near.append((np.array([0.0, 0.0, 1.0]), height))
+            best = height
         for body in self._obstacles:
             pts = p.getClosestPoints(
                 -1,

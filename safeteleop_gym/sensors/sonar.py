@@ -149,6 +149,11 @@ class SonarArray:
         """Boolean (n,): which sonars take a new reading in the frame at time ``t`` (s)."""
         return self._next <= t + _EPS_T
 
+    @property
+    def next_due(self) -> float:
+        """Time (s) of the earliest next reading: :meth:`due` is all False before it."""
+        return float(self._next.min()) - _EPS_T
+
     def rays_world(self, position: np.ndarray, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Start and end points (R, 3) of every ray in the world frame.
 

@@ -426,3 +426,33 @@ def step_motors(state, motors, dt, n_sub, p):
     for _ in range(n_sub):
         _rotation(state, R)
         _substep(state, h, a_up, a_down, p, R)
+
+
+@numba.njit(cache=True)
+def stand(state, height, p):
+    """The landing gear on a level floor; returns whether the vehicle touches it.
+
+    Below ``height`` (m) the centre of mass is lifted back to it and the downward velocity removed.
+    Touching with a total rotor thrust of at most the weight, the vehicle stands: level with its
+    heading (Z-Y-X yaw) kept, at rest, without body rates.
+    """
+    if state[S_POS + 2] > height + 1e-9:
+        return False
+    state[S_POS + 2] = height
+    if state[S_VEL + 2] < 0.0:
+        state[S_VEL + 2] = 0.0
+    thrust = 0.0
+    for i in range(4):
+        w = state[S_ROTOR + i]
+        thrust += p[P_KF] * w * w
+    if thrust <= p[P_MASS] * p[P_GRAVITY]:
+        qw, qx, qy, qz = state[S_QUAT], state[S_QUAT + 1], state[S_QUAT + 2], state[S_QUAT + 3]
+        yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz))
+        for a in range(3):
+            state[S_VEL + a] = 0.0
+            state[S_RATE + a] = 0.0
+        state[S_QUAT] = math.cos(0.5 * yaw)
+        state[S_QUAT + 1] = 0.0
+        state[S_QUAT + 2] = 0.0
+        state[S_QUAT + 3] = math.sin(0.5 * yaw)
+    return True

@@ -244,3 +244,19 @@ def step_motors(state: np.ndarray, motors: np.ndarray, dt: float, n_sub: int, p:
     state[S_ROTOR_CMD : S_ROTOR_CMD + 4] = motor_speed_commands(motors, p)
     for _ in range(n_sub):
         substep(state, h, p)
+
+
+def stand(state: np.ndarray, height: float, p: np.ndarray) -> bool:
+    """Same contract as ``_kernels.stand``: the landing gear on a level floor at ``height``."""
+    if state[S_POS + 2] > height + 1e-9:
+        return False
+    state[S_POS + 2] = height
+    state[S_VEL + 2] = max(state[S_VEL + 2], 0.0)
+    rotors = state[S_ROTOR : S_ROTOR + 4]
+    if p[P_KF] * rotors @ rotors <= p[P_MASS] * p[P_GRAVITY]:
+        R = rotation(state[S_QUAT : S_QUAT + 4])
+        yaw = np.arctan2(R[1, 0], R[0, 0])
+        state[S_VEL : S_VEL + 3] = 0.0
+        state[S_RATE : S_RATE + 3] = 0.0
+        state[S_QUAT : S_QUAT + 4] = (np.cos(0.5 * yaw), 0.0, 0.0, np.sin(0.5 * yaw))
+    return True

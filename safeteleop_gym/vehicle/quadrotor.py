@@ -92,10 +92,13 @@ class Quadrotor:
         position: Sequence[float] | np.ndarray,
         yaw: float = 0.0,
         velocity: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
+        *,
+        rotors_spinning: bool = True,
     ) -> None:
         """Place the vehicle level at ``position`` (m) with heading ``yaw`` (rad) and ``velocity`` (m/s).
 
-        Body rates are zero, the rotors spin at the hover speed, the yaw set-point is ``yaw``.
+        Body rates are zero, the rotors spin at the hover speed (at rest with ``rotors_spinning``
+        False: a vehicle standing unarmed), the yaw set-point is ``yaw``.
         """
         pos = _vector3(position, "position")
         vel = _vector3(velocity, "velocity")
@@ -106,7 +109,7 @@ class Quadrotor:
         s[k.S_VEL : k.S_VEL + 3] = vel
         s[k.S_QUAT] = math.cos(0.5 * yaw)
         s[k.S_QUAT + 3] = math.sin(0.5 * yaw)
-        w_hover = self._params.hover_rotor_speed
+        w_hover = self._params.hover_rotor_speed if rotors_spinning else 0.0
         s[k.S_ROTOR : k.S_ROTOR + 4] = w_hover
         s[k.S_ROTOR_CMD : k.S_ROTOR_CMD + 4] = w_hover
         s[k.S_YAW_SP] = math.remainder(yaw, 2.0 * math.pi)
@@ -182,22 +185,9 @@ class Quadrotor:
         Below ``height`` the vehicle is lifted back to it and its downward velocity removed. While
         it touches the floor and its rotors cannot lift it (total thrust at most the weight) it
         stands: level with its heading kept, at rest, without body rates (the gear's friction).
-        Returns whether it touches the floor.
+        Returns whether it touches the floor (``_kernels.stand``).
         """
-        h = _finite_scalar(height, "height")
-        s = self._state
-        if s[k.S_POS + 2] > h + 1e-9:
-            return False
-        s[k.S_POS + 2] = h
-        s[k.S_VEL + 2] = max(s[k.S_VEL + 2], 0.0)
-        rotors = s[k.S_ROTOR : k.S_ROTOR + 4]
-        thrust = self._params.motor_constant * float(rotors @ rotors)
-        if thrust <= self._params.mass * self._params.gravity:
-            yaw = float(self.attitude[2])
-            s[k.S_VEL : k.S_VEL + 3] = 0.0
-            s[k.S_RATE : k.S_RATE + 3] = 0.0
-            s[k.S_QUAT : k.S_QUAT + 4] = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
-        return True
+        return bool(k.stand(self._state, _finite_scalar(height, "height"), self._p))
 
     def resolve_contact(self, normal: Sequence[float] | np.ndarray, penetration: float) -> None:
         """Push the vehicle out of an obstacle and stop its motion into it.
@@ -220,6 +210,11 @@ class Quadrotor:
         v_n = float(vel @ n)
         if v_n < 0.0:
             vel -= v_n * n
+
+    @property
+    def state(self) -> np.ndarray:
+        """The live state array (layout ``_kernels.S_*``), for kernels that advance it in place."""
+        return self._state
 
     # --- read-only views of the state (copies) ----------------------------------------------
 
