@@ -612,10 +612,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY",
         help="MAVLink 2 signing: a passphrase (SHA-256, as MAVProxy) or 64 hex digits",
     )
+    parser.add_argument(
+        "--autopilot",
+        choices=("project", "ardupilot"),
+        default="project",
+        help="project: this simulator serves MAVLink itself (default); ardupilot: a genuine ArduCopter "
+        "SITL flies in the world, this simulator as its physics",
+    )
+    from safeteleop_gym.backends.ardupilot import cli as ardupilot_cli
+
+    ardupilot_cli.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Serve the simulator until interrupted; print the ground-truth summary as one JSON line."""
+    if args.autopilot == "ardupilot":
+        from safeteleop_gym.backends.ardupilot import cli as ardupilot_cli
+
+        return ardupilot_cli.run(args)
     from safeteleop_gym.backends.sim import SimBackend
 
     world: Any = args.world

@@ -33,6 +33,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from safeteleop_gym.backends.ardupilot.braking import GuidedBraking
 from safeteleop_gym.backends.ardupilot.bridge import JsonBridge
 from safeteleop_gym.backends.ardupilot.parameters import copter_parameters, write_parameter_file
 from safeteleop_gym.backends.ardupilot.physics import MotorPhysics
@@ -110,6 +111,8 @@ class ArduCopterSitl:
         ArduPilot's own obstacle avoidance on (``PRX1_TYPE 4``, ``AVOID_ENABLE 2``).
     avoid_margin, avoid_behave
         ``AVOID_MARGIN`` (m) and ``AVOID_BEHAVE`` (0 slide, 1 stop) with ``avoidance``.
+    braking : GuidedBraking, optional
+        GUIDED's acceleration and jerk limits and the stopping model (:attr:`braking`, for shields).
     parameters : mapping, optional
         Further ``{NAME: value}`` parameters, applied last.
     boot_speedup : float
@@ -128,6 +131,7 @@ class ArduCopterSitl:
         avoidance: bool = False,
         avoid_margin: float = 1.0,
         avoid_behave: int = 0,
+        braking: GuidedBraking | None = None,
         parameters: Mapping[str, float] | None = None,
         boot_speedup: float = 4.0,
         physics_hz: int = 800,
@@ -140,12 +144,21 @@ class ArduCopterSitl:
         self.serial0 = serial_device(mavlink)
         self.mavlink = mavlink
         self.physics = MotorPhysics(world, sensors, seed=seed)
+        self.braking = (
+            braking
+            if braking is not None
+            else GuidedBraking(
+                hull_radius=self.physics.params.hull_radius, max_yaw_rate=self.physics.params.max_yaw_rate
+            )
+        )
+        """The stopping model of the autopilot-flown vehicle: give it to a shield as ``vehicle``."""
         self.parameters = copter_parameters(
             self.physics.params,
             self.physics.layout,
             avoidance=avoidance,
             avoid_margin=avoid_margin,
             avoid_behave=avoid_behave,
+            braking=self.braking,
             physics_hz=physics_hz,
         )
         self.parameters["MAV2_EXTRA3"] = 2  # EKF_STATUS_REPORT on the monitor port (SERIAL1)

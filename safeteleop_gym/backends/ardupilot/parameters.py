@@ -15,6 +15,10 @@ Frame and motors
     thrust ``f_max s_min^2``. ``MOT_THST_HOVER`` is the hover thrust on the same scale:
     ``(u_h^2 - s_min^2) / (s_max^2 - s_min^2)`` with ``u_h`` = ``hover_motor_input`` (0.566).
     Voltage compensation is off (``MOT_BAT_VOLT_MAX 0``): the simulated battery does not sag.
+Guided flight
+    ``ANGLE_MAX`` the airframe's tilt limit; ``WPNAV_ACCEL`` and ``PSC_JERK_XY`` how hard GUIDED
+    may change velocity, from a :class:`~safeteleop_gym.backends.ardupilot.braking.GuidedBraking`
+    (which is also the stopping model a shield should be given).
 Rangefinders
     One per sonar, instance ``n`` reading the JSON field ``rng_n``: ``RNGFNDn_TYPE 100``,
     ``RNGFNDn_ORIENT`` the sonar's boresight as an ArduPilot rotation (0-7 the 45-degree yaw
@@ -38,6 +42,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from safeteleop_gym.backends import mavlink_frames as mf
+from safeteleop_gym.backends.ardupilot.braking import GuidedBraking
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.sensor_frame import SensorLayout
 from safeteleop_gym.vehicle import QuadrotorParams
@@ -50,7 +55,7 @@ SPIN_ARM = 0.10
 """``MOT_SPIN_ARM``: ArduPilot's default output when armed and idle."""
 PWM_MIN, PWM_MAX = 1000, 2000
 ARDUPILOT_ORIENTATIONS = (0, 1, 2, 3, 4, 5, 6, 7, 24, 25)
-"""Rangefinder orientations used here: ``ROTATION_NONE`` .. ``YAW_315``, ``PITCH_90`` (up), ``PITCH_270`` (down)."""
+"""Rangefinder rotations used here: ``NONE`` .. ``YAW_315``, ``PITCH_90`` (up), ``PITCH_270`` (down)."""
 HORIZONTAL_ORIENTATIONS = (0, 1, 2, 3, 4, 5, 6, 7)
 
 
@@ -90,6 +95,7 @@ def copter_parameters(
     avoidance: bool = False,
     avoid_margin: float = 1.0,
     avoid_behave: int = 0,
+    braking: GuidedBraking | None = None,
     stream_hz: float = 20.0,
     physics_hz: int = 800,
 ) -> dict[str, float]:
@@ -107,6 +113,10 @@ def copter_parameters(
         ``AVOID_MARGIN``, m: the distance ArduPilot keeps from obstacles.
     avoid_behave : int
         ``AVOID_BEHAVE``: 0 slide along obstacles, 1 stop.
+    braking : GuidedBraking, optional
+        GUIDED's acceleration and jerk limits (``WPNAV_ACCEL``, ``PSC_JERK_XY``); the defaults of
+        :class:`GuidedBraking` when omitted. The acceleration must stay within the airframe's
+        tilt-limited ``max_horizontal_accel``.
     stream_hz : float
         Telemetry rate on the ground-station port, Hz.
     physics_hz : int
@@ -116,6 +126,12 @@ def copter_parameters(
         raise ConfigError(f"avoid_margin: must be a positive number of metres, got {avoid_margin!r}")
     if avoid_behave not in (0, 1):
         raise ConfigError(f"avoid_behave: must be 0 (slide) or 1 (stop), got {avoid_behave!r}")
+    braking = braking if braking is not None else GuidedBraking()
+    if braking.accel > params.max_horizontal_accel:
+        raise ConfigError(
+            f"braking.accel: {braking.accel:g} m/s^2 exceeds what the airframe can do "
+            f"({params.max_horizontal_accel:.2f} m/s^2 at its tilt limit)"
+        )
     if not physics_hz >= 400:
         raise ConfigError(f"physics_hz: must be at least ArduCopter's 400 Hz loop, got {physics_hz!r}")
     p: dict[str, float] = {
@@ -130,6 +146,9 @@ def copter_parameters(
         "MOT_THST_HOVER": round(hover_thrust(params), 4),
         "MOT_BAT_VOLT_MAX": 0,
         "SIM_RATE_HZ": int(physics_hz),
+        "ANGLE_MAX": round(math.degrees(params.max_tilt) * 100.0),
+        "WPNAV_ACCEL": round(braking.accel * 100.0),
+        "PSC_JERK_XY": braking.jerk,
     }
     horizontal = False
     for i in range(layout.n):
