@@ -141,6 +141,19 @@ class MotorPhysics:
         self._sense_rangefinders()
         _kernels.measure(self.vehicle.state, self._v_before, 1.0, self.home, self._g, self.readings)
 
+    def place(self, position, yaw: float = 0.0, velocity=(0.0, 0.0, 0.0)) -> None:
+        """Put the vehicle at ``position`` (world, m) with ``yaw`` and ``velocity``, rotors at hover.
+
+        For tests and studies that start in the air; the clearance is queried anew and the sonars
+        read at the next tick.
+        """
+        self.vehicle.reset(position, yaw, velocity)
+        self._clearance = self._query()
+        self._travel = 0.0
+        self._v_before[:] = self.vehicle.velocity
+        self.sonars.reset()  # every sonar due at once
+        self._next_sense = self.t
+
     # --- one tick ------------------------------------------------------------------------------
 
     def step(self, pwm: np.ndarray, dt: float) -> bytes:

@@ -127,3 +127,17 @@ def test_params_are_frozen_and_replaceable():
     heavier = dataclasses.replace(params, mass=1.2)
     assert heavier.packed[_kernels.P_MASS] == 1.2
     assert params == QuadrotorParams() and hash(params) == hash(QuadrotorParams())
+
+
+def test_stand_kernel_matches_reference():
+    params = QuadrotorParams()
+    p = params.packed
+    for rotor_speed, height in ((300.0, 2.5), (1000.0, 2.5), (300.0, 1.0)):  # idle, lifting, above the floor
+        fast = _start_state(params)
+        fast[_kernels.S_QUAT : _kernels.S_QUAT + 4] = (0.9, 0.1, -0.2, 0.3) / np.linalg.norm(
+            (0.9, 0.1, -0.2, 0.3)
+        )
+        fast[_kernels.S_ROTOR : _kernels.S_ROTOR + 4] = rotor_speed
+        slow = fast.copy()
+        assert _kernels.stand(fast, height, p) == _reference.stand(slow, height, p)
+        np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
