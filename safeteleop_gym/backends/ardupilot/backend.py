@@ -58,7 +58,7 @@ class ArduPilotSitlBackend:
         render_mode: str | None = None,
         *,
         avoidance: bool = False,
-        avoid_margin: float = 1.0,
+        avoid_margin: float = 0.5,
         avoid_behave: int = 0,
         braking: GuidedBraking | None = None,
         parameters: Mapping[str, float] | None = None,

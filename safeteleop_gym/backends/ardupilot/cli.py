@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="ArduPilot's own obstacle avoidance on (PRX1_TYPE 4 from the sonars, AVOID_ENABLE 2)",
     )
-    group.add_argument("--avoid-margin", type=float, default=1.0, help="AVOID_MARGIN, m (default 1)")
+    group.add_argument("--avoid-margin", type=float, default=0.5, help="AVOID_MARGIN, m (default 0.5)")
     group.add_argument("--log-dir", metavar="DIR", help="copy the autopilot's dataflash logs here on exit")
     group.add_argument(
         "--boot-speedup", type=float, default=8.0, help="simulation speed-up until ready (default 8)"

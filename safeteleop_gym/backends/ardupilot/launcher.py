@@ -129,7 +129,7 @@ class ArduCopterSitl:
         mavlink: str = "udpout:127.0.0.1:14550",
         binary: str | os.PathLike | None = None,
         avoidance: bool = False,
-        avoid_margin: float = 1.0,
+        avoid_margin: float = 0.5,
         avoid_behave: int = 0,
         braking: GuidedBraking | None = None,
         parameters: Mapping[str, float] | None = None,

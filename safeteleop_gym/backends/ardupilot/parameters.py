@@ -26,8 +26,10 @@ Rangefinders
     ``RNGFNDn_MAX`` in metres, ``RNGFNDn_POS_X/Y/Z`` the mounting point (FRD, m).
 Avoidance (``avoidance=True``)
     ``PRX1_TYPE 4``: the horizontal rangefinders become a proximity sensor; ``AVOID_ENABLE 2``
-    (proximity), ``AVOID_MARGIN`` (m, hull surface... as ArduPilot measures it: from the sensor),
-    ``AVOID_BEHAVE`` (0 slide, 1 stop). Off: ``PRX1_TYPE 0``.
+    (proximity), ``AVOID_MARGIN`` (m, from the sensor, as ArduPilot measures it), ``AVOID_BEHAVE``
+    (0 slide, 1 stop). Off: ``PRX1_TYPE 0``. ``PRX_IGN_GND`` stays 0 (ArduPilot's default): it
+    judges an echo's height from the sonar's mounting, so at a cruise pitch it takes the wall ahead
+    for ground (see docs/hardware.md).
 Telemetry
     The GCS port (SERIAL0, the first MAVLink channel: ``MAV1_*``, called ``SR0_*`` before
     ArduPilot 4.7) streams what the MAVLink backend reads at ``stream_hz``: ATTITUDE
@@ -93,7 +95,7 @@ def copter_parameters(
     layout: SensorLayout,
     *,
     avoidance: bool = False,
-    avoid_margin: float = 1.0,
+    avoid_margin: float = 0.5,
     avoid_behave: int = 0,
     braking: GuidedBraking | None = None,
     stream_hz: float = 20.0,
