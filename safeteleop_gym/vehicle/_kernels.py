@@ -335,6 +335,12 @@ def _substep(s, h, a_up, a_down, p, R):
 
 
 @numba.njit(cache=True)
+def _lag_factors(h, p):
+    """Motor-lag update factors ``1 - exp(-h / tau)`` over a substep ``h``: spinning up, down."""
+    return 1.0 - math.exp(-h / p[P_TAU_UP]), 1.0 - math.exp(-h / p[P_TAU_DOWN])
+
+
+@numba.njit(cache=True)
 def clip_command(command, p, out):
     """Clip ``(vx, vy, vz, yaw_rate)`` to the speed limits into ``out`` (horizontal by its norm)."""
     vx, vy = command[0], command[1]
@@ -367,8 +373,7 @@ def step(state, command, dt, n_sub, p):
         Packed :class:`QuadrotorParams`.
     """
     h = dt / n_sub
-    a_up = 1.0 - math.exp(-h / p[P_TAU_UP])
-    a_down = 1.0 - math.exp(-h / p[P_TAU_DOWN])
+    a_up, a_down = _lag_factors(h, p)
     cmd = np.empty(4)
     clip_command(command, p, cmd)
     R = np.empty((3, 3))
@@ -419,8 +424,7 @@ def step_motors(state, motors, dt, n_sub, p):
         Packed :class:`QuadrotorParams`.
     """
     h = dt / n_sub
-    a_up = 1.0 - math.exp(-h / p[P_TAU_UP])
-    a_down = 1.0 - math.exp(-h / p[P_TAU_DOWN])
+    a_up, a_down = _lag_factors(h, p)
     motor_speed_commands(motors, p, state)
     R = np.empty((3, 3))
     for _ in range(n_sub):
@@ -447,7 +451,7 @@ def stand(state, height, p):
         thrust += p[P_KF] * w * w
     if thrust <= p[P_MASS] * p[P_GRAVITY]:
         qw, qx, qy, qz = state[S_QUAT], state[S_QUAT + 1], state[S_QUAT + 2], state[S_QUAT + 3]
-        yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz))
+        yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))  # R[1, 0], R[0, 0]
         for a in range(3):
             state[S_VEL + a] = 0.0
             state[S_RATE + a] = 0.0

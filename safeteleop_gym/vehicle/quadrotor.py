@@ -28,16 +28,24 @@ from safeteleop_gym.vehicle import _kernels as k
 from safeteleop_gym.vehicle.params import QuadrotorParams
 
 
-def _vector3(value, name: str) -> np.ndarray:
+def _finite_array(
+    value, n: int, name: str, error: type[ValueError] = ValueError, what: str = ""
+) -> np.ndarray:
+    """``value`` as a float array of ``n`` finite numbers, else ``error`` naming ``name``."""
+    what = f" ({what})" if what else ""
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be 3 numbers, got {value!r}") from None
-    if arr.shape != (3,):
-        raise ValueError(f"{name}: expected shape (3,), got {arr.shape}")
+        raise error(f"{name}: must be {n} numbers{what}, got {value!r}") from None
+    if arr.shape != (n,):
+        raise error(f"{name}: expected shape ({n},){what}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: must be finite, got {arr.tolist()}")
+        raise error(f"{name}: must be finite, got {arr.tolist()}")
     return arr
+
+
+def _vector3(value, name: str) -> np.ndarray:
+    return _finite_array(value, 3, name)
 
 
 def _finite_scalar(value, name: str) -> float:
@@ -165,14 +173,7 @@ class Quadrotor:
         ValueError
             ``dt`` is not a finite positive number.
         """
-        try:
-            arr = np.asarray(motors, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ActionError(f"motors: expected 4 numbers (ESC inputs in [0, 1]), got {motors!r}") from None
-        if arr.shape != (4,):
-            raise ActionError(f"motors: expected shape (4,) (ESC inputs in [0, 1]), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ActionError(f"motors: must be finite, got {arr.tolist()}")
+        arr = _finite_array(motors, 4, "motors", ActionError, "ESC inputs in [0, 1]")
         dt = _finite_scalar(dt, "dt")
         if not dt > 0:
             raise ValueError(f"dt: must be positive, got {dt!r}")

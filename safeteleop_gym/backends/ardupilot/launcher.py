@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 import os
 import shutil
+import socket
 import subprocess
 import tempfile
 import time
@@ -252,16 +253,20 @@ class ArduCopterSitl:
 
         mavutil = import_mavutil()
         deadline = time.monotonic() + timeout
-        while self._monitor is None:
+        port = MONITOR_BASE_PORT + 10 * (self.instance or 0)
+        while True:  # the port opens a moment after the process starts
             self._check_alive()
             try:
-                self._monitor = mavutil.mavlink_connection(
-                    self.monitor_url, source_system=254, source_component=191, autoreconnect=True
-                )
+                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+                break
             except OSError:
                 if time.monotonic() > deadline:
                     raise BackendError(f"cannot reach the autopilot on {self.monitor_url}") from None
                 time.sleep(0.2)
+        if self._monitor is None:
+            self._monitor = mavutil.mavlink_connection(
+                self.monitor_url, source_system=254, source_component=191
+            )
         ekf_ok = prearm_ok = False
         while not (ekf_ok and prearm_ok):
             self._check_alive()
