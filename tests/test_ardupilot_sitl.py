@@ -32,6 +32,7 @@ import numpy as np
 import pytest
 
 import safeteleop_gym  # noqa: F401 - registers the environment
+from safeteleop_gym.backends.ardupilot.backend import LINK_DEFAULTS
 from safeteleop_gym.backends.ardupilot.braking import GuidedBraking
 from safeteleop_gym.backends.ardupilot.launcher import find_binary
 
@@ -85,7 +86,8 @@ def test_ardupilot_sitl_fastslam_stops_before_the_wall_and_lands(tmp_path):
         shield="fastslam",
         shield_kwargs={"vehicle": GuidedBraking()},
         backend="mavlink",
-        backend_kwargs={"url": "udpin:127.0.0.1:0", "connect_timeout": 60.0, "takeoff_altitude": 1.5},
+        # A lock-step SITL on a loaded machine may pause for a moment (the vehicle with it): 2 s.
+        backend_kwargs={"url": "udpin:127.0.0.1:0", "takeoff_altitude": 1.5, **LINK_DEFAULTS},
     )
     port = env.unwrapped.backend.conn.port.getsockname()[1]
     cmd = [

@@ -1,8 +1,9 @@
 """``backend="ardupilot-sitl"``: the env flies a genuine ArduCopter SITL in its own world, with ground truth.
 
 :class:`ArduPilotSitlBackend` composes what a user would run by hand: on every ``reset`` it boots
-a fresh :class:`~safeteleop_gym.backends.ardupilot.launcher.ArduCopterSitl` in the env's world
-(the seed realizes a procedural world and seeds the sonar noise), connects the MAVLink backend
+a fresh :class:`~safeteleop_gym.backends.ardupilot.launcher.ArduCopterSitl` in the env's world,
+in a process of its own (:class:`~safeteleop_gym.backends.ardupilot.process.SitlProcess`; the seed
+realizes a procedural world and seeds the sonar noise), connects the MAVLink backend
 to it, arms and takes off to the world's start height in GUIDED, and from then on every command
 goes over MAVLink to the autopilot, which flies the simulator's vehicle at its motors. Unlike
 ``backend="mavlink"``, the env's ``info`` carries the physics' ground truth (``collision``,
@@ -23,13 +24,18 @@ from typing import Any
 import numpy as np
 
 from safeteleop_gym.backends.ardupilot.braking import GuidedBraking
-from safeteleop_gym.backends.ardupilot.launcher import ArduCopterSitl
+from safeteleop_gym.backends.ardupilot.physics import realize
+from safeteleop_gym.backends.ardupilot.process import SitlProcess
 from safeteleop_gym.backends.base import GroundTruth
 from safeteleop_gym.errors import BackendError, ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame
 from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.vehicle import QuadrotorParams
 from safeteleop_gym.worlds import load_world
+
+LINK_DEFAULTS = {"connect_timeout": 60.0, "link_timeout": 2.0}
+"""MAVLink backend settings for a simulated autopilot: on a loaded machine the lock-step pair can
+stall for a moment, and then the vehicle stalls with it, so a 2 s silence is no danger here."""
 
 
 class ArduPilotSitlBackend:
@@ -40,13 +46,14 @@ class ArduPilotSitlBackend:
     world, sensors, dt, max_speed, render_mode
         From the environment (``render_mode`` is not supported: the autopilot has no camera).
     avoidance, avoid_margin, avoid_behave, braking, parameters, binary, boot_speedup
-        Passed to :class:`ArduCopterSitl`.
+        Passed to :class:`~safeteleop_gym.backends.ardupilot.launcher.ArduCopterSitl`.
     log_dir : path, optional
         Where each episode's dataflash log is kept (``episode-NNN/`` inside it).
     ready_timeout : float
         Wall-clock seconds the boot may take.
     mavlink_kwargs : mapping, optional
-        Further arguments of :class:`~safeteleop_gym.backends.mavlink.MavlinkBackend`.
+        Further arguments of :class:`~safeteleop_gym.backends.mavlink.MavlinkBackend` (over
+        :data:`LINK_DEFAULTS`).
     """
 
     def __init__(
@@ -95,7 +102,7 @@ class ArduPilotSitlBackend:
         self.log_dir = None if log_dir is None else Path(log_dir)
         self.ready_timeout = float(ready_timeout)
         self._mavlink_kwargs = dict(mavlink_kwargs or {})
-        self.sitl: ArduCopterSitl | None = None
+        self.sitl: SitlProcess | None = None
         self.link: Any = None
         self.episodes = 0
         self.summaries: list[dict[str, Any]] = []
@@ -110,25 +117,20 @@ class ArduPilotSitlBackend:
         self._end_episode()
         log_dir = None if self.log_dir is None else self.log_dir / f"episode-{self.episodes:03d}"
         self.episodes += 1
+        self.world, _ = realize(self.template, seed)  # what the autopilot's physics flies in
         link = MavlinkBackend(
-            "udpin:127.0.0.1:0", layout=self.layout, dt=self.dt, connect_timeout=60.0, **self._mavlink_kwargs
+            "udpin:127.0.0.1:0", layout=self.layout, dt=self.dt, **{**LINK_DEFAULTS, **self._mavlink_kwargs}
         )
+        self.link = link
         port = link.conn.port.getsockname()[1]
-        try:
-            sitl = ArduCopterSitl(
-                self.template, self.sensors, mavlink=f"udpout:127.0.0.1:{port}", seed=seed, log_dir=log_dir,
-                **self._sitl_kwargs,
-            )  # fmt: skip
-        except Exception:
-            link.close()
-            raise
-        self.sitl, self.link = sitl, link
-        self.world = sitl.physics.world
-        sitl.start()
-        sitl.wait_ready(self.ready_timeout)
-        link.takeoff_altitude = sitl.physics.takeoff_height
+        self.sitl = SitlProcess(
+            world=self.template, sensors=self.sensors, mavlink=f"udpout:127.0.0.1:{port}", seed=seed,
+            log_dir=log_dir, **self._sitl_kwargs,
+        )  # fmt: skip
+        self.sitl.wait_ready(self.ready_timeout)
+        link.takeoff_altitude = float(self.world.start.position[2] - self.world.floor_z)
         frame = link.reset()
-        sitl.bridge.ground_truth()  # the episode's contact and clearance start after take-off
+        self.sitl.ground_truth()  # the episode's contact and clearance start after take-off
         return frame
 
     def send_command(self, command: np.ndarray) -> None:
@@ -141,9 +143,7 @@ class ArduPilotSitlBackend:
 
     def ground_truth(self) -> GroundTruth | None:
         """The physics' true state, with contact and clearance since the previous call."""
-        if self.sitl is None or self.sitl.bridge is None:
-            return None
-        return self.sitl.bridge.ground_truth()
+        return None if self.sitl is None else self.sitl.ground_truth()
 
     @property
     def link_lost(self) -> bool:
@@ -167,5 +167,4 @@ class ArduPilotSitlBackend:
             self.link = None
         if self.sitl is not None:
             self.summaries.append(self.sitl.stop())
-            self.sitl.close()
             self.sitl = None

@@ -23,9 +23,11 @@ ArduPilot's own copter defaults (``copter.parm``) are read from beside the binar
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import tempfile
@@ -52,6 +54,18 @@ EKF_READY = 1 | 2 | 4 | 8 | 16 | 32
 EKF_CONST_POS_MODE = 128
 EKF_UNINITIALIZED = 1024
 MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
+
+
+try:  # loaded here: between fork and exec, loading a library could deadlock a threaded parent
+    _LIBC = ctypes.CDLL(None, use_errno=True)
+except OSError:  # pragma: no cover - no C library to ask
+    _LIBC = None
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM it when its parent dies (Linux), so no autopilot is left over."""
+    if _LIBC is not None and hasattr(_LIBC, "prctl"):
+        _LIBC.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def find_binary(binary: str | os.PathLike | None = None) -> Path:
@@ -211,7 +225,12 @@ class ArduCopterSitl:
         ]  # fmt: skip
         self._console = open(self.workdir / "arducopter.log", "wb")  # noqa: SIM115 - closed in stop()
         self.process = subprocess.Popen(
-            cmd, cwd=self.workdir, stdout=self._console, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+            cmd,
+            cwd=self.workdir,
+            stdout=self._console,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,
         )
         log.info("arducopter -I %d started in %s", self.instance, self.workdir)
         return self

@@ -50,6 +50,16 @@ NO_ECHO_MARGIN = 1.0
 """A sonar without an echo reports ``max_range`` plus this (m): ArduPilot's *out of range high*."""
 
 
+def realize(world: World | str | Mapping[str, Any], seed: int | None) -> tuple[World, np.random.Generator]:
+    """The concrete world of ``seed`` and the generator that then seeds the sonars.
+
+    A procedural world is realized from the generator's first draw, as the simulator does.
+    """
+    template = load_world(world)
+    rng = np.random.default_rng(seed)
+    return (template.realize(int(rng.integers(2**63 - 1))) if template.is_procedural else template), rng
+
+
 class MotorPhysics:
     """A world, a vehicle driven at its motors, and its sonars as rangefinders.
 
@@ -84,11 +94,7 @@ class MotorPhysics:
         seed: int | None = None,
         pwm_range: tuple[int, int] = (1000, 2000),
     ) -> None:
-        template = load_world(world)
-        self._rng = np.random.default_rng(seed)
-        self.world: World = (
-            template.realize(int(self._rng.integers(2**63 - 1))) if template.is_procedural else template
-        )
+        self.world, self._rng = realize(world, seed)
         self.layout: SensorLayout
         self.layout, config = load_sensors(sensors)
         if self.layout.n > protocol.MAX_RANGEFINDERS:
