@@ -15,6 +15,8 @@ costs the autopilot's boot (~15-25 s) plus its flight. Run it with::
 
     python scripts/ardupilot_baseline.py --pilots straight,human-model --worlds paper-wall,corridor \\
         --shields none,fastslam,px4,ardupilot --episodes 2 --out runs/ardupilot-baseline
+
+A rerun into the same ``--out`` flies only the missing episodes.
 """
 
 from __future__ import annotations
@@ -72,17 +74,20 @@ def run(
     out: str | Path,
     *,
     max_time_s: float = DEFAULT_MAX_TIME_S,
-    workers: int = 1,
 ) -> list[dict]:
-    """Fly the missing episodes of the matrix into ``out`` and write its summary; returns the cells."""
-    from safeteleop_gym.bench.runner import make_runner
+    """Fly the missing episodes of the matrix into ``out`` and write its summary; returns the cells.
+
+    Episodes fly one after the other in this process (each autopilot runs in a child process,
+    which the benchmark's daemonic workers may not have).
+    """
     from safeteleop_gym.bench.store import EpisodeStore
     from safeteleop_gym.bench.summary import summarize, write_csv, write_markdown
 
     specs = build_matrix(pilots, shields, worlds, ("none",), episodes, max_steps=round(max_time_s / 0.05))
     store = EpisodeStore(out)
     todo = [s for s in specs if s.key not in store]
-    for row in make_runner(workers).run(todo, episode):
+    for spec in todo:
+        row = episode(spec)
         store.append(row)
         status = row["error"] or f"{row['outcome']}, clearance {row['min_clearance_m']}"
         print(f"{row['key']}: {status} ({row['wall_time_s']:.0f} s)", file=sys.stderr, flush=True)
@@ -111,13 +116,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--worlds", default="paper-wall,corridor")
     parser.add_argument("--episodes", type=int, default=2, help="seeds per cell (default 2)")
     parser.add_argument("--max-time", type=float, default=DEFAULT_MAX_TIME_S, help="episode time limit, s")
-    parser.add_argument("--workers", type=int, default=1, help="episodes flown side by side (default 1)")
     parser.add_argument("--out", default="runs/ardupilot-baseline")
     args = parser.parse_args(argv)
     split = lambda text: [t.strip() for t in text.split(",") if t.strip()]  # noqa: E731
     run(
         split(args.pilots), split(args.shields), split(args.worlds), args.episodes, args.out,
-        max_time_s=args.max_time, workers=args.workers,
+        max_time_s=args.max_time,
     )  # fmt: skip
     print((Path(args.out) / "summary.md").read_text())
     return 0

@@ -40,6 +40,10 @@ class GuidedBraking:
         ``J``, m/s^3 (``PSC_JERK_XY``).
     delay : float
         ``t_d``, s.
+    velocity_time_constant : float
+        ``tau`` of a first-order fit to GUIDED's velocity response, s: what shields that
+        dead-reckon the velocity (where a frame has none) assume. 0.6 s: from 5.2 m/s the vehicle
+        fell below 0.1 m/s after 2.4 s, ``tau ln(52)``.
     hull_radius, max_yaw_rate : float
         The airframe's (m, rad/s), which a shield also reads from its vehicle.
     """
@@ -47,11 +51,12 @@ class GuidedBraking:
     accel: float = 5.0
     jerk: float = 20.0
     delay: float = 0.3
+    velocity_time_constant: float = 0.6
     hull_radius: float = QuadrotorParams.hull_radius
     max_yaw_rate: float = QuadrotorParams.max_yaw_rate
 
     def __post_init__(self) -> None:
-        for name in ("accel", "jerk", "hull_radius", "max_yaw_rate"):
+        for name in ("accel", "jerk", "velocity_time_constant", "hull_radius", "max_yaw_rate"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name}: must be a positive number, got {v!r}")
