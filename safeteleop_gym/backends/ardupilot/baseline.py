@@ -59,11 +59,11 @@ def make_env(spec: EpisodeSpec, log_dir: str | Path | None = None):
     )
 
 
-def episode(spec: EpisodeSpec) -> dict[str, Any]:
+def episode(spec: EpisodeSpec, log_dir: str | Path | None = None) -> dict[str, Any]:
     """One episode's row (the benchmark's fields; an error row on failure, never raises)."""
     from safeteleop_gym.bench.episode import run_episode
 
-    return run_episode(spec, env_factory=make_env)
+    return run_episode(spec, env_factory=lambda s: make_env(s, log_dir))
 
 
 def run(
@@ -74,6 +74,7 @@ def run(
     out: str | Path,
     *,
     max_time_s: float = DEFAULT_MAX_TIME_S,
+    log_dir: str | Path | None = None,
 ) -> list[dict]:
     """Fly the missing episodes of the matrix into ``out`` and write its summary; returns the cells.
 
@@ -87,7 +88,7 @@ def run(
     store = EpisodeStore(out)
     todo = [s for s in specs if s.key not in store]
     for spec in todo:
-        row = episode(spec)
+        row = episode(spec, log_dir)
         store.append(row)
         status = row["error"] or f"{row['outcome']}, clearance {row['min_clearance_m']}"
         print(f"{row['key']}: {status} ({row['wall_time_s']:.0f} s)", file=sys.stderr, flush=True)
@@ -117,11 +118,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=2, help="seeds per cell (default 2)")
     parser.add_argument("--max-time", type=float, default=DEFAULT_MAX_TIME_S, help="episode time limit, s")
     parser.add_argument("--out", default="runs/ardupilot-baseline")
+    parser.add_argument("--log-dir", help="keep each episode's autopilot logs here")
     args = parser.parse_args(argv)
     split = lambda text: [t.strip() for t in text.split(",") if t.strip()]  # noqa: E731
     run(
         split(args.pilots), split(args.shields), split(args.worlds), args.episodes, args.out,
-        max_time_s=args.max_time,
+        max_time_s=args.max_time, log_dir=args.log_dir,
     )  # fmt: skip
     print((Path(args.out) / "summary.md").read_text())
     return 0

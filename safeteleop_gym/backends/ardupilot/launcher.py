@@ -132,6 +132,8 @@ class ArduCopterSitl:
         Further ``{NAME: value}`` parameters, applied last.
     boot_speedup : float
         ``--speedup`` until :meth:`wait_ready` returns (then 1).
+    physics_hz : int
+        ``SIM_RATE_HZ``: physics ticks per simulated second.
     log_dir : path, optional
         Where :meth:`stop` copies the dataflash logs (``*.BIN``).
     """
@@ -348,6 +350,9 @@ class ArduCopterSitl:
             self.bridge.stop()
         if self.workdir is not None and self.log_dir is not None and not self.logs:
             self.log_dir.mkdir(parents=True, exist_ok=True)
+            console = self.workdir / "arducopter.log"
+            if console.is_file():  # what the autopilot printed: boot, parameters, warnings
+                shutil.copy2(console, self.log_dir / console.name)
             for src in sorted((self.workdir / "logs").glob("*.BIN")):
                 dst = self.log_dir / src.name
                 shutil.copy2(src, dst)

@@ -32,9 +32,13 @@ Avoidance (``avoidance=True``)
     for ground (see docs/hardware.md).
 Telemetry
     The GCS port (SERIAL0, the first MAVLink channel: ``MAV1_*``, called ``SR0_*`` before
-    ArduPilot 4.7) streams what the MAVLink backend reads at ``stream_hz``: ATTITUDE
-    (``MAV1_EXTRA1``), LOCAL_POSITION_NED (``MAV1_POSITION``), DISTANCE_SENSOR and
-    EKF_STATUS_REPORT (``MAV1_EXTRA3``), SYS_STATUS and POSITION_TARGET_LOCAL_NED (``MAV1_EXT_STAT``).
+    ArduPilot 4.7) streams ATTITUDE (``MAV1_EXTRA1``), LOCAL_POSITION_NED (``MAV1_POSITION``),
+    DISTANCE_SENSOR and EKF_STATUS_REPORT (``MAV1_EXTRA3``), SYS_STATUS and
+    POSITION_TARGET_LOCAL_NED (``MAV1_EXT_STAT``) at ``stream_hz``, 1 Hz by default: a ground
+    station asks for the rates it needs (``SET_MESSAGE_INTERVAL`` or ``REQUEST_DATA_STREAM``, as the
+    MAVLink backend, MAVProxy and QGroundControl do). Higher defaults would arrive ``boot_speedup``
+    times faster while the autopilot boots, more than a Python client parses: its socket then holds
+    a backlog that delays even the first COMMAND_ACK past the client's timeout.
 """
 
 from __future__ import annotations
@@ -98,7 +102,7 @@ def copter_parameters(
     avoid_margin: float = 0.5,
     avoid_behave: int = 0,
     braking: GuidedBraking | None = None,
-    stream_hz: float = 20.0,
+    stream_hz: float = 1.0,
     physics_hz: int = 800,
 ) -> dict[str, float]:
     """The parameters of the module docstring, ``{NAME: value}``.
@@ -120,7 +124,7 @@ def copter_parameters(
         :class:`GuidedBraking` when omitted. The acceleration must stay within the airframe's
         tilt-limited ``max_horizontal_accel``.
     stream_hz : float
-        Telemetry rate on the ground-station port, Hz.
+        Default telemetry rate on the ground-station port, Hz (a client asks for more).
     physics_hz : int
         ``SIM_RATE_HZ``: physics ticks per second (at least the 400 Hz main loop).
     """
@@ -174,9 +178,17 @@ def copter_parameters(
     p["PRX1_TYPE"] = 4 if avoidance else 0
     if avoidance:
         p.update({"AVOID_ENABLE": 2, "AVOID_MARGIN": float(avoid_margin), "AVOID_BEHAVE": int(avoid_behave)})
-    rate = int(round(stream_hz))
-    p.update({"MAV1_EXTRA1": rate, "MAV1_POSITION": rate, "MAV1_EXTRA3": rate, "MAV1_EXT_STAT": rate})
+    p.update(stream_rates(stream_hz))
     return p
+
+
+GCS_STREAMS = ("MAV1_EXTRA1", "MAV1_POSITION", "MAV1_EXTRA3", "MAV1_EXT_STAT")
+"""The ground-station port's stream-rate parameters the MAVLink backend's messages come from."""
+
+
+def stream_rates(hz: float) -> dict[str, float]:
+    """``{stream parameter: hz}`` for :data:`GCS_STREAMS` (whole Hz, as ArduPilot takes them)."""
+    return dict.fromkeys(GCS_STREAMS, int(round(hz)))
 
 
 def write_parameter_file(path: str | Path, parameters: Mapping[str, float]) -> Path:
