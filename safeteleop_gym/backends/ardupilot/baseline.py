@@ -36,7 +36,7 @@ AVOID_MARGIN = 0.5
 DEFAULT_MAX_TIME_S = 25.0
 
 
-def make_env(spec: EpisodeSpec, log_dir: str | Path | None = None):
+def make_env(spec: EpisodeSpec, log_dir: str | Path | None = None, avoid_margin: float = AVOID_MARGIN):
     """The env of one episode: the ``ardupilot-sitl`` backend, with the spec's shield placed."""
     import gymnasium as gym
 
@@ -44,7 +44,7 @@ def make_env(spec: EpisodeSpec, log_dir: str | Path | None = None):
 
     avoidance = spec.shield == AUTOPILOT_SHIELD
     shield = None if avoidance or spec.shield == "none" else spec.shield
-    backend_kwargs: dict[str, Any] = {"avoidance": avoidance, "avoid_margin": AVOID_MARGIN}
+    backend_kwargs: dict[str, Any] = {"avoidance": avoidance, "avoid_margin": avoid_margin}
     if log_dir is not None:
         backend_kwargs["log_dir"] = Path(log_dir) / spec.key.replace("|", "_")
     return gym.make(
@@ -59,11 +59,13 @@ def make_env(spec: EpisodeSpec, log_dir: str | Path | None = None):
     )
 
 
-def episode(spec: EpisodeSpec, log_dir: str | Path | None = None) -> dict[str, Any]:
+def episode(
+    spec: EpisodeSpec, log_dir: str | Path | None = None, avoid_margin: float = AVOID_MARGIN
+) -> dict[str, Any]:
     """One episode's row (the benchmark's fields; an error row on failure, never raises)."""
     from safeteleop_gym.bench.episode import run_episode
 
-    return run_episode(spec, env_factory=lambda s: make_env(s, log_dir))
+    return run_episode(spec, env_factory=lambda s: make_env(s, log_dir, avoid_margin))
 
 
 def run(
@@ -75,6 +77,7 @@ def run(
     *,
     max_time_s: float = DEFAULT_MAX_TIME_S,
     log_dir: str | Path | None = None,
+    avoid_margin: float = AVOID_MARGIN,
 ) -> list[dict]:
     """Fly the missing episodes of the matrix into ``out`` and write its summary; returns the cells.
 
@@ -88,7 +91,7 @@ def run(
     store = EpisodeStore(out)
     todo = [s for s in specs if s.key not in store]
     for spec in todo:
-        row = episode(spec, log_dir)
+        row = episode(spec, log_dir, avoid_margin)
         store.append(row)
         status = row["error"] or f"{row['outcome']}, clearance {row['min_clearance_m']}"
         print(f"{row['key']}: {status} ({row['wall_time_s']:.0f} s)", file=sys.stderr, flush=True)
@@ -101,7 +104,7 @@ def run(
         title="ArduCopter SITL in the loop: shields and ArduPilot's own avoidance",
         notes=[
             f"Each episode boots a fresh ArduCopter SITL (V4.7.0-dev) flying the simulator's vehicle; "
-            f"'{AUTOPILOT_SHIELD}' is ArduPilot's avoidance (PRX1_TYPE 4, AVOID_MARGIN {AVOID_MARGIN} m) "
+            f"'{AUTOPILOT_SHIELD}' is ArduPilot's avoidance (PRX1_TYPE 4, AVOID_MARGIN {avoid_margin:g} m) "
             "with no env shield. Real time: the shields see wall-clock periods of 0.05 s."
         ],
     )
@@ -119,11 +122,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--max-time", type=float, default=DEFAULT_MAX_TIME_S, help="episode time limit, s")
     parser.add_argument("--out", default="runs/ardupilot-baseline")
     parser.add_argument("--log-dir", help="keep each episode's autopilot logs here")
+    parser.add_argument(
+        "--avoid-margin", type=float, default=AVOID_MARGIN, help=f"AVOID_MARGIN, m (default {AVOID_MARGIN})"
+    )
     args = parser.parse_args(argv)
     split = lambda text: [t.strip() for t in text.split(",") if t.strip()]  # noqa: E731
     run(
         split(args.pilots), split(args.shields), split(args.worlds), args.episodes, args.out,
-        max_time_s=args.max_time, log_dir=args.log_dir,
+        max_time_s=args.max_time, log_dir=args.log_dir, avoid_margin=args.avoid_margin,
     )  # fmt: skip
     print((Path(args.out) / "summary.md").read_text())
     return 0
