@@ -62,8 +62,11 @@ except OSError:  # pragma: no cover - no C library to ask
     _LIBC = None
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM it when its parent dies (Linux), so no autopilot is left over."""
+def die_with_parent() -> None:
+    """Have this process SIGTERM'd when its parent dies (Linux), so no autopilot is left over.
+
+    Called in the autopilot's process between fork and exec, and by a child that hosts one.
+    """
     if _LIBC is not None and hasattr(_LIBC, "prctl"):
         _LIBC.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
@@ -232,7 +235,7 @@ class ArduCopterSitl:
             stdout=self._console,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent,
+            preexec_fn=die_with_parent,
         )
         log.info("arducopter -I %d started in %s", self.instance, self.workdir)
         return self

@@ -29,7 +29,9 @@ PUBLISH_PERIOD = 0.01
 
 def _serve(kwargs: dict, shared, stop, events) -> None:
     """The child: start the SITL, report readiness, publish ground truth until ``stop``."""
-    from safeteleop_gym.backends.ardupilot.launcher import ArduCopterSitl
+    from safeteleop_gym.backends.ardupilot.launcher import ArduCopterSitl, die_with_parent
+
+    die_with_parent()  # a killed env takes its autopilot along (the autopilot dies with this child)
 
     sitl = None
     try:
