@@ -63,12 +63,13 @@ except OSError:  # pragma: no cover - no C library to ask
 
 
 def die_with_parent() -> None:
-    """Have this process SIGTERM'd when its parent dies (Linux), so no autopilot is left over.
+    """Have this process killed when its parent dies (Linux), so no autopilot is left over.
 
-    Called in the autopilot's process between fork and exec, and by a child that hosts one.
+    Called in the autopilot's process between fork and exec, and by a child that hosts one. SIGKILL:
+    an autopilot waiting in lock-step for a physics that is gone never gets to handle a SIGTERM.
     """
     if _LIBC is not None and hasattr(_LIBC, "prctl"):
-        _LIBC.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        _LIBC.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 def find_binary(binary: str | os.PathLike | None = None) -> Path:
