@@ -26,7 +26,7 @@ import numpy as np
 from safeteleop_gym.backends.ardupilot.braking import GuidedBraking
 from safeteleop_gym.backends.ardupilot.physics import realize
 from safeteleop_gym.backends.ardupilot.process import SitlProcess
-from safeteleop_gym.backends.base import GroundTruth
+from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
 from safeteleop_gym.errors import BackendError, ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame
 from safeteleop_gym.sensors.presets import load_sensors
@@ -38,7 +38,7 @@ LINK_DEFAULTS = {"connect_timeout": 60.0, "link_timeout": 2.0}
 stall for a moment, and then the vehicle stalls with it, so a 2 s silence is no danger here."""
 
 
-class ArduPilotSitlBackend:
+class ArduPilotSitlBackend(VehicleBackend):
     """Fly ArduCopter SITL in the env's world (module docstring).
 
     Parameters

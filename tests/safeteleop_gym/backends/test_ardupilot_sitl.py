@@ -36,7 +36,7 @@ from safeteleop_gym.backends.ardupilot.backend import LINK_DEFAULTS
 from safeteleop_gym.backends.ardupilot.braking import GuidedBraking
 from safeteleop_gym.backends.ardupilot.launcher import find_binary
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 WALL_FACE_X = 19.9  # paper-wall: the wall's near face, m ahead of the start
 HULL = 0.38
 FULL_AHEAD = np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)
