@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from safeteleop_gym.errors import ConfigError
+from safeteleop_gym import validation
 from safeteleop_gym.vehicle import QuadrotorParams
 
 
@@ -57,11 +57,8 @@ class GuidedBraking:
 
     def __post_init__(self) -> None:
         for name in ("accel", "jerk", "velocity_time_constant", "hull_radius", "max_yaw_rate"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name}: must be a positive number, got {v!r}")
-        if not (isinstance(self.delay, (int, float)) and math.isfinite(self.delay) and self.delay >= 0):
-            raise ConfigError(f"delay: must be a number of seconds >= 0, got {self.delay!r}")
+            object.__setattr__(self, name, validation.positive(name, getattr(self, name)))
+        object.__setattr__(self, "delay", validation.non_negative("delay", self.delay))
 
     def braking_distance(self, speed: float) -> float:
         """``D(|speed|)``, m (module docstring)."""

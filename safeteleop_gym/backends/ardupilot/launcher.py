@@ -36,6 +36,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from safeteleop_gym import validation
 from safeteleop_gym.backends.ardupilot.braking import GuidedBraking
 from safeteleop_gym.backends.ardupilot.bridge import JsonBridge
 from safeteleop_gym.backends.ardupilot.parameters import copter_parameters, write_parameter_file
@@ -159,8 +160,7 @@ class ArduCopterSitl:
         seed: int | None = 0,
         log_dir: str | os.PathLike | None = None,
     ) -> None:
-        if not boot_speedup >= 1.0:
-            raise ConfigError(f"boot_speedup: must be at least 1, got {boot_speedup!r}")
+        boot_speedup = validation.in_range("boot_speedup", boot_speedup, 1.0, 100.0)
         self.binary = find_binary(binary)
         self.serial0 = serial_device(mavlink)
         self.mavlink = mavlink

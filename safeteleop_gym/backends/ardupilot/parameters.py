@@ -47,6 +47,7 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
+from safeteleop_gym import validation
 from safeteleop_gym.backends import mavlink_frames as mf
 from safeteleop_gym.backends.ardupilot.braking import GuidedBraking
 from safeteleop_gym.errors import ConfigError
@@ -128,18 +129,15 @@ def copter_parameters(
     physics_hz : int
         ``SIM_RATE_HZ``: physics ticks per second (at least the 400 Hz main loop).
     """
-    if not math.isfinite(avoid_margin) or avoid_margin <= 0:
-        raise ConfigError(f"avoid_margin: must be a positive number of metres, got {avoid_margin!r}")
-    if avoid_behave not in (0, 1):
-        raise ConfigError(f"avoid_behave: must be 0 (slide) or 1 (stop), got {avoid_behave!r}")
+    avoid_margin = validation.positive("avoid_margin", avoid_margin)
+    avoid_behave = validation.one_of("avoid_behave", avoid_behave, (0, 1))
     braking = braking if braking is not None else GuidedBraking()
     if braking.accel > params.max_horizontal_accel:
         raise ConfigError(
             f"braking.accel: {braking.accel:g} m/s^2 exceeds what the airframe can do "
             f"({params.max_horizontal_accel:.2f} m/s^2 at its tilt limit)"
         )
-    if not physics_hz >= 400:
-        raise ConfigError(f"physics_hz: must be at least ArduCopter's 400 Hz loop, got {physics_hz!r}")
+    physics_hz = validation.integer("physics_hz", physics_hz, lo=400)  # ArduCopter's 400 Hz loop
     p: dict[str, float] = {
         "FRAME_CLASS": 1,
         "FRAME_TYPE": 1,
