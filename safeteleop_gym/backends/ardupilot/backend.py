@@ -33,9 +33,10 @@ from safeteleop_gym.sensors.presets import load_sensors
 from safeteleop_gym.vehicle import QuadrotorParams
 from safeteleop_gym.worlds import load_world
 
-LINK_DEFAULTS = {"connect_timeout": 60.0, "link_timeout": 2.0}
+LINK_DEFAULTS = {"connect_timeout": 60.0, "link_timeout": 2.0, "heartbeat_timeout": 5.0}
 """MAVLink backend settings for a simulated autopilot: on a loaded machine the lock-step pair can
-stall for a moment, and then the vehicle stalls with it, so a 2 s silence is no danger here."""
+stall for a moment, and then the vehicle stalls with it, so a 2 s silence (5 s without a heartbeat) is
+no danger here."""
 
 
 class ArduPilotSitlBackend(VehicleBackend):
