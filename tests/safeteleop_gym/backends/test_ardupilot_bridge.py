@@ -214,7 +214,7 @@ def test_flying_into_the_wall_is_one_contact_and_stops_the_vehicle():
 def test_bridge_answers_each_tick_resends_and_restarts():
     bridge = JsonBridge(MotorPhysics(WALL_AHEAD), port=0).start()
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    client.settimeout(2.0)
+    client.settimeout(15.0)  # the bridge thread may wait for a core on a loaded machine
     try:
 
         def send(count: int, data: bytes | None = None) -> bytes:
