@@ -16,6 +16,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("safeteleop_gym.bench.cli", "benchmark shields under pilots across worlds"),
     "train": ("agents.training.cli", "train a learned pilot with Stable-Baselines3"),
     "reproduce": ("safeteleop_gym.reproduce.cli", "reproduce the paper's figures and Table I"),
+    "report": ("safeteleop_gym.report.cli", "regenerate every number and figure the docs quote"),
     "teleop": ("agents.teleop", "fly by keyboard or gamepad with the shield on"),
     "sitl": ("safeteleop_gym.backends.sitl", "serve the simulator as a MAVLink vehicle"),
     "demo": ("safeteleop_gym.demo", "fly one episode and print a summary"),

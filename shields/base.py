@@ -165,6 +165,8 @@ class ShieldBase:
 
     name = ""
     uses_ground_truth = False
+    knows = ""
+    """What the shield knows of the world, in a phrase (the comparison in ``docs/shield.md``)."""
 
     def __init__(self, layout: SensorLayout, config: DecisionConfig) -> None:
         if not isinstance(layout, SensorLayout):
@@ -178,6 +180,16 @@ class ShieldBase:
 
     def seed(self, seed: int | None) -> None:
         """Reseed the shield's randomness (the default shield has none)."""
+
+    @property
+    def hull_clearance(self) -> float | None:
+        """m: the clearance this shield keeps between the hull and an obstacle along the motion.
+
+        The decision block's ``margin`` (``m`` of ``r + m + D(v)``) for every shield built on it;
+        a shield with another rule states its own, in the same terms, so that baselines are
+        compared at equal margins; None for a shield that keeps none.
+        """
+        return float(self.config.margin)
 
     def _remember(self, frame: SensorFrame, decision: Decision) -> Decision:
         self.last_frame = frame

@@ -61,6 +61,7 @@ class FastSLAMShield(ShieldBase):
     """
 
     name = "fastslam"
+    knows = "FastSLAM's best particle: pose (eq. 5), predict-step velocity, map classes (eq. 6)"
 
     def __init__(
         self,

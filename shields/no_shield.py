@@ -21,6 +21,8 @@ class NoShield(ShieldBase):
     """
 
     name = "none"
+    knows = "nothing"
+    hull_clearance = None
 
     def __init__(self, layout: SensorLayout, config: DecisionConfig | None = None) -> None:
         super().__init__(layout, DecisionConfig() if config is None else config)

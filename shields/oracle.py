@@ -52,6 +52,7 @@ class OracleShield(ShieldBase):
     """
 
     name = "oracle"
+    knows = "the world's ground-truth grid, true pose and velocity"
     uses_ground_truth = True
 
     def __init__(

@@ -32,10 +32,16 @@ A no-echo bin counts as an obstacle at ``max_range``, so PX4 never flies faster 
 within what its sensors can see; with 5 m sonars that caps the speed near 2.4 m/s. ArduPilot's
 alternative (unknown sectors treated as free, a backup speed inside a margin) is not modelled.
 
-Parameters follow PX4's names and defaults: ``CP_DIST`` (no default in PX4, where -1 disables
-CP; 0.5 m here, the decision block's hull radius plus margin), ``CP_DELAY`` 0.4 s,
-``CP_GUIDE_ANG`` 30 deg, ``CP_GO_NO_DATA`` 0, ``MPC_XY_P`` 0.95, ``MPC_ACC_HOR`` 3 m/s^2,
-``MPC_JERK_MAX`` 8 m/s^3.
+**The margin.** PX4 measures ``CP_DIST`` from the distance sensor, which sits
+:attr:`PX4Shield.sensor_offset` out from the centre (0.2 m for ``paper-sim``), while the hull reaches
+``r`` (0.38 m) and the decision block keeps its ``margin`` beyond the hull. By default ``cp_dist``
+is therefore derived so that PX4 keeps the same hull clearance as the block:
+``CP_DIST = margin + r - sensor_offset`` (0.68 m for ``paper-sim``, against PX4's bare 0.5 m,
+which leaves only 0.32 m of hull clearance); :attr:`PX4Shield.hull_clearance` states it. Pass
+``cp_dist`` to set PX4's own parameter instead.
+
+The other parameters follow PX4's names and defaults: ``CP_DELAY`` 0.4 s, ``CP_GUIDE_ANG`` 30 deg,
+``CP_GO_NO_DATA`` 0, ``MPC_XY_P`` 0.95, ``MPC_ACC_HOR`` 3 m/s^2, ``MPC_JERK_MAX`` 8 m/s^3.
 """
 
 from __future__ import annotations
@@ -78,18 +84,22 @@ class PX4Shield(ShieldBase):
     ----------
     layout : SensorLayout
     config : DecisionConfig, optional
-        Only the action scales and ``dt`` are used.
-    cp_dist, cp_delay, cp_guide_ang_deg, cp_go_no_data, xy_p, acc_hor, jerk_max, bin_deg :
-        PX4 parameters (module docstring); metres, seconds, degrees, m/s^2, m/s^3.
+        The action scales, ``dt``, and ``margin`` and ``hull_radius`` for the default ``cp_dist``.
+    cp_dist : float, optional
+        PX4's ``CP_DIST``, m from the sensors; None (default) derives it for the decision block's
+        hull clearance (module docstring, "The margin").
+    cp_delay, cp_guide_ang_deg, cp_go_no_data, xy_p, acc_hor, jerk_max, bin_deg :
+        PX4 parameters (module docstring); seconds, degrees, m/s^2, m/s^3.
     """
 
     name = "px4"
+    knows = "a ring of body-frame distance bins from the sideways sonars' latest readings"
 
     def __init__(
         self,
         layout: SensorLayout,
         config: DecisionConfig | None = None,
-        cp_dist: float = 0.5,
+        cp_dist: float | None = None,
         cp_delay: float = 0.4,
         cp_guide_ang_deg: float = 30.0,
         cp_go_no_data: bool = False,
@@ -99,6 +109,15 @@ class PX4Shield(ShieldBase):
         bin_deg: float = 5.0,
     ) -> None:
         super().__init__(layout, DecisionConfig() if config is None else config)
+        # The sideways sensors: body azimuth, horizontal half cone, range limits.
+        dirs = np.asarray(layout.directions, dtype=np.float64)
+        self._sensors = [i for i in range(layout.n) if math.hypot(dirs[i, 0], dirs[i, 1]) >= math.sqrt(0.5)]
+        positions = np.asarray(layout.positions, dtype=np.float64)
+        offsets = [float(positions[i] @ dirs[i]) for i in self._sensors]
+        self.sensor_offset = min(offsets, default=0.0)
+        """m: how far out along its direction the nearest-in sideways sensor sits (PX4 measures from it)."""
+        if cp_dist is None:
+            cp_dist = max(0.0, self.config.margin + self.config.hull_radius - self.sensor_offset)
         for name, value in (
             ("cp_dist", cp_dist),
             ("cp_delay", cp_delay),
@@ -122,9 +141,6 @@ class PX4Shield(ShieldBase):
         self.bin_deg = float(bin_deg)
         self.n_bins = int(round(n_bins))
         self._bin_dirs_body = np.radians(np.arange(self.n_bins) * self.bin_deg)
-        # The sideways sensors: body azimuth, horizontal half cone, range limits.
-        dirs = np.asarray(layout.directions, dtype=np.float64)
-        self._sensors = [i for i in range(layout.n) if math.hypot(dirs[i, 0], dirs[i, 1]) >= math.sqrt(0.5)]
         self._min_distance = min((float(layout.min_range[i]) for i in self._sensors), default=0.0)
         self._velocity = VelocityModel(self.config.vehicle.velocity_time_constant)
         self.distances = np.full(self.n_bins, _NO_DATA)
@@ -132,6 +148,11 @@ class PX4Shield(ShieldBase):
         self.stamps = np.full(self.n_bins, -math.inf)
         self.fov = np.zeros(self.n_bins, dtype=bool)
         self._map_stamp = -math.inf
+
+    @property
+    def hull_clearance(self) -> float:
+        """m: the hull's clearance at ``CP_DIST`` from the nearest sensor, ``CP_DIST + offset - r``."""
+        return self.cp_dist + self.sensor_offset - float(self.config.hull_radius)
 
     # ------------------------------------------------------------------ obstacle map
 

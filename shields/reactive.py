@@ -76,6 +76,7 @@ class ReactiveShield(ShieldBase):
     """
 
     name = "reactive"
+    knows = "the current reading of the sonar whose cone contains the motion"
 
     def __init__(self, layout: SensorLayout, config: DecisionConfig | None = None) -> None:
         super().__init__(layout, DecisionConfig() if config is None else config)

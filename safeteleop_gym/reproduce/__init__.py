@@ -1,14 +1,14 @@
 """Reproduce Mendes & Ventura, "Safe Teleoperation of a Quadrotor Using FastSLAM": Fig. 6-12 and Table I.
 
 ``safeteleop reproduce --out DIR`` (:mod:`.cli`) runs every experiment with the paper's parameters
-and writes ``DIR/paper_results.json`` and ``DIR/fig6.png`` ... ``fig12.png``;
+and writes ``DIR/paper_results.json`` and ``DIR/fig6.png`` ... ``fig13.png``, ``table1_sweep.png``;
 ``docs/paper-reproduction.md`` puts the results beside the paper's.
 
 =================== ============================================================================
 :mod:`.scenario1`   Fig. 6-7: full speed at a wall beyond sonar range (``paper-wall``)
 :mod:`.scenario2`   Fig. 8-9: approach, follow, separate, re-approach (``paper-wall-follow``)
 :mod:`.real_world`  Fig. 10-12: FastSLAM on ``paper-real`` readings at hand-placed poses, random walk
-:mod:`.table1`      Table I: five stages of the decision block on hand-placed readings
+:mod:`.table1`      Table I: five stages of the decision block, over drawn poses (and hand-placed)
 :mod:`.hand_placed` sensor frames at poses placed by hand (motors off), from the simulator's models
 :mod:`.figures`     the figures
 =================== ============================================================================
@@ -29,6 +29,6 @@ PAPER: dict = {
 }
 """What the paper reports (section III, IV and Table I), for side-by-side comparison."""
 
-EXPERIMENTS = ("scenario1", "scenario2", "real_world", "table1")
+EXPERIMENTS = ("scenario1", "scenario2", "real_world", "table1", "table1_hand_placed")
 
 __all__ = ["EXPERIMENTS", "PAPER"]

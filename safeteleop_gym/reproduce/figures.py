@@ -78,15 +78,16 @@ def fig6(result, path) -> Path:
     ax.plot(t[occ], d[occ], ".", color="tab:red", ms=3, label="... Occupied")
     truth = result.wall_x - s["position"][:, 0]
     ax.plot(t, truth, "--", color="tab:blue", lw=1.0, label="true distance to the wall")
-    stop = result.summary.get("stop_distance_m")
+    stop = result.summary.get("first_stop_m")
     if stop is not None:
-        ax.plot(result.summary["time_stop_s"], stop, "o", color="tab:blue", label=f"at rest: {stop:.2f} m")
+        t_stop = result.summary["first_stop_time_s"]
+        ax.plot(t_stop, stop, "o", color="tab:blue", label=f"first at rest: {stop:.2f} m")
     ax.axhline(1.3, color="tab:green", lw=0.8, ls=":", label="paper: stops at 1.3 m")
     ax.set(
         xlabel="time (s)",
         ylabel="distance (m)",
         ylim=(0, 8),
-        title="Fig. 6: distance between the best particle and the first obstacle",
+        title=f"Fig. 6: distance between the best particle and the first obstacle (seed {result.seed})",
     )
     ax.legend(fontsize=7, loc="upper right", ncol=2)
     return _save(fig, path)
@@ -105,7 +106,7 @@ def fig7(result, path) -> Path:
     ax.set(
         xlabel="time (s)",
         ylabel="velocity along x (m/s)",
-        title="Fig. 7: velocity of the quadrotor (scenario 1)",
+        title=f"Fig. 7: velocity of the quadrotor (scenario 1, seed {result.seed})",
     )
     ax.legend(fontsize=7, loc="upper right", ncol=2)
     return _save(fig, path)
@@ -137,7 +138,7 @@ def fig8(result, path) -> Path:
         aspect="equal",
         xlabel="x (m)",
         ylabel="y (m)",
-        title="Fig. 8: XY cut of the best particle's map (end of scenario 2)",
+        title=f"Fig. 8: XY cut of the best particle's map (end of scenario 2, seed {result.seed})",
     )
     ax.legend(fontsize=7, loc="lower right", ncol=2)
     return _save(fig, path)
@@ -158,7 +159,7 @@ def fig9(result, path) -> Path:
         xlabel="x (m)",
         ylabel="y (m)",
         aspect="equal",
-        title="Fig. 9: localisation of the best particle (scenario 2)",
+        title=f"Fig. 9: localisation of the best particle (scenario 2, seed {result.seed})",
     )
     ax.legend(fontsize=7, loc="lower right")
     return _save(fig, path)
@@ -200,8 +201,14 @@ def fig12(result, path) -> Path:
     tight = result.summary.get("mean_error_per_position_sigma_dist_0_5_m")
     if tight is not None:
         ax.plot(k, tight, "--", color="tab:green", lw=1.2, label="mean, sigma_dist = 0.5 m (ablation)")
-    dr = np.linalg.norm(result.positions - result.positions[0], axis=1)
-    ax.plot(k, dr, ":", color="tab:red", lw=1.0, label="distance carried (no localisation)")
+    ax.plot(
+        k,
+        result.summary["yardstick_errors_m"],
+        ":",
+        color="tab:red",
+        lw=1.0,
+        label="yardstick: no localisation",
+    )
     ax.set(
         xlabel="position",
         ylabel="error (m)",
@@ -276,17 +283,37 @@ def fig13(result, path) -> Path:
     return _save(fig, path)
 
 
-def all_figures(results: dict, out: Path | str) -> list[Path]:
-    """Draw every figure whose experiment is in ``results`` (scenario1, scenario2, real_world, table1)."""
-    out = Path(out)
-    made = []
-    if "scenario1" in results:
-        made += [fig6(results["scenario1"], out / "fig6.png"), fig7(results["scenario1"], out / "fig7.png")]
-    if "scenario2" in results:
-        made += [fig8(results["scenario2"], out / "fig8.png"), fig9(results["scenario2"], out / "fig9.png")]
-    if "real_world" in results:
-        r = results["real_world"]
-        made += [fig10(r, out / "fig10.png"), fig11(r, out / "fig11.png"), fig12(r, out / "fig12.png")]
-    if "table1" in results:
-        made.append(fig13(results["table1"], out / "fig13.png"))
-    return made
+def table1_sweep(doc, path) -> Path:
+    """Table I over drawn poses: per position, the share matching the paper (Wilson 95 %) and d_mapping.
+
+    ``doc`` is :func:`~safeteleop_gym.reproduce.table1.sweep`'s result.
+    """
+    from safeteleop_gym.reproduce import table1
+
+    k = np.arange(1, 6)
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.8))
+    checks = (
+        ("class", "mapping: class C", "tab:blue"),
+        ("decision", "mapping: decision", "tab:green"),
+        ("reactive", "reactive: reading (3, -, -, 2, -)", "tab:orange"),
+        ("reactive_decision", "reactive: decision", "tab:red"),
+    )
+    for j, (check, label, color) in enumerate(checks):
+        rows = doc["position"][check]
+        y = np.array([r["share"] for r in rows])
+        err = np.array([[r["share"] - r["low"], r["high"] - r["share"]] for r in rows]).T
+        ax.errorbar(k + (j - 1.5) * 0.12, y, yerr=err, fmt="o", ms=4, color=color, capsize=2, label=label)
+    ax.set(
+        xticks=k,
+        ylim=(-0.03, 1.03),
+        xlabel="position",
+        ylabel="share of drawn set-ups matching the paper",
+        title=f"Table I over {doc['seeds'] * doc['trials']} drawn set-ups",
+    )
+    ax.legend(fontsize=7, loc="lower left")
+    values = [[v for v in d["values"] if v is not None] for d in doc["d_mapping"]]
+    bx.boxplot(values, positions=k, widths=0.5, showfliers=True)
+    bx.plot(k, table1.PAPER["d_mapping"], "*", color="tab:green", ms=9, label="paper")
+    bx.set(xticks=k, xlabel="position", ylabel="d_mapping (m)", title="distance to the first non-free cell")
+    bx.legend(fontsize=7)
+    return _save(fig, path)

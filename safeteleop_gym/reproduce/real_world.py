@@ -18,13 +18,17 @@ readings at each pose; every run replays the same trajectory with its own sensor
 seed. The true-pose map is FastSLAM's own inverse sensor model on one particle moved by the exact
 displacements (no noise, no weighting), so the two maps differ only by localisation.
 
-Summary (``paper_results.json["real_world"]``): ``positions`` (true, m); ``errors_m`` (runs x
-positions), the best particle's distance from the true position after the last reading at each
-pose; ``mean_error_per_position_m``; ``mean_error_m``; ``dead_reckoning_mean_error_m`` (no
-measurement update: the estimate cannot follow a carried vehicle, so the error is the distance
-from the start); ``map_agreement``, the share of cells of the flight layer known in the true-pose
-map that the best particle's map classifies alike (mean over runs); and, as an ablation,
-``mean_error_sigma_dist_0_5_m``, the same test with ``sigma_dist = 0.5`` m.
+Summary (:func:`run`): ``positions`` (true, m); ``errors_m`` (runs x positions), the best
+particle's distance from the true position after the last reading at each pose;
+``mean_error_per_position_m``; ``mean_error_m`` (over runs and positions) and ``run_mean_error_m``
+(each run's mean, as a spread over runs); ``position_error_m`` (per position, the spread over
+runs); the yardstick ``yardstick_mean_error_m``: the noise-free integration of the same inputs
+(FastSLAM without measurement update and without predict noise; the inputs are zero, the vehicle
+being carried, so the estimate stays at the start pose); ``random_walk_mean_error_m``: FastSLAM
+without measurement update but with the paper's random walk (one particle's drift, a spread over
+runs); ``map_agreement``, the share of cells of the flight layer known in the true-pose map that
+the best particle's map classifies alike (a spread over runs); and, as an ablation,
+``sigma_dist_0_5_mean_error_m``, the same test with ``sigma_dist = 0.5`` m.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ import numpy as np
 
 from safeteleop_gym.occupancy_grid import UNKNOWN
 from safeteleop_gym.reproduce.hand_placed import PlacedSensors
+from safeteleop_gym.stats import spread
 from shields.fastslam import FastSLAM
 
 RUNS = 10
@@ -138,6 +143,7 @@ def _slam_run(
     seed: int,
     sigma_dist: float,
     measurement_update: bool = True,
+    sigma_xy: float = SIGMA_XY,
 ):
     slam = FastSLAM(
         sensors.layout,
@@ -146,8 +152,8 @@ def _slam_run(
         seed=seed,
         measurement_update=measurement_update,
         motion_model="random-walk",
-        sigma_x=SIGMA_XY,
-        sigma_y=SIGMA_XY,
+        sigma_x=sigma_xy,
+        sigma_y=sigma_xy,
         sigma_z=0.0,
         sigma_dist=sigma_dist,
     )
@@ -159,6 +165,10 @@ def _slam_run(
             slam.update(sensors.read(p, (0.0, 0.0, YAW)), np.zeros(4), sensors.period)
         estimates[i] = slam.pose()
     return slam, estimates
+
+
+def _errors(estimates: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(estimates - poses, axis=-1)
 
 
 def run(
@@ -185,6 +195,8 @@ def run(
         Sonar likelihood std (eq. 2), m; the paper's 2.
     ablation : bool
         Also run with ``sigma_dist = 0.5`` m and report its mean error.
+
+    Run ``r`` and its random-walk and ablation twins are seeded ``seed + r``.
     """
     if runs < 1 or frames_per_pose < 1:
         raise ValueError(f"runs, frames_per_pose: must be >= 1, got {runs}, {frames_per_pose}")
@@ -198,20 +210,28 @@ def run(
         slam = estimates = None
         for r in range(runs):
             slam, estimates = _slam_run(sensors, poses, frames_per_pose, seed + r, sigma_dist)
-            errors[r] = np.linalg.norm(estimates - poses, axis=1)
+            errors[r] = _errors(estimates, poses)
             mine = _layer(slam.map_classes(), HEIGHT)
             known = truth_xy != UNKNOWN
             agreement.append(float(np.mean(mine[known] == truth_xy[known])))
-        _, still = _slam_run(sensors, poses, frames_per_pose, seed, sigma_dist, measurement_update=False)
-        dead_reckoning = float(np.mean(np.linalg.norm(still - poses, axis=1)))
-        extra = {}
-        if ablation:
-            e = [
-                np.linalg.norm(_slam_run(sensors, poses, frames_per_pose, seed + r, 0.5)[1] - poses, axis=1)
+        _, still = _slam_run(sensors, poses, frames_per_pose, seed, sigma_dist, False, sigma_xy=0.0)
+        yardstick = _errors(still, poses)
+        walk = np.array(
+            [
+                _errors(_slam_run(sensors, poses, frames_per_pose, seed + r, sigma_dist, False)[1], poses)
                 for r in range(runs)
             ]
-            extra["mean_error_sigma_dist_0_5_m"] = float(np.mean(e))
-            extra["mean_error_per_position_sigma_dist_0_5_m"] = np.mean(e, axis=0)
+        )
+        extra = {}
+        if ablation:
+            e = np.array(
+                [
+                    _errors(_slam_run(sensors, poses, frames_per_pose, seed + r, 0.5)[1], poses)
+                    for r in range(runs)
+                ]
+            )
+            extra["sigma_dist_0_5_mean_error_m"] = spread(e.mean(axis=1))
+            extra["mean_error_per_position_sigma_dist_0_5_m"] = e.mean(axis=0)
     finally:
         sensors.close()
     assert slam is not None and estimates is not None
@@ -226,9 +246,13 @@ def run(
         "errors_m": errors,
         "mean_error_per_position_m": errors.mean(axis=0),
         "mean_error_m": float(errors.mean()),
+        "run_mean_error_m": spread(errors.mean(axis=1)),
+        "position_error_m": [spread(errors[:, i]) for i in range(len(poses))],
         "last_run_errors_m": errors[-1],
-        "dead_reckoning_mean_error_m": dead_reckoning,
-        "map_agreement": float(np.mean(agreement)),
+        "yardstick_mean_error_m": float(yardstick.mean()),
+        "yardstick_errors_m": yardstick,
+        "random_walk_mean_error_m": spread(walk.mean(axis=1)),
+        "map_agreement": spread(agreement),
         **extra,
     }
     return RealWorldResult(

@@ -11,25 +11,29 @@ Here: the ``paper-wall`` preset (wall face 19.9 m ahead, sonars reach 5 m), the 
 pilot at full speed (5 m/s along +x), ``paper-sim`` sensors and the ``fastslam`` shield with the
 paper's parameters (10 particles, 1 m cells, sigma_dist = sigma_alt = 2).
 
-Summary (``paper_results.json["scenario1"]``):
+Summary of one flight (:func:`summarize`):
 
-======================== ==================================================================
-``collision``            the hull touched the wall at any step
-``stop_distance_m``      true distance, vehicle centre to wall face, where the vehicle comes to
-                         rest for good (speed toward the wall under 0.25 m/s after last
-                         exceeding 0.5 m/s); ``earlier_stops_m``: rests it resumed from
-``stop_distance_estimated_m`` the shield's own distance to the first obstacle at that moment
-                         (the quantity of Fig. 6, which is what the paper's 1.3 m reads)
-``time_stop_s``          when that happens
-``time_first_override_s`` first step the shield changed the pilot's command
-``time_obstacle_seen_s`` first step the first non-free cell ahead is Occupied
-``time_wall_found_s``    first step it is Occupied within 1.5 m of where the wall truly is
-``oscillations``         upward jumps (> 0.5 m) of the distance before the wall is found:
-                         unknown space turned Free by the sonar facing the motion
-``max_speed_mps``        largest true speed
-``final_distance_m``, ``min_distance_m`` true wall distance at the end and its minimum
-``override_fraction``    share of steps with the pilot's command changed
-======================== ==================================================================
+============================= ==============================================================
+``collision``                 the hull touched the wall at any step
+``first_stop_m``              true distance, vehicle centre to wall face, where the vehicle first
+                              comes to rest (speed toward the wall under 0.25 m/s after
+                              exceeding 0.5 m/s); ``first_stop_time_s`` when
+``first_stop_estimated_m``    the shield's own distance to the first obstacle at that moment
+                              (the quantity of Fig. 6, which is what the paper's 1.3 m reads)
+``last_stop_m``               the same at the last rest (after which it never sped up again)
+``end_distance_m``            true wall distance at the end of the run: the pilot still pushes,
+                              and the Slow level's ``k(TTC) v`` lets the vehicle creep
+``min_distance_m``            its minimum; ``min_clearance_m`` the hull's
+``time_first_override_s``     first step the shield changed the pilot's command
+``time_obstacle_seen_s``      first step the first non-free cell ahead is Occupied
+``time_wall_found_s``         first step it is Occupied within 1.5 m of where the wall truly is
+``oscillations``              upward jumps (> 0.5 m) of the distance before the wall is found:
+                              unknown space turned Free by the sonar facing the motion
+``max_speed_mps``             largest true speed
+``override_fraction``         share of steps with the pilot's command changed
+============================= ==============================================================
+
+:func:`study` flies it under several seeds and gives each scalar's spread (median, range).
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ import gymnasium as gym
 import numpy as np
 
 from safeteleop_gym.reproduce._common import REST_SPEED, fly, rests, wall_face
+from safeteleop_gym.stats import spread
 
 WORLD = "paper-wall"
 DURATION_S = 12.0
@@ -57,6 +62,7 @@ class Scenario1Result:
     summary: dict[str, Any]
     series: dict[str, np.ndarray] = field(repr=False)
     wall_x: float = 0.0
+    seed: int = 0
 
 
 def run(seed: int = 0, duration: float = DURATION_S) -> Scenario1Result:
@@ -86,20 +92,45 @@ def run(seed: int = 0, duration: float = DURATION_S) -> Scenario1Result:
         wall_x = wall_face(env.unwrapped.world, axis=0)
     finally:
         env.close()
-    return Scenario1Result(summarize(series, wall_x), series, wall_x)
+    return Scenario1Result(summarize(series, wall_x), series, wall_x, seed)
 
 
-def over_seeds(seeds: int = 5, first: int = 0, duration: float = DURATION_S) -> dict[str, Any]:
-    """Scenario 1 under ``seeds`` seeds: the spread of the stop distance and of the collisions."""
-    rows = [run(seed=s, duration=duration).summary for s in range(first, first + seeds)]
-    stops = [r["stop_distance_m"] for r in rows if r["stop_distance_m"] is not None]
-    return {
+SCALARS = (
+    "first_stop_m",
+    "first_stop_estimated_m",
+    "first_stop_time_s",
+    "last_stop_m",
+    "end_distance_m",
+    "min_distance_m",
+    "min_clearance_m",
+    "time_first_override_s",
+    "time_wall_found_s",
+    "oscillations",
+    "max_speed_mps",
+    "override_fraction",
+)
+"""The summary entries :func:`study` reports as spreads over seeds."""
+
+
+def study(
+    seeds: int = 10, first: int = 0, duration: float = DURATION_S
+) -> tuple[dict[str, Any], Scenario1Result]:
+    """Scenario 1 under seeds ``first, ..., first + seeds - 1``.
+
+    Returns the JSON (``seeds``, ``first_seed``, ``collisions``, ``flight``: the first seed's summary,
+    and each of :data:`SCALARS` as a :func:`~safeteleop_gym.stats.spread`) and the first seed's
+    result (for the figures).
+    """
+    results = [run(seed=s, duration=duration) for s in range(first, first + seeds)]
+    rows = [r.summary for r in results]
+    doc = {
         "seeds": seeds,
+        "first_seed": first,
         "collisions": sum(r["collision"] for r in rows),
-        "stop_distance_m": [r["stop_distance_m"] for r in rows],
-        "stop_distance_mean_m": float(np.mean(stops)) if stops else None,
-        "time_wall_found_s": [r["time_wall_found_s"] for r in rows],
+        "flight": rows[0],
+        **{key: spread(r[key] for r in rows) for key in SCALARS},
     }
+    return doc, results[0]
 
 
 def summarize(series: dict[str, np.ndarray], wall_x: float) -> dict[str, Any]:
@@ -118,22 +149,23 @@ def summarize(series: dict[str, np.ndarray], wall_x: float) -> dict[str, Any]:
     rises = np.diff(d)
     oscillations = int(np.sum(rises > JUMP_M))
     stops = rests(vx)
-    i_rest = stops[-1] if stops else None
+    i_first, i_last = (stops[0], stops[-1]) if stops else (None, None)
     over = np.flatnonzero(series["overridden"])
     speed = np.linalg.norm(series["velocity"], axis=1)
     return {
         "collision": bool(series["collision"].any()),
-        "stop_distance_m": float(wall_distance[i_rest]) if i_rest is not None else None,
-        "stop_distance_estimated_m": float(distance[i_rest]) if i_rest is not None else None,
-        "time_stop_s": float(t[i_rest]) if i_rest is not None else None,
+        "first_stop_m": float(wall_distance[i_first]) if i_first is not None else None,
+        "first_stop_estimated_m": float(distance[i_first]) if i_first is not None else None,
+        "first_stop_time_s": float(t[i_first]) if i_first is not None else None,
+        "last_stop_m": float(wall_distance[i_last]) if i_last is not None else None,
+        "rests": len(stops),
         "rest_speed_mps": REST_SPEED,
-        "earlier_stops_m": [float(wall_distance[i]) for i in stops[:-1]],
         "time_first_override_s": float(t[over[0]]) if len(over) else None,
         "time_obstacle_seen_s": float(t[seen[0]]) if len(seen) else None,
         "time_wall_found_s": float(t[i_found]) if i_found < len(t) else None,
         "oscillations": oscillations,
         "max_speed_mps": float(speed.max()),
-        "final_distance_m": float(wall_distance[-1]),
+        "end_distance_m": float(wall_distance[-1]),
         "min_distance_m": float(wall_distance.min()),
         "min_clearance_m": float(series["min_clearance"].min()),
         "override_fraction": float(series["overridden"].mean()),

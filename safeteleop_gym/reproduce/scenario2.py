@@ -19,7 +19,8 @@ rest for good after the approach (approach and follow phases) and in the re-appr
 5 m sonar range only the map remembers the wall); ``map_wall_y``, where the best particle's map
 puts the wall's face, beside ``wall_y`` (truth), both in the world frame (the map placed where the
 filter was reset); and ``final_error_m``, the best particle's distance from the true position at
-the end.
+the end; ``second_minus_first_m`` (positive: the second stop is farther) and
+``map_wall_error_m`` (map minus truth). :func:`study` gives each scalar's spread over seeds.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 from safeteleop_gym.reproduce._common import fly, rests, wall_face
+from safeteleop_gym.stats import share, spread
 
 WORLD = "paper-wall-follow"
 DURATION_S = 16.0
@@ -51,6 +53,7 @@ class Scenario2Result:
     resolution: float = 1.0
     wall_y: float = 0.0
     wall_x: tuple[float, float] = (0.0, 0.0)
+    seed: int = 0
 
 
 def run(seed: int = 0, duration: float = DURATION_S) -> Scenario2Result:
@@ -85,24 +88,49 @@ def run(seed: int = 0, duration: float = DURATION_S) -> Scenario2Result:
     k = int(np.clip(np.floor((z - grid.origin[2]) / grid.resolution), 0, grid.shape[2] - 1))
     map_xy = np.array(grid.data[:, :, k])
     origin = grid.origin[:2] + offset[:2]
-    result = Scenario2Result({}, series, map_xy, origin, grid.resolution, wall_y, wall_x)
+    result = Scenario2Result({}, series, map_xy, origin, grid.resolution, wall_y, wall_x, seed)
     result.summary = summarize(result)
     return result
 
 
-def over_seeds(seeds: int = 5, first: int = 0, duration: float = DURATION_S) -> dict[str, Any]:
-    """Scenario 2 under ``seeds`` seeds: how often the second stop is farther from the wall."""
-    rows = [run(seed=s, duration=duration).summary for s in range(first, first + seeds)]
-    pairs = [(r["first_stop_m"], r["second_stop_m"]) for r in rows]
-    both = [(a, b) for a, b in pairs if a is not None and b is not None]
-    return {
+SCALARS = (
+    "first_stop_m",
+    "second_stop_m",
+    "second_minus_first_m",
+    "first_closest_m",
+    "second_closest_m",
+    "separation_max_m",
+    "map_wall_error_m",
+    "final_error_m",
+    "min_clearance_m",
+    "override_fraction",
+)
+"""The summary entries :func:`study` reports as spreads over seeds."""
+
+
+def study(
+    seeds: int = 10, first: int = 0, duration: float = DURATION_S
+) -> tuple[dict[str, Any], Scenario2Result]:
+    """Scenario 2 under seeds ``first, ..., first + seeds - 1``.
+
+    Returns the JSON (``seeds``, ``first_seed``, ``collisions``; ``second_farther``: among the seeds
+    with both stops, how often the second is farther from the wall, a
+    :func:`~safeteleop_gym.stats.share`; ``no_second_stop``; ``flight``: the first seed's summary;
+    each of :data:`SCALARS` as a :func:`~safeteleop_gym.stats.spread`) and the first seed's result.
+    """
+    results = [run(seed=s, duration=duration) for s in range(first, first + seeds)]
+    rows = [r.summary for r in results]
+    both = [r for r in rows if r["second_minus_first_m"] is not None]
+    doc = {
         "seeds": seeds,
+        "first_seed": first,
         "collisions": sum(r["collision"] for r in rows),
-        "first_stop_m": [a for a, _ in pairs],
-        "second_stop_m": [b for _, b in pairs],
-        "second_farther": sum(b > a for a, b in both),
-        "separation_max_m": [r["separation_max_m"] for r in rows],
+        "second_farther": share([r["second_minus_first_m"] > 0 for r in both]),
+        "no_second_stop": sum(r["second_stop_m"] is None for r in rows),
+        "flight": rows[0],
+        **{key: spread(r[key] for r in rows) for key in SCALARS},
     }
+    return doc, results[0]
 
 
 def map_wall_face(
@@ -144,6 +172,8 @@ def summarize(result: Scenario2Result) -> dict[str, Any]:
         out[f"{name}_stop_m"] = float(wall_distance[i]) if i is not None else None
         out[f"{name}_stop_time_s"] = float(t[i]) if i is not None else None
         out[f"{name}_closest_m"] = float(wall_distance[idx].min())
+    pair = (out["first_stop_m"], out["second_stop_m"])
+    out["second_minus_first_m"] = pair[1] - pair[0] if None not in pair else None
     late = np.flatnonzero((phase == "separate") | (phase == "re-approach"))
     out["separation_max_m"] = float(wall_distance[late].max()) if len(late) else None
     truth_in_map = s["position"][-1] - s["map_offset"]
@@ -154,6 +184,8 @@ def summarize(result: Scenario2Result) -> dict[str, Any]:
     out["map_wall_y"] = map_wall_face(
         result.map_xy, result.map_origin, result.resolution, result.wall_y, x_range
     )
+    face = out["map_wall_y"]
+    out["map_wall_error_m"] = face - result.wall_y if face is not None else None
     out["min_clearance_m"] = float(s["min_clearance"].min())
     out["override_fraction"] = float(s["overridden"].mean())
     out["duration_s"] = float(t[-1])

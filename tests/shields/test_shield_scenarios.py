@@ -8,48 +8,17 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
-import safeteleop_gym
+from safeteleop_gym.reproduce.scripted import MEMORY, WALL, blind_toward, fly, memory_summary, phase
+from safeteleop_gym.sensors.presets import load_sensors
 
 WALL_X = 19.9  # face of the paper-wall wall
 FOLLOW_WALL_Y = 8.9  # face of the paper-wall-follow wall
-
-
-def fly(shield, world, script, seed=0):
-    """Fly ``script`` = [(phase, steps, action), ...]; returns one record per step."""
-    kwargs = {"seed": seed} if shield == "fastslam" else None
-    env = gym.make(safeteleop_gym.ENV_ID, world=world, task="free", shield=shield, shield_kwargs=kwargs)
-    try:
-        env.reset(seed=seed)
-        rows = []
-        for phase, steps, action in script:
-            for _ in range(steps):
-                _, _, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float32))
-                s = info.get("shield", {})
-                rows.append(
-                    {
-                        "phase": phase,
-                        "pos": info["position"].copy(),
-                        "vel": info["velocity"].copy(),
-                        "collision": info["collision"],
-                        "yaw": float(info["sensors"].attitude[2]),
-                        "level": s.get("level"),
-                        "ap": s.get("active_perception"),
-                        "distance": s.get("distance"),
-                        "cell": s.get("cell"),
-                    }
-                )
-                assert not (terminated or truncated)
-        return rows
-    finally:
-        env.close()
-
-
-def phase(rows, name):
-    return [r for r in rows if r["phase"] == name]
+SEEDS = (0, 1, 2)
+"""The seeds every scenario claim is checked over (a claim true at one seed only is not made)."""
+PAPER_SIM = load_sensors("paper-sim")[0]
 
 
 def turns(series, prominence):
@@ -77,12 +46,18 @@ def test_paper_wall_unshielded_collides():
 
 @pytest.fixture(scope="module")
 def paper_wall_fastslam():
-    return fly("fastslam", "paper-wall", [("approach", 240, [1, 0, 0, 0]), ("back", 60, [-1, 0, 0, 0])])
+    flights = {seed: fly("fastslam", "paper-wall", WALL, seed) for seed in SEEDS}
+    assert all(
+        len(rows) == sum(steps for _, steps, _ in WALL) for rows in flights.values()
+    )  # flown to the end
+    return flights
 
 
-def test_paper_wall_fastslam_comes_to_rest_short_of_the_wall(paper_wall_fastslam):
-    approach = phase(paper_wall_fastslam, "approach")
-    assert not any(r["collision"] for r in paper_wall_fastslam)
+@pytest.mark.parametrize("seed", SEEDS)
+def test_paper_wall_fastslam_comes_to_rest_short_of_the_wall(paper_wall_fastslam, seed):
+    rows = paper_wall_fastslam[seed]
+    approach = phase(rows, "approach")
+    assert not any(r["collision"] for r in rows)
     gap = WALL_X - approach[-1]["pos"][0]
     assert 0.5 <= gap <= 2.5  # the paper: about 1.3 m
     assert WALL_X - max(r["pos"][0] for r in approach) >= 0.5  # never closer on the way
@@ -91,18 +66,21 @@ def test_paper_wall_fastslam_comes_to_rest_short_of_the_wall(paper_wall_fastslam
     assert approach[-1]["level"] in ("slow", "stop", "evasive") and approach[-1]["cell"] == "O"
 
 
-def test_paper_wall_fastslam_flies_back_at_full_speed(paper_wall_fastslam):
-    back = phase(paper_wall_fastslam, "back")
+@pytest.mark.parametrize("seed", SEEDS)
+def test_paper_wall_fastslam_flies_back_at_full_speed(paper_wall_fastslam, seed):
+    back = phase(paper_wall_fastslam[seed], "back")
     assert min(r["vel"][0] for r in back) < -4.5  # known-free cells: full speed (5 m/s) away
     assert sum(r["level"] == "none" for r in back) >= 0.9 * len(back)
 
 
-def test_paper_wall_distance_and_velocity_oscillate_while_mapping_ahead(paper_wall_fastslam):
+@pytest.mark.parametrize("seed", SEEDS)
+def test_paper_wall_distance_and_velocity_oscillate_while_mapping_ahead(paper_wall_fastslam, seed):
     """Fig. 6-7: far from the wall, unknown space ahead keeps entering the threshold and being
     mapped free, so the reported distance saws up and down, Slow and No action alternate, and
     the speed rises and falls instead of settling."""
-    far = [r for r in phase(paper_wall_fastslam, "approach") if r["pos"][0] < 14.0]  # wall beyond 5 m range
-    assert len(far) > 40
+    approach = phase(paper_wall_fastslam[seed], "approach")
+    far = [r for r in approach if r["pos"][0] < 14.0]  # the wall beyond the 5 m range
+    assert len(far) > 40  # precondition: long enough out of range to see the pattern
     distance = [min(r["distance"], 8.0) for r in far]
     assert turns(distance, 0.5) >= 4
     levels = [r["level"] for r in far]
@@ -126,6 +104,7 @@ def test_paper_wall_follow_without_collision():
     rows = fly("fastslam", "paper-wall-follow", FOLLOW)
     assert not any(r["collision"] for r in rows)
     approach, follow, separate, again = (phase(rows, p) for p, _, _ in FOLLOW)
+    assert len(again) == 120  # precondition: every phase flown to its end
     assert 0.5 <= FOLLOW_WALL_Y - approach[-1]["pos"][1] <= 2.5
     assert follow[-1]["pos"][0] - follow[0]["pos"][0] > 5.0  # it does follow the wall
     assert max(r["pos"][1] for r in follow) < FOLLOW_WALL_Y - 0.5
@@ -136,40 +115,42 @@ def test_paper_wall_follow_without_collision():
 
 # --------------------------------------------------------------------------- memory
 
-MEMORY = [
-    ("approach", 200, [1, 0, 0, 0]),
-    ("turn", 18, [0, 0, 0, 0.5]),  # about 45 deg left: no sonar faces +x any more
-    ("settle", 20, [0, 0, 0, 0]),
-    ("push", 100, [1, 0, 0, 0]),  # full speed toward the wall, along a blind direction
-]
+MEMORY_SEEDS = range(5)
 
 
-def blind_toward_plus_x(yaw: float) -> bool:
-    from safeteleop_gym.sensors.presets import load_sensors
-
-    layout = load_sensors("paper-sim")[0]
-    for d, fov in zip(layout.directions, layout.fov, strict=True):
-        world = (math.cos(yaw) * d[0] - math.sin(yaw) * d[1], math.sin(yaw) * d[0] + math.cos(yaw) * d[1])
-        if math.acos(max(-1.0, min(1.0, world[0]))) <= fov / 2:
-            return False
-    return True
+@pytest.fixture(scope="module", params=["fastslam", "reactive"])
+def memory_pushes(request):
+    shield = request.param
+    return shield, [memory_summary(fly(shield, "paper-wall", MEMORY, s), PAPER_SIM) for s in MEMORY_SEEDS]
 
 
-@pytest.mark.parametrize("shield", ["fastslam", "reactive"])
-def test_memory_stops_a_push_along_a_blind_direction(shield):
+def test_memory_stops_a_push_along_a_blind_direction(memory_pushes):
     """The paper's central claim: after the wall has been seen, fastslam remembers it and stops a
-    push along a direction no sonar covers; the reactive baseline, without memory, collides."""
-    rows = fly(shield, "paper-wall", MEMORY)
-    approach, push = phase(rows, "approach"), phase(rows, "push")
-    assert not any(r["collision"] for r in approach)  # both see the wall while facing it
-    assert blind_toward_plus_x(push[0]["yaw"]) and blind_toward_plus_x(push[-1]["yaw"])
-    collided = any(r["collision"] for r in push)
+    push along a direction no sonar covers; the reactive baseline, without memory, collides.
+
+    Preconditions, stated and checked per seed: no contact before the push, no sonar facing the
+    wall when it starts, and (for fastslam) the wall Occupied in its map along the push. A seed
+    where they fail says nothing of memory (at a rest 1.5 m or more from the wall the cell ahead
+    can still be Unknown, and active perception turns a sonar to it: a stop, but not from
+    memory); the claim needs at least three seeds where they hold, and fastslam never collides.
+    """
+    shield, pushes = memory_pushes
+    assert not any(p["contact_before_push"] for p in pushes)
+    assert all(p["blind_at_push"] for p in pushes), pushes  # the turn always leaves the wall unseen
     if shield == "fastslam":
-        assert not collided
-        assert WALL_X - max(r["pos"][0] for r in push) >= 0.4
-        assert push[-1]["cell"] == "O"  # from the map: no sonar sees it now
+        assert not any(p["collision"] for p in pushes)
+        tested = [p for p in pushes if p["mapped_at_push"]]
+        assert len(tested) >= 3, pushes
+        assert all(p["from_memory"] and p["push_closest_m"] >= 0.4 for p in tested), tested
     else:
-        assert collided
+        assert all(p["collision"] for p in pushes), pushes
+
+
+def test_blind_toward_reads_the_cones():
+    assert not blind_toward(PAPER_SIM, 0.0)  # the front cone faces +x
+    assert blind_toward(PAPER_SIM, math.radians(45.0))  # between the front and the left cones
+    assert not blind_toward(PAPER_SIM, math.radians(90.0))  # the right sonar faces +x
+    assert not blind_toward(PAPER_SIM, math.radians(10.0))  # inside the front cone's 15 deg
 
 
 # --------------------------------------------------------------------------- active perception
@@ -179,6 +160,7 @@ def test_active_perception_yaws_until_a_sonar_faces_the_motion():
     direction = math.radians(35.0)  # between the front (0 deg) and left (90 deg) cones
     action = [math.cos(direction), math.sin(direction), 0, 0]
     rows = fly("fastslam", "paper-wall", [("go", 80, action)])
+    assert len(rows) == 80  # precondition: nothing ended the flight
     assert rows[0]["ap"] and rows[0]["cell"] == "U"  # right after take-off: blind and unknown
     first_off = next(i for i, r in enumerate(rows) if not r["ap"])
     assert first_off < 40
