@@ -231,7 +231,7 @@ def record_env_flight(world: str = "room", seconds: float = 60.0, seed: int = 0)
         unwrapped = env.unwrapped
         _, info = env.reset(seed=seed)
         w = unwrapped.world
-        scale = unwrapped._scale
+        scale = unwrapped.action_scales.vector
         dt = unwrapped.dt
         lo, hi = w.bounds_min, w.bounds_max
         centre = 0.5 * (lo + hi)

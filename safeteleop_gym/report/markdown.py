@@ -149,9 +149,8 @@ def _rewrite(
             expected = _render_block(m["name"], results, blocks)
         except KeyError as e:  # a part not run yet: keep the text, report it
             expected = m["body"]
-            mismatches.append(
-                Mismatch(file, _line(text, m.start()), f"report: {m['name']}", m["body"], str(e))
-            )
+            why = f"no results for {e}"
+            mismatches.append(Mismatch(file, _line(text, m.start()), f"report: {m['name']}", m["body"], why))
         else:
             if m["body"] != expected:
                 line = _line(text, m.start())

@@ -108,6 +108,7 @@ SCALARS = (
     "oscillations",
     "max_speed_mps",
     "override_fraction",
+    "active_perception_steps",
 )
 """The summary entries :func:`study` reports as spreads over seeds."""
 

@@ -13,25 +13,9 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 import numpy as np
 import pytest
 
-pygame = pytest.importorskip("pygame")
-gym = pytest.importorskip("gymnasium")
-
-try:
-    import safeteleop_gym  # noqa: F401
-
-    gym.make("SafeTeleop/Quadrotor-v0", world="room").close()
-except Exception as e:  # pragma: no cover - only while the environment is missing
-    pytest.skip(f"environment not available: {e}", allow_module_level=True)
+pygame = pytest.importorskip("pygame")  # the teleop extra
 
 from safeteleop_gym.cli import main  # noqa: E402
-
-
-def _shield_available(name: str) -> bool:
-    try:
-        gym.make("SafeTeleop/Quadrotor-v0", world="room", task="free", shield=name).close()
-    except Exception:
-        return False
-    return True
 
 
 def teleop(capsys, *argv: str, keys=()) -> tuple[int, str, np.ndarray | None]:
@@ -64,14 +48,12 @@ def test_escape_ends_the_session(capsys):
     assert rc == 0 and "teleop: 1 steps" in out
 
 
-@pytest.mark.skipif(not _shield_available("fastslam"), reason="fastslam shield not available yet")
 def test_default_is_the_fastslam_shield_and_it_flies(capsys):
     rc, out, moved = teleop(capsys, "--max-steps", "20", "--world", "paper-wall", keys=[pygame.K_w])
     assert rc == 0 and "shield fastslam" in out and "teleop: 20 steps" in out
     assert moved[0] > 0.3  # the open space ahead is flown into, if more carefully
 
 
-@pytest.mark.skipif(not _shield_available("fastslam"), reason="fastslam shield not available yet")
 def test_console_command_headless():
     env = dict(os.environ, SDL_VIDEODRIVER="dummy", SDL_AUDIODRIVER="dummy")
     cmd = [sys.executable, "-m", "safeteleop_gym.cli", "teleop", "--max-steps", "20", "--no-realtime"]

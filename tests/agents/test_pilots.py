@@ -120,13 +120,16 @@ def test_unknown_kwargs_are_named(name):
 
 
 @pytest.mark.parametrize("name", LEARNED)
-def test_learned_pilots_say_their_model_is_not_shipped(name, tmp_path):
-    assert pilot_spec(name).learned
-    if pilot_spec(name).model_path().is_file():
-        pytest.skip("model shipped")
-    with pytest.raises(ModelNotShipped, match="not shipped yet"):
+def test_learned_pilots_say_their_model_is_not_shipped(name, tmp_path, monkeypatch):
+    """A checkout without the model (a package built without its data, or a pilot not trained yet)."""
+    from agents import registry
+
+    assert pilot_spec(name).learned and pilot_spec(name).model_path().is_file()  # shipped here ...
+    monkeypatch.setattr(registry, "MODELS_DIR", tmp_path)  # ... and missing there
+    assert not pilot_spec(name).model_path().is_file()
+    with pytest.raises(ModelNotShipped, match=f"{name}: the trained model is not shipped yet"):
         make_pilot(name)
-    with pytest.raises(ModelNotShipped, match="not shipped yet"):
+    with pytest.raises(ModelNotShipped, match="not shipped yet.*missing.zip"):
         make_pilot(name, model_path=tmp_path / "missing.zip")
 
 

@@ -2,19 +2,12 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
-gym = pytest.importorskip("gymnasium")
-
-try:
-    import safeteleop_gym  # noqa: F401
-
-    gym.make("SafeTeleop/Quadrotor-v0", world="room").close()
-except Exception as e:  # pragma: no cover - only while the environment is missing
-    pytest.skip(f"environment not available: {e}", allow_module_level=True)
-
-from agents import make_pilot  # noqa: E402
+import safeteleop_gym  # noqa: F401  (registers the environment)
+from agents import make_pilot
 
 
 def fly(pilot_name: str, world: str, steps: int, seed: int = 0, reset_on_end: bool = True, **env_kw):

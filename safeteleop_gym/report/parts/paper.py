@@ -49,7 +49,7 @@ def _s(value: Any, unit: str = "m", fmt: str = "spread") -> str:
     if value is None or value.get("median") is None:
         return "-"
     text = format_value(value, fmt)
-    missing = f", none in {value['missing']}" if value.get("missing") else ""
+    missing = f"; no value in {value['missing']} seeds" if value.get("missing") else ""
     return f"{text} {unit}{missing}".strip()
 
 
@@ -82,6 +82,7 @@ def scenario1_table(results: Results) -> str:
         ["first override", "-", _s(v["time_first_override_s"], "s")],
         ["largest speed", "5 m/s commanded", _s(v["max_speed_mps"], "m/s")],
         ["share of steps overridden", "-", _s(v["override_fraction"], "", "spread:.0%")],
+        ["steps of active perception", "(its cause, in the paper)", _s(v["active_perception_steps"], "", "spread:.0f")],
     ]
     header = ["", "paper", f"ours: median (range) over {n} seeds"]
     return _table(header, rows) + f"\n\n{_source(results, 'scenario1')}."
@@ -165,6 +166,16 @@ def real_world_positions(results: Results) -> str:
         ["yardstick (m)", *(format_value(e) for e in v["yardstick_errors_m"])],
     ]
     return _table(header, rows)
+
+
+def real_world_yardstick(results: Results) -> str:
+    v = results["real-world"]["values"]
+    runs = v["run_mean_error_m"]["values"]
+    below = sum(e < v["yardstick_mean_error_m"] for e in runs)
+    return (
+        f"The filter's error, {_s(v['run_mean_error_m'])} over the runs, is below the yardstick's "
+        f"{format_value(v['yardstick_mean_error_m'])} m in {below} of {len(runs)} runs."
+    )
 
 
 # ------------------------------------------------------------------ Table I
@@ -313,7 +324,7 @@ register_part(
         run=_experiment("real_world"),
         full=_sizes(["runs"], False),
         quick=_sizes(["runs"], True),
-        blocks={"table": real_world_table, "positions": real_world_positions},
+        blocks={"table": real_world_table, "positions": real_world_positions, "yardstick": real_world_yardstick},
         figures=("fig10.png", "fig11.png", "fig12.png"),
         minutes=0.5,
     )

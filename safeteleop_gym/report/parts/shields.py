@@ -24,6 +24,7 @@ def roster() -> list[dict[str, Any]]:
     from safeteleop_gym.sensors.presets import load_sensors
     from safeteleop_gym.worlds import load_world
     from shields import make_shield, shield_names
+    from shields.base import ShieldBase
     from shields.registry import SHIELDS
 
     layout = load_sensors("paper-sim")[0]
@@ -33,9 +34,12 @@ def roster() -> list[dict[str, Any]]:
         params = {"world": load_world("room")} if name == "oracle" else {}
         shield = make_shield(name, layout, **params)
         clearance = getattr(shield, "hull_clearance", None)
+        # A shield that offers the live view a map keeps one (its memory of what it saw).
+        view_map = getattr(type(shield), "view_map", None)
         out.append(
             {
                 "name": name,
+                "keeps_map": view_map is not None and view_map is not ShieldBase.view_map,
                 "summary": SHIELDS.entry(name).summary,
                 "knows": getattr(shield, "knows", ""),
                 "hull_clearance_m": clearance,
@@ -69,7 +73,9 @@ def _spread(value: Mapping[str, Any], unit: str) -> str:
 
 
 def scenario_table(results: Results) -> str:
-    scenarios = results["shields"]["values"]["scenarios"]
+    values = results["shields"]["values"]
+    scenarios = values["scenarios"]
+    keeps_map = {s["name"]: s["keeps_map"] for s in values["roster"]}
     header = (
         "| shield | `paper-wall`: at rest from the wall | closest on the way | speed flying back | collisions "
         "| memory push (blind direction) |"
@@ -79,7 +85,7 @@ def scenario_table(results: Results) -> str:
         w, m = v["wall"], v["memory"]
         n = v["seeds"]
         push = f"stops {m['stopped']}, collides {m['collisions']} of {m['precondition_held']}"
-        if m["mapped_at_push"]:
+        if keeps_map.get(name) and m["mapped_at_push"]:
             push += f"; from its map alone in {m['from_memory']} of the {m['mapped_at_push']} with the wall mapped"
         skipped = m["contact_before_push"] + m["not_blind"]
         if skipped:

@@ -238,6 +238,7 @@ def test_wilson_interval_and_summary():
 
 
 def test_pilot_seeds_match_the_benchmark():
-    bench = pytest.importorskip("safeteleop_gym.bench.episode")
+    from safeteleop_gym.bench import episode as bench
+
     assert [pilot_seed(s) for s in range(5)] == [bench.pilot_seed(s) for s in range(5)]
     assert len({pilot_seed(s) for s in range(100)}) == 100

@@ -15,13 +15,8 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import pytest
 
-shields = pytest.importorskip("shields", reason="needs the shields package (issue 4)")
-if not hasattr(shields, "ShieldWrapper"):
-    pytest.skip("needs shields.ShieldWrapper (issue 4)", allow_module_level=True)
-
-import safeteleop_gym  # noqa: E402,F401 - registers the environment
+import safeteleop_gym  # noqa: F401 - registers the environment
 
 ROOT = Path(__file__).resolve().parents[3]
 STEPS = 400  # 20 s at 20 Hz: long enough to reach the wall 20 m ahead and stop

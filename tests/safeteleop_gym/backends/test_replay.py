@@ -276,9 +276,7 @@ def test_replay_backend_arguments(tmp_path):
 
 def test_a_recorded_fastslam_episode_replays_with_every_decision_equal(tmp_path):
     """The must-show: a shield run offline on the recorded frames makes exactly its live decisions."""
-    shields = pytest.importorskip("shields", reason="needs the shields package (issue 4)")
-    if not hasattr(shields, "ShieldWrapper"):
-        pytest.skip("needs shields.ShieldWrapper (issue 4)")
+    import shields
     from safeteleop_gym.envs.quadrotor import QuadrotorEnv
 
     path = tmp_path / "fastslam.jsonl.gz"
@@ -327,9 +325,6 @@ def test_replay_by_name_through_gym_make(tmp_path):
     from safeteleop_gym.backends.replay import replay_episode
 
     assert "replay" in backend_names()
-    shields = pytest.importorskip("shields")
-    if not hasattr(shields, "ShieldWrapper"):
-        pytest.skip("needs shields.ShieldWrapper (issue 4)")
     path = tmp_path / "by-name.jsonl"
     live = gym.make("SafeTeleop/Quadrotor-v0", world="paper-wall", task="free", shield="reactive")
     env = FlightRecorder(live, path)

@@ -362,10 +362,8 @@ def test_registration_and_exports():
 
 
 def test_shield_is_applied_by_a_lazy_wrapper(make):
-    try:
-        from shields import ShieldWrapper
-    except ImportError:
-        pytest.skip("shields.ShieldWrapper is not available in this checkout")
+    from shields import ShieldWrapper
+
     env = make(world="room", shield="reactive")
     wrapper, found = env, False
     while isinstance(wrapper, gym.Wrapper):

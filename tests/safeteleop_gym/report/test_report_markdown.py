@@ -73,11 +73,11 @@ def test_check_finds_every_stale_marker_and_fill_repairs_them(tmp_path):
     path.write_text(DOC)
     found = markdown.check([path], RESULTS, BLOCKS, tmp_path)
     assert [(m.file, m.line, m.marker) for m in found] == [
-        ("page.md", 6, "report: exp.table"),
         ("page.md", 3, "value: exp.stop"),
+        ("page.md", 6, "report: exp.table"),
     ]
-    assert found[1].found == "9.99 (1–2)" and found[1].expected == "1.50 (1.20–2.00)"
-    assert "the report gives" in str(found[1])
+    assert found[0].found == "9.99 (1–2)" and found[0].expected == "1.50 (1.20–2.00)"
+    assert "page.md:3: value: exp.stop: the doc has '9.99 (1–2)'" in str(found[0])
     changed = markdown.fill(path, RESULTS, BLOCKS, tmp_path)
     assert len(changed) == 2
     text = path.read_text()
@@ -102,10 +102,11 @@ def test_a_marker_without_results_is_reported_and_kept(tmp_path):
     path.write_text(
         "x <!-- value: other.y -->1<!-- /value -->\n<!-- report: other.t -->\nkept\n<!-- /report -->\n"
     )
-    found = markdown.check([path], RESULTS, {**BLOCKS, "other.t": lambda r: r["other"]}, tmp_path)
+    blocks = {**BLOCKS, "other.t": lambda r: r["other"]}
+    found = markdown.check([path], RESULTS, blocks, tmp_path)
     assert {m.marker for m in found} == {"value: other.y", "report: other.t"}
-    assert all("no results for part 'other'" in m.expected for m in found)
-    markdown.fill(path, RESULTS, BLOCKS, tmp_path)
+    assert all("no results for" in m.expected and "'other'" in m.expected for m in found)
+    markdown.fill(path, RESULTS, blocks, tmp_path)
     assert "kept" in path.read_text()
     with pytest.raises(ConfigError, match="no such report block"):
         markdown.check([path], {"other": {"values": {"y": 1}}}, BLOCKS, tmp_path)
