@@ -56,7 +56,8 @@ class Mismatch:
     expected: str
 
     def __str__(self) -> str:
-        return f"{self.file}:{self.line}: {self.marker}: the doc has {self.found!r}, the report gives {self.expected!r}"
+        where = f"{self.file}:{self.line}: {self.marker}"
+        return f"{where}: the doc has {self.found!r}, the report gives {self.expected!r}"
 
 
 def _auto(value: Any) -> str:
@@ -85,10 +86,20 @@ def format_value(value: Any, spec: str | None = None) -> str:
     ``spec`` is None (automatic: floats to 2 decimals, None as ``-``), a Python format spec after a
     colon (``:.1f``, ``:.0%``, ``:d``), ``spread`` / ``spread:.1f`` for a distribution
     (:func:`~safeteleop_gym.stats.spread`: ``median (min–max)``), ``range`` / ``range:.1f``
-    (``min–max``) or ``n`` (how many values a distribution holds).
+    (``min–max``), ``n`` (how many values a distribution holds), ``share`` for a
+    :func:`~safeteleop_gym.stats.share` (``15 % [10–22]``, the Wilson 95 % interval) or ``pct``
+    (``15 %``), or ``count`` (how many items a list holds).
     """
     kind, _, fmt = (spec or "").partition(":")
     fmt = fmt or None
+    if kind == "count":
+        if not isinstance(value, (list, tuple, Mapping)):
+            raise ConfigError(f"format {spec!r}: needs a list, got {value!r}")
+        return str(len(value))
+    if kind in ("share", "pct"):
+        if not isinstance(value, Mapping) or "share" not in value:
+            raise ConfigError(f"format {spec!r}: needs a share (k, n, share, low, high), got {value!r}")
+        return share_text(value, interval=kind == "share")
     if kind in ("spread", "range", "n"):
         if not isinstance(value, Mapping) or "median" not in value:
             raise ConfigError(f"format {spec!r}: needs a distribution (median, min, max), got {value!r}")
@@ -98,7 +109,7 @@ def format_value(value: Any, spec: str | None = None) -> str:
         span = low if low == high else f"{low}{DASH}{high}"
         return span if kind == "range" else f"{_number(value['median'], fmt)} ({span})"
     if kind:
-        raise ConfigError(f"format {spec!r}: expected spread, range, n or :SPEC")
+        raise ConfigError(f"format {spec!r}: expected spread, range, n, share, pct, count or :SPEC")
     return _number(value, fmt)
 
 

@@ -6,8 +6,8 @@ can be traced to the code version and model files that made it.
 
 ``source_sha256`` hashes the contents of the code that computes results (the Python files of
 ``safeteleop_gym``, ``shields`` and ``agents``, the shipped models, ``pyproject.toml``), not the
-docs, the results, or the report's own Markdown rendering: regenerating and committing the docs
-leaves it unchanged, and any change to what is measured changes it. A result whose stamp differs
+docs, the results, or the report's own code (:data:`_NOT_MEASURING`): regenerating and committing
+the docs leaves it unchanged, and any change to what is measured changes it. A result whose stamp differs
 from the current tree's is *stale* (``safeteleop report --status``).
 """
 
@@ -28,8 +28,10 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 
 SOURCE_PACKAGES = ("safeteleop_gym", "shields", "agents")
 MODELS_DIR = REPO_ROOT / "agents" / "models"
-_NOT_MEASURING = ("safeteleop_gym/report/markdown.py", "safeteleop_gym/report/cli.py")
-"""The report's own Markdown and command-line code: editing them changes no number."""
+_NOT_MEASURING = "safeteleop_gym/report/"
+"""The report's own code (its parts, their tables, the command): it runs the measuring code and
+reduces what it returns, so editing it leaves the episodes flown unchanged; a part whose reduction
+changed is rerun with ``safeteleop report --only PART --force`` (a benchmark resumes its episodes)."""
 PNG_KEY = "safeteleop-report"
 """The PNG text chunk holding a figure's stamp (JSON)."""
 
@@ -50,8 +52,7 @@ def source_files(root: Path = REPO_ROOT) -> list[Path]:
     files += sorted((root / "agents" / "models").glob("*.zip"))
     if (root / "pyproject.toml").is_file():
         files.append(root / "pyproject.toml")
-    skip = {root / s for s in _NOT_MEASURING}
-    return sorted(set(files) - skip)
+    return sorted(p for p in set(files) if not p.relative_to(root).as_posix().startswith(_NOT_MEASURING))
 
 
 def source_sha256(root: Path = REPO_ROOT) -> str:
@@ -92,7 +93,7 @@ def code_version(root: Path = REPO_ROOT) -> str:
         ).stdout
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    changed_lines = [line for line in changed.splitlines() if not any(s in line for s in _NOT_MEASURING)]
+    changed_lines = [line for line in changed.splitlines() if _NOT_MEASURING not in line]
     return described + ("+dirty" if changed_lines else "")
 
 

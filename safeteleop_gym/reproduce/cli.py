@@ -145,10 +145,10 @@ def report(doc: dict[str, Any]) -> str:
     s1 = doc.get("scenario1")
     if s1:
         lines.append(
-            f"scenario 1 over {s1['seeds']} seeds: {s1['collisions']} collisions (paper: none); first at rest "
-            f"{_fmt(s1['first_stop_m'])} m from the wall (shield's estimate {_fmt(s1['first_stop_estimated_m'])} m;"
-            f" paper: ~1.3 m), at the end {_fmt(s1['end_distance_m'])} m; wall found at "
-            f"{_fmt(s1['time_wall_found_s'])} s (paper: ~7 s)"
+            f"scenario 1 over {s1['seeds']} seeds: {s1['collisions']} collisions (paper: none); "
+            f"first at rest {_fmt(s1['first_stop_m'])} m from the wall (shield's estimate "
+            f"{_fmt(s1['first_stop_estimated_m'])} m; paper: ~1.3 m), at the end "
+            f"{_fmt(s1['end_distance_m'])} m; wall found at {_fmt(s1['time_wall_found_s'])} s (paper: ~7 s)"
         )
     s2 = doc.get("scenario2")
     if s2:

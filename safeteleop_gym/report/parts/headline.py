@@ -25,6 +25,8 @@ from typing import Any
 from safeteleop_gym.report.markdown import Results, format_value, share_text
 from safeteleop_gym.report.part import Part, Where, register_part
 
+ADVERSARY = "adversarial-ppo"
+"""The pilot trained to beat ``fastslam``: the docs quote every shield with and without it."""
 OLD_CP_DIST_M = 0.5
 """m: the px4 shield's ``CP_DIST`` before its margin was stated in hull clearance."""
 QUICK_MATRIX = ["--pilots", "straight,waypoint", "--worlds", "paper-wall,room", "--episodes", "1"]
@@ -70,26 +72,47 @@ def _timing(out: Path, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
-def pooled(rows: Sequence[Mapping[str, Any]], shields: Sequence[str]) -> dict[str, Any]:
-    """Per shield, over every cell: collision and goal shares (Wilson 95 %) and the mean speed."""
-    from safeteleop_gym.stats import share, spread
+def _share(rows: Sequence[Mapping[str, Any]], field: str = "collision") -> dict[str, Any]:
+    from safeteleop_gym.stats import share
 
+    return share([bool(r[field]) for r in rows])
+
+
+def _mean(values: Sequence[Any]) -> float | None:
+    kept = [float(v) for v in values if v is not None]
+    return round(sum(kept) / len(kept), 4) if kept else None
+
+
+def pooled(rows: Sequence[Mapping[str, Any]], shields: Sequence[str]) -> dict[str, Any]:
+    """Per shield, over every cell: collision and goal shares (Wilson 95 %), means of the speed,
+    the time to goal (successful flights) and the share of steps the shield intervened."""
     out = {}
     for name in shields:
         mine = [r for r in rows if r["shield"] == name]
         out[name] = {
             "episodes": len(mine),
-            "collision": share([bool(r["collision"]) for r in mine]),
-            "success": share([bool(r["success"]) for r in mine]),
-            "mean_speed_mps": spread(r.get("mean_speed_mps") for r in mine)["median"],
-            "mean_speed_mean_mps": round(sum(float(r["mean_speed_mps"]) for r in mine) / len(mine), 4)
-            if mine
-            else None,
+            "collision": _share(mine),
+            "success": _share(mine, "success"),
+            "mean_speed_mean_mps": _mean([r.get("mean_speed_mps") for r in mine]),
+            "time_to_goal_s": _mean([r.get("time_to_goal_s") for r in mine]),
+            "intervention_rate": _mean([r.get("intervention_rate") for r in mine]),
+            "cpu_time_s": _mean([r.get("cpu_time_s") for r in mine]),
         }
     return out
 
 
+def pivot(rows: Sequence[Mapping[str, Any]], axis: str, order: Mapping[str, Sequence[str]]) -> dict[str, Any]:
+    """``{shield: {value of axis: collision share}}`` pooled over the other axes, ``"all"`` last."""
+    out: dict[str, Any] = {}
+    for name in order["shield"]:
+        mine = [r for r in rows if r["shield"] == name]
+        out[name] = {v: _share([r for r in mine if r[axis] == v]) for v in order[axis]}
+        out[name]["all"] = _share(mine)
+    return out
+
+
 def _cells(rows: Sequence[Mapping[str, Any]], order: Mapping[str, Sequence[str]]) -> list[dict[str, Any]]:
+    """Every cell of the matrix (:func:`~safeteleop_gym.bench.summary.summarize`), its main columns."""
     from safeteleop_gym.bench.summary import summarize
 
     keep = (
@@ -129,6 +152,9 @@ def run_headline(settings: Mapping[str, Any], where: Where) -> dict[str, Any]:
             "seeds": len({r["seed"] for r in rows}),
         },
         "pooled": pooled(rows, order["shield"]),
+        "families": pivot(rows, "world", order),
+        "pilots": pivot(rows, "pilot", order),
+        "without_adversary": pivot([r for r in rows if r["pilot"] != ADVERSARY], "world", order),
         "cells": _cells(rows, order),
         "bench": _timing(out, rows),
     }
@@ -178,9 +204,8 @@ def run_px4_margin(settings: Mapping[str, Any], where: Where) -> dict[str, Any]:
     from shields import make_shield
 
     matrix = QUICK_MATRIX if settings["quick"] else _headline_flags()
-    out = (
-        RUNS / f"px4-cp-dist-{OLD_CP_DIST_M:g}-{source_sha256()[:12]}{'-quick' if settings['quick'] else ''}"
-    )
+    suffix = "-quick" if settings["quick"] else ""
+    out = where.work / f"px4-cp-dist-{OLD_CP_DIST_M:g}-{source_sha256()[:12]}{suffix}"
     argv = ["--out", str(out), "--no-progress", "--no-plots", "--shields", "px4", *matrix]
     argv += ["--episode-fn", f"{__name__}:px4_old_margin_episode"]
     order = _bench(argv)
@@ -192,52 +217,92 @@ def run_px4_margin(settings: Mapping[str, Any], where: Where) -> dict[str, Any]:
         "hull_clearance_m": make_shield("px4", layout, cp_dist=OLD_CP_DIST_M).hull_clearance,
         "default_cp_dist_m": make_shield("px4", layout).cp_dist,
         "default_hull_clearance_m": make_shield("px4", layout).hull_clearance,
+        "sensor_offset_m": make_shield("px4", layout).sensor_offset,
         "episodes": len(rows),
         "pooled": pooled(rows, ["px4"])["px4"],
         "cells": _cells(rows, order),
     }
 
 
+LABELS = {
+    "reactive": "reactive (paper's baseline)",
+    "px4": "px4 (Collision Prevention, equal hull margin)",
+    "fastslam": "fastslam (the paper)",
+    "oracle": "oracle (true map and pose)",
+}
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]], right_from: int = 1) -> str:
+    align = ["---" if i < right_from else "---:" for i in range(len(header))]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
 def readme_table(results: Results) -> str:
     v = results["headline"]["values"]
-    labels = {
-        "reactive": "reactive (paper's baseline)",
-        "px4": "px4 (Collision Prevention)",
-        "fastslam": "fastslam (the paper)",
-        "oracle": "oracle (true map and pose)",
-    }
-    lines = ["| shield | collision rate [95 %] | goal reached | mean speed |", "|---|---:|---:|---:|"]
-    for name, p in v["pooled"].items():
-        c = p["collision"]
-        lines.append(
-            f"| {labels.get(name, name)} | {share_text(c)} | {share_text(p['success'], False)} | "
-            f"{format_value(p['mean_speed_mean_mps'], ':.1f')} m/s |"
-        )
-    return "\n".join(lines)
+    rows = [
+        [
+            LABELS.get(name, name),
+            share_text(p["collision"]),
+            share_text(p["success"], False),
+            f"{format_value(p['mean_speed_mean_mps'], ':.1f')} m/s",
+        ]
+        for name, p in v["pooled"].items()
+    ]
+    return _table(["shield", "collision rate [95 %]", "goal reached", "mean speed"], rows)
 
 
-def cells_table(results: Results) -> str:
+def _shares(s: Mapping[str, Any]) -> str:
+    return "-" if not s["n"] else f"{100 * s['share']:.0f} [{100 * s['low']:.0f}–{100 * s['high']:.0f}]"
+
+
+def families_table(results: Results) -> str:
+    """Collision % [Wilson 95 %] per shield (rows) and family (columns), every pilot pooled."""
     v = results["headline"]["values"]
-    shields = v["matrix"]["shield"]
-    lines = ["| world | pilot | " + " | ".join(shields) + " |", "|---|---|" + "---:|" * len(shields)]
-    by = {(c["world"], c["pilot"], c["shield"]): c for c in v["cells"]}
-    for world in v["matrix"]["world"]:
-        for pilot in v["matrix"]["pilot"]:
-            cells = [by.get((world, pilot, s)) for s in shields]
-            text = [
-                "-"
-                if c is None
-                else share_text(
-                    {
-                        "share": c["collision_rate"],
-                        "low": c["collision_ci_low"],
-                        "high": c["collision_ci_high"],
-                    }
-                )
-                for c in cells
-            ]
-            lines.append(f"| {world} | {pilot} | " + " | ".join(text) + " |")
-    return "\n".join(lines)
+    worlds = v["matrix"]["world"]
+    first = next(iter(v["families"].values()))
+    header = ["shield", *(f"{w} (n={first[w]['n']})" for w in worlds), f"all (n={first['all']['n']})"]
+    rows = [
+        [name, *(_shares(f[w]) for w in worlds), f"**{_shares(f['all'])}**"]
+        for name, f in v["families"].items()
+    ]
+    return _table(header, rows)
+
+
+def pilots_table(results: Results) -> str:
+    """Collision % [Wilson 95 %] per pilot (rows) and shield (columns), every family pooled."""
+    v = results["headline"]["values"]
+    shields, pilots = v["matrix"]["shield"], v["matrix"]["pilot"]
+    n = v["pilots"][shields[0]][pilots[0]]["n"]
+    rows = [[p, *(_shares(v["pilots"][s][p]) for s in shields)] for p in pilots]
+    return _table([f"pilot (n={n} each)", *shields], rows)
+
+
+def pooled_table(results: Results) -> str:
+    """Per shield over every family and pilot: collision, goal, speed, time to goal, interventions."""
+    v = results["headline"]["values"]
+    rows = [
+        [
+            name,
+            str(p["episodes"]),
+            _shares(p["collision"]),
+            _shares(p["success"]),
+            format_value(p["mean_speed_mean_mps"]),
+            format_value(p["time_to_goal_s"], ":.1f"),
+            format_value(None if p["intervention_rate"] is None else 100 * p["intervention_rate"], ":.0f"),
+        ]
+        for name, p in v["pooled"].items()
+    ]
+    header = ["shield", "n", "collision %", "goal %", "mean speed m/s", "time to goal s", "interventions %"]
+    return _table(header, rows)
+
+
+def cpu_table(results: Results) -> str:
+    """Mean CPU seconds per episode by shield (machine-dependent: the budget line says which machine)."""
+    v = results["headline"]["values"]
+    names = list(v["pooled"])
+    cells = [format_value(v["pooled"][n]["cpu_time_s"], ":.2f") for n in names]
+    return _table(["", *names], [["CPU s per episode", *cells]])
 
 
 def budget(results: Results) -> str:
@@ -270,7 +335,8 @@ def px4_moved(results: Results) -> str:
     old = results["px4-margin"]["values"]
     return "\n".join(
         [
-            "| px4 `CP_DIST` (from the sensors) | hull clearance | episodes | collision rate [95 %] | goal reached | mean speed |",
+            "| px4 `CP_DIST` (from the sensors) | hull clearance | episodes | collision rate [95 %] "
+            "| goal reached | mean speed |",
             "|---|---:|---:|---:|---:|---:|",
             _row(
                 f"{old['cp_dist_m']:g} m, PX4's bare value (before)", old["hull_clearance_m"], old["pooled"]
@@ -291,7 +357,14 @@ register_part(
         run=run_headline,
         full={"quick": False},
         quick={"quick": True},
-        blocks={"readme": readme_table, "cells": cells_table, "budget": budget},
+        blocks={
+            "readme": readme_table,
+            "families": families_table,
+            "pilots": pilots_table,
+            "pooled": pooled_table,
+            "budget": budget,
+            "cpu": cpu_table,
+        },
         figures=tuple(PLOTS.values()),
         minutes=30.0,
     )

@@ -82,7 +82,11 @@ def scenario1_table(results: Results) -> str:
         ["first override", "-", _s(v["time_first_override_s"], "s")],
         ["largest speed", "5 m/s commanded", _s(v["max_speed_mps"], "m/s")],
         ["share of steps overridden", "-", _s(v["override_fraction"], "", "spread:.0%")],
-        ["steps of active perception", "(its cause, in the paper)", _s(v["active_perception_steps"], "", "spread:.0f")],
+        [
+            "steps of active perception",
+            "(its cause, in the paper)",
+            _s(v["active_perception_steps"], "", "spread:.0f"),
+        ],
     ]
     header = ["", "paper", f"ours: median (range) over {n} seeds"]
     return _table(header, rows) + f"\n\n{_source(results, 'scenario1')}."
@@ -103,7 +107,8 @@ def scenario2_table(results: Results) -> str:
         [
             "second stop farther",
             "yes",
-            f"in {farther['k']} of the {farther['n']} seeds with both stops; {v['no_second_stop']} with no second stop",
+            f"in {farther['k']} of the {farther['n']} seeds with both stops; "
+            f"{v['no_second_stop']} with no second stop",
         ],
         [
             "closest in the approach / the re-approach",
@@ -223,9 +228,10 @@ def table1_sweep(results: Results) -> str:
         for c, name in (("class", "C"), ("decision", "decision"), ("reactive", "d_reactive"))
     )
     return (
-        f"{table}\n\n{n} drawn set-ups ({v['seeds']} seeds x {v['trials']}); in brackets the Wilson 95 % interval. "
-        f"Whole table (all five classes and decisions as the paper's): {share_text(v['table'])}. Share of poses "
-        f"matching, per seed: {spread_seeds}. {_source(results, 'table1')}."
+        f"{table}\n\n{n} drawn set-ups ({v['seeds']} seeds x {v['trials']}); in brackets the Wilson "
+        f"95 % interval. Whole table (all five classes and decisions as the paper's): "
+        f"{share_text(v['table'])}. Share of poses matching, per seed: {spread_seeds}. "
+        f"{_source(results, 'table1')}."
     )
 
 
@@ -270,13 +276,15 @@ def summary(results: Results) -> str:
         [
             "Scenario 2: second stop farther than the first",
             "yes",
-            f"in {farther['k']} of {farther['n']} seeds with both stops (by {_s(s2['second_minus_first_m'])}); "
+            f"in {farther['k']} of {farther['n']} seeds with both stops "
+            f"(by {_s(s2['second_minus_first_m'])}); "
             f"no second stop in {s2['no_second_stop']}",
         ],
         [
             "Real world: localisation error",
             '"substantially high"',
-            f"{_s(rw['run_mean_error_m'])} over {rw['runs']} runs; yardstick {format_value(rw['yardstick_mean_error_m'])} m",
+            f"{_s(rw['run_mean_error_m'])} over {rw['runs']} runs; "
+            f"yardstick {format_value(rw['yardstick_mean_error_m'])} m",
         ],
         ["Table I over drawn poses: C as the paper's", "U U U O O", f"{share_text(o['class'])} of poses"],
         [
@@ -324,7 +332,11 @@ register_part(
         run=_experiment("real_world"),
         full=_sizes(["runs"], False),
         quick=_sizes(["runs"], True),
-        blocks={"table": real_world_table, "positions": real_world_positions, "yardstick": real_world_yardstick},
+        blocks={
+            "table": real_world_table,
+            "positions": real_world_positions,
+            "yardstick": real_world_yardstick,
+        },
         figures=("fig10.png", "fig11.png", "fig12.png"),
         minutes=0.5,
     )

@@ -77,8 +77,8 @@ def scenario_table(results: Results) -> str:
     scenarios = values["scenarios"]
     keeps_map = {s["name"]: s["keeps_map"] for s in values["roster"]}
     header = (
-        "| shield | `paper-wall`: at rest from the wall | closest on the way | speed flying back | collisions "
-        "| memory push (blind direction) |"
+        "| shield | `paper-wall`: at rest from the wall | closest on the way | speed flying back "
+        "| collisions | memory push (blind direction) |"
     )
     rows = [header, "|---|---|---|---|---|---|"]
     for name, v in scenarios.items():
@@ -86,7 +86,10 @@ def scenario_table(results: Results) -> str:
         n = v["seeds"]
         push = f"stops {m['stopped']}, collides {m['collisions']} of {m['precondition_held']}"
         if keeps_map.get(name) and m["mapped_at_push"]:
-            push += f"; from its map alone in {m['from_memory']} of the {m['mapped_at_push']} with the wall mapped"
+            push += (
+                f"; from its map alone in {m['from_memory']} of the {m['mapped_at_push']} "
+                "with the wall mapped"
+            )
         skipped = m["contact_before_push"] + m["not_blind"]
         if skipped:
             push += f" (precondition failed in {skipped})"
@@ -97,7 +100,8 @@ def scenario_table(results: Results) -> str:
     first = next(iter(scenarios.values()))
     stamp = results["shields"]["stamp"]
     return "\n".join(rows) + (
-        f"\n\nMedian (range) over {first['seeds']} seeds; `docs/results/shields.json`, code {stamp['code_version']}."
+        f"\n\nMedian (range) over {first['seeds']} seeds; `docs/results/shields.json`, "
+        f"code {stamp['code_version']}."
     )
 
 

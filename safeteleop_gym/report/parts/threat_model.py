@@ -55,7 +55,8 @@ def run(settings: Mapping[str, Any], where: Where) -> dict[str, Any]:
 def thresholds_table(results: Results) -> str:
     values = results["threat-model"]["values"]
     lines = [
-        "| v (m/s) | B(v) (m) | D(v) (m) | T_evasive (s) | T_stop (s) | T_slow (s) | stop distance r + m + D (m) |",
+        "| v (m/s) | B(v) (m) | D(v) (m) | T_evasive (s) | T_stop (s) | T_slow (s) "
+        "| stop distance r + m + D (m) |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in values["rows"]:

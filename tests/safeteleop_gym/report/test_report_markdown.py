@@ -38,8 +38,16 @@ def test_formats():
     assert markdown.format_value(3) == "3" and markdown.format_value(True) == "yes"
     assert markdown.format_value(None) == "-" and markdown.format_value(float("inf")) == "-"
     assert markdown.format_value(spread([2.0, 2.0]), "range") == "2.00"
+    hits = share([True, False, False, False, False, False, False, False, False, False])
+    assert markdown.format_value(hits, "share") == "10 % [2–40]"
+    assert markdown.format_value(hits, "pct") == "10 %"
+    assert markdown.format_value(RESULTS["exp"]["values"]["rows"], "count") == "2"
     with pytest.raises(ConfigError, match="distribution"):
         markdown.format_value(0.5, "spread")
+    with pytest.raises(ConfigError, match="needs a share"):
+        markdown.format_value(stop, "share")
+    with pytest.raises(ConfigError, match="needs a list"):
+        markdown.format_value(3, "count")
     with pytest.raises(ConfigError, match="expected"):
         markdown.format_value(0.5, "mean")
 

@@ -11,6 +11,7 @@ def _tree(root):
     for rel, text in {
         "safeteleop_gym/env.py": "x = 1\n",
         "safeteleop_gym/report/markdown.py": "# rendering only\n",
+        "safeteleop_gym/report/parts/exp.py": "# runs the measuring code, reduces its output\n",
         "shields/s.py": "y = 2\n",
         "agents/models/p.zip": "model",
         "docs/page.md": "1.21 m\n",
@@ -27,6 +28,7 @@ def test_the_source_hash_follows_the_measuring_code_only(tmp_path):
     assert re.fullmatch(r"[0-9a-f]{64}", before)
     (tmp_path / "docs" / "page.md").write_text("1.45 m\n")  # regenerated docs
     (tmp_path / "safeteleop_gym" / "report" / "markdown.py").write_text("# another table layout\n")
+    (tmp_path / "safeteleop_gym" / "report" / "parts" / "exp.py").write_text("# another table\n")
     assert provenance.source_sha256(tmp_path) == before
     (tmp_path / "shields" / "s.py").write_text("y = 3\n")  # a shield changed: every result is stale
     changed = provenance.source_sha256(tmp_path)
