@@ -118,6 +118,29 @@ def test_px4_limits_the_speed_so_it_stops_before_cp_dist():
     assert moving.applied_action[0] < d.applied_action[0]
 
 
+@pytest.mark.parametrize("margin", [0.5, 0.3])
+def test_every_shield_keeps_the_same_hull_clearance_by_default(margin):
+    """Baselines at equal margins: every shield that keeps one keeps the block's ``margin`` of hull
+    clearance, px4 included, whose ``CP_DIST`` is measured from its sensors (0.2 m out)."""
+    from safeteleop_gym.worlds import load_world
+
+    clearances = {}
+    for name in shields.shield_names():
+        params = {"world": load_world("room")} if name == "oracle" else {}
+        clearances[name] = shields.make_shield(name, LAYOUT, margin=margin, **params).hull_clearance
+    assert clearances.pop("none") is None
+    assert clearances and all(c == pytest.approx(margin) for c in clearances.values()), clearances
+    px4 = shields.make_shield("px4", LAYOUT, margin=margin)
+    assert px4.sensor_offset == pytest.approx(0.2)
+    assert px4.cp_dist == pytest.approx(margin + px4.config.hull_radius - 0.2)
+
+
+def test_px4_bare_cp_dist_keeps_less_hull_clearance():
+    s = shields.make_shield("px4", LAYOUT, cp_dist=0.5)
+    assert s.cp_dist == 0.5 and s.hull_clearance == pytest.approx(0.5 + 0.2 - s.config.hull_radius)
+    assert s.hull_clearance < shields.make_shield("fastslam", LAYOUT).hull_clearance
+
+
 def test_px4_no_echo_is_an_obstacle_at_max_range():
     s = shields.make_shield("px4", LAYOUT)
     s.reset(frame())

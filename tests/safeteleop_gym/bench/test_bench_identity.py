@@ -8,7 +8,6 @@ import hashlib
 import json
 import re
 
-import pytest
 import yaml
 
 from safeteleop_gym.bench import cli, identity
@@ -57,9 +56,10 @@ def test_editing_a_world_file_flies_its_episodes_again(tmp_path) -> None:
 
 
 def test_rows_record_the_model_hash_and_the_code_version(tmp_path) -> None:
-    model = pytest.importorskip("agents.registry").pilot_spec("reckless-ppo").model_path()
-    if not model.is_file():
-        pytest.skip("reckless-ppo is not shipped")
+    from agents.registry import pilot_spec
+
+    model = pilot_spec("reckless-ppo").model_path()
+    assert model.is_file()  # the learned pilots ship with the repository
     out = tmp_path / "out"
     flags = ["--pilots", "straight,reckless-ppo", "--shields", "none", "--worlds", "paper-wall"]
     assert _run([*flags, "--episodes", "2", *FAKE, "--out", str(out)]) == 0
