@@ -232,6 +232,11 @@ LABELS = {
 }
 
 
+def _in_order(values: Mapping[str, Any], key: str) -> list[tuple[str, Any]]:
+    """``values[key]``'s items in the benchmark's shield order (result files sort their keys)."""
+    return [(name, values[key][name]) for name in values["matrix"]["shield"] if name in values[key]]
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]], right_from: int = 1) -> str:
     align = ["---" if i < right_from else "---:" for i in range(len(header))]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
@@ -247,7 +252,7 @@ def readme_table(results: Results) -> str:
             share_text(p["success"], False),
             f"{format_value(p['mean_speed_mean_mps'], ':.1f')} m/s",
         ]
-        for name, p in v["pooled"].items()
+        for name, p in _in_order(v, "pooled")
     ]
     return _table(["shield", "collision rate [95 %]", "goal reached", "mean speed"], rows)
 
@@ -264,7 +269,7 @@ def families_table(results: Results) -> str:
     header = ["shield", *(f"{w} (n={first[w]['n']})" for w in worlds), f"all (n={first['all']['n']})"]
     rows = [
         [name, *(_shares(f[w]) for w in worlds), f"**{_shares(f['all'])}**"]
-        for name, f in v["families"].items()
+        for name, f in _in_order(v, "families")
     ]
     return _table(header, rows)
 
@@ -291,7 +296,7 @@ def pooled_table(results: Results) -> str:
             format_value(p["time_to_goal_s"], ":.1f"),
             format_value(None if p["intervention_rate"] is None else 100 * p["intervention_rate"], ":.0f"),
         ]
-        for name, p in v["pooled"].items()
+        for name, p in _in_order(v, "pooled")
     ]
     header = ["shield", "n", "collision %", "goal %", "mean speed m/s", "time to goal s", "interventions %"]
     return _table(header, rows)
@@ -300,7 +305,7 @@ def pooled_table(results: Results) -> str:
 def cpu_table(results: Results) -> str:
     """Mean CPU seconds per episode by shield (machine-dependent: the budget line says which machine)."""
     v = results["headline"]["values"]
-    names = list(v["pooled"])
+    names = v["matrix"]["shield"]
     cells = [format_value(v["pooled"][n]["cpu_time_s"], ":.2f") for n in names]
     return _table(["", *names], [["CPU s per episode", *cells]])
 

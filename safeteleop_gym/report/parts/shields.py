@@ -81,7 +81,8 @@ def scenario_table(results: Results) -> str:
         "| collisions | memory push (blind direction) |"
     )
     rows = [header, "|---|---|---|---|---|---|"]
-    for name, v in scenarios.items():
+    for name in [s["name"] for s in values["roster"] if s["name"] in scenarios]:  # the reading order
+        v = scenarios[name]
         w, m = v["wall"], v["memory"]
         n = v["seeds"]
         push = f"stops {m['stopped']}, collides {m['collisions']} of {m['precondition_held']}"
