@@ -32,6 +32,7 @@ OLD_CP_DIST_M = 0.5
 QUICK_MATRIX = ["--pilots", "straight,waypoint", "--worlds", "paper-wall,room", "--episodes", "1"]
 PLOTS = {
     "collision_rate.png": "bench_collision_rate.png",
+    "collision_rate_by_pilot.png": "bench_collision_rate_by_pilot.png",
     "clearance.png": "bench_clearance.png",
     "trajectory.png": "bench_trajectory.png",
 }
