@@ -85,8 +85,8 @@ def format_value(value: Any, spec: str | None = None) -> str:
 
     ``spec`` is None (automatic: floats to 2 decimals, None as ``-``), a Python format spec after a
     colon (``:.1f``, ``:.0%``, ``:d``), ``spread`` / ``spread:.1f`` for a distribution
-    (:func:`~safeteleop_gym.stats.spread`: ``median (min–max)``), ``range`` / ``range:.1f``
-    (``min–max``), ``n`` (how many values a distribution holds), ``share`` for a
+    (:func:`~safeteleop_gym.stats.spread`: ``median (min–max)``, or ``value (every seed)``),
+    ``range`` / ``range:.1f`` (``min–max``), ``n`` (how many values a distribution holds), ``share`` for a
     :func:`~safeteleop_gym.stats.share` (``15 % [10–22]``, the Wilson 95 % interval) or ``pct``
     (``15 %``), or ``count`` (how many items a list holds).
     """
@@ -106,7 +106,9 @@ def format_value(value: Any, spec: str | None = None) -> str:
         if kind == "n":
             return str(value["n"])
         low, high = _number(value["min"], fmt), _number(value["max"], fmt)
-        span = low if low == high else f"{low}{DASH}{high}"
+        if low == high:  # the same at every seed
+            return low if kind == "range" else f"{low} (every seed)"
+        span = f"{low}{DASH}{high}"
         return span if kind == "range" else f"{_number(value['median'], fmt)} ({span})"
     if kind:
         raise ConfigError(f"format {spec!r}: expected spread, range, n, share, pct, count or :SPEC")

@@ -38,6 +38,7 @@ def test_formats():
     assert markdown.format_value(3) == "3" and markdown.format_value(True) == "yes"
     assert markdown.format_value(None) == "-" and markdown.format_value(float("inf")) == "-"
     assert markdown.format_value(spread([2.0, 2.0]), "range") == "2.00"
+    assert markdown.format_value(spread([2.0, 2.0]), "spread") == "2.00 (every seed)"
     hits = share([True, False, False, False, False, False, False, False, False, False])
     assert markdown.format_value(hits, "share") == "10 % [2–40]"
     assert markdown.format_value(hits, "pct") == "10 %"
