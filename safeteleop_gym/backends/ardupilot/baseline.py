@@ -32,7 +32,9 @@ from safeteleop_gym.bench.matrix import EpisodeSpec, build_matrix
 AUTOPILOT_SHIELD = "ardupilot"
 """The shield name of ArduPilot's own avoidance (in the autopilot, not in the env)."""
 AVOID_MARGIN = 0.5
-"""``AVOID_MARGIN``, m: the ``px4`` shield's ``CP_DIST``, so both baselines keep the same margin."""
+"""``AVOID_MARGIN``, m: PX4's bare ``CP_DIST`` as the ``px4`` shield kept it when these baselines were
+flown (measured from the sonars: 0.32 m of hull clearance; the ``px4`` shield's default now keeps
+the decision block's 0.5 m, ``CP_DIST`` 0.68 m)."""
 DEFAULT_MAX_TIME_S = 25.0
 
 
