@@ -38,9 +38,10 @@ Results = Mapping[str, Mapping[str, Any]]
 Block = Callable[[Results], str]
 """A block renderer: the results of every part -> the block's Markdown (no trailing newline)."""
 
-_BLOCK = re.compile(r"<!-- report: (?P<name>[\w.-]+) -->\n(?P<body>.*?)<!-- /report -->", re.DOTALL)
+# A marker quoted in inline code (a backtick just before it) is an example, not a marker.
+_BLOCK = re.compile(r"(?<!`)<!-- report: (?P<name>[\w.-]+) -->\n(?P<body>.*?)<!-- /report -->", re.DOTALL)
 _VALUE = re.compile(
-    r"<!-- value: (?P<path>[\w.-]+)(?: (?P<spec>[^ ]+))? -->(?P<body>.*?)<!-- /value -->", re.DOTALL
+    r"(?<!`)<!-- value: (?P<path>[\w.-]+)(?: (?P<spec>[^ ]+))? -->(?P<body>.*?)<!-- /value -->", re.DOTALL
 )
 DASH = "–"
 
@@ -113,6 +114,17 @@ def format_value(value: Any, spec: str | None = None) -> str:
     if kind:
         raise ConfigError(f"format {spec!r}: expected spread, range, n, share, pct, count or :SPEC")
     return _number(value, fmt)
+
+
+def spread_text(value: Mapping[str, Any] | None, unit: str = "", fmt: str = "spread") -> str:
+    """A spread with its unit: ``1.40 (1.21–2.08) m``, ``0.38 m (every seed)``, or ``-`` if empty."""
+    if value is None or value.get("median") is None:
+        return "-"
+    text = format_value(value, fmt)
+    same = " (every seed)"
+    if text.endswith(same):
+        return f"{text[: -len(same)]} {unit}".rstrip() + same
+    return f"{text} {unit}".rstrip()
 
 
 def share_text(s: Mapping[str, Any], interval: bool = True) -> str:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from safeteleop_gym.report.markdown import Results, format_value, share_text
+from safeteleop_gym.report.markdown import Results, format_value, share_text, spread_text
 from safeteleop_gym.report.part import Part, Where, register_part
 from safeteleop_gym.reproduce import PAPER
 from safeteleop_gym.reproduce.cli import FULL, QUICK
@@ -46,11 +46,9 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 def _s(value: Any, unit: str = "m", fmt: str = "spread") -> str:
     """A spread as ``median (min–max) unit``, or ``-`` with no value at all."""
-    if value is None or value.get("median") is None:
-        return "-"
-    text = format_value(value, fmt)
-    missing = f"; no value in {value['missing']} seeds" if value.get("missing") else ""
-    return f"{text} {unit}{missing}".strip()
+    text = spread_text(value, unit, fmt)
+    missing = f"; no value in {value['missing']} seeds" if text != "-" and value.get("missing") else ""
+    return text + missing
 
 
 def _source(results: Results, part: str) -> str:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from safeteleop_gym.report.markdown import Results, format_value
+from safeteleop_gym.report.markdown import Results, format_value, spread_text
 from safeteleop_gym.report.part import Part, Where, register_part
 
 SEEDS = 10
@@ -69,7 +69,7 @@ def roster_table(results: Results) -> str:
 
 
 def _spread(value: Mapping[str, Any], unit: str) -> str:
-    return "-" if value.get("median") is None else f"{format_value(value, 'spread')} {unit}"
+    return spread_text(value, unit)
 
 
 def scenario_table(results: Results) -> str:

@@ -16,10 +16,12 @@ from conftest import REPO_ROOT
 from safeteleop_gym.report import markdown, provenance, results
 from safeteleop_gym.report.cli import doc_files
 from safeteleop_gym.report.part import all_blocks, get_part, part_names
+from safeteleop_gym.reproduce._common import jsonable
 
 RESULTS = REPO_ROOT / results.RESULTS_DIR
 FOUND = results.read_all(RESULTS, part_names())
 DOCS = doc_files(REPO_ROOT)
+QUOTED = set().union(*(markdown.parts_quoted(p.read_text(encoding="utf-8")) for p in DOCS))
 
 
 def test_every_quoted_number_is_what_the_report_produced():
@@ -29,7 +31,6 @@ def test_every_quoted_number_is_what_the_report_produced():
 
 
 def test_the_docs_quote_the_report():
-    quoted = set().union(*(markdown.parts_quoted(p.read_text(encoding="utf-8")) for p in DOCS))
     for part in (
         "scenario1",
         "scenario2",
@@ -39,14 +40,14 @@ def test_the_docs_quote_the_report():
         "threat-model",
         "shields",
     ):
-        assert part in quoted, f"no doc quotes the report part {part!r}"
+        assert part in QUOTED, f"no doc quotes the report part {part!r}"
 
 
 @pytest.mark.parametrize("part", sorted(FOUND))
 def test_every_result_is_stamped(part):
     doc = FOUND[part]
     stamp = doc["stamp"]
-    assert doc["part"] == part and doc["settings"] == get_part(part).settings(quick=False)
+    assert doc["part"] == part and doc["settings"] == jsonable(get_part(part).settings(quick=False))
     assert re.match(r"[0-9a-f]{7,}", stamp["code_version"])
     assert re.fullmatch(r"[0-9a-f]{64}", stamp["source_sha256"])
     assert stamp["models"] and all(re.fullmatch(r"[0-9a-f]{64}", h) for h in stamp["models"].values())
@@ -56,8 +57,8 @@ def test_every_result_is_stamped(part):
 
 
 def _included_figures() -> dict[str, str]:
-    """``{figure file: part}`` for every figure a doc includes that a part writes."""
-    owner = {name: p for p in part_names() for name in get_part(p).figures}
+    """``{figure file: part}`` for every figure a doc includes that a part the docs quote writes."""
+    owner = {name: p for p in part_names() if p in QUOTED for name in get_part(p).figures}
     out = {}
     for doc in DOCS:
         for name in re.findall(r"\]\((?:docs/)?figures/([\w.-]+\.png)\)", doc.read_text(encoding="utf-8")):

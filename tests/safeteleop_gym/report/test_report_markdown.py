@@ -39,6 +39,8 @@ def test_formats():
     assert markdown.format_value(None) == "-" and markdown.format_value(float("inf")) == "-"
     assert markdown.format_value(spread([2.0, 2.0]), "range") == "2.00"
     assert markdown.format_value(spread([2.0, 2.0]), "spread") == "2.00 (every seed)"
+    assert markdown.spread_text(spread([2.0, 2.0]), "m") == "2.00 m (every seed)"
+    assert markdown.spread_text(stop, "m") == "1.50 (1.20–2.00) m" and markdown.spread_text(None) == "-"
     hits = share([True, False, False, False, False, False, False, False, False, False])
     assert markdown.format_value(hits, "share") == "10 % [2–40]"
     assert markdown.format_value(hits, "pct") == "10 %"
@@ -73,7 +75,8 @@ Stops at <!-- value: exp.stop spread -->9.99 (1–2)<!-- /value --> m, in
 | stale |
 <!-- /report -->
 
-A number typed by hand, 3.14, is not checked.
+A number typed by hand, 3.14, is not checked, nor an example in code:
+`<!-- value: exp.rate :.0% -->9 %<!-- /value -->`.
 """
 
 
