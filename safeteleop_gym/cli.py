@@ -25,6 +25,7 @@ PERF_TARGETS: dict[str, tuple[str, str]] = {
     "env": ("safeteleop_gym.perf.env", "real-time factor of the environment"),
     "slam": ("safeteleop_gym.perf.slam", "FastSLAM update time and memory"),
     "shield": ("safeteleop_gym.perf.shield", "decision block and shielded-env speed"),
+    "vec": ("safeteleop_gym.perf.vec", "env-steps/s of one env and of vectorised envs, by workers"),
     "soak": ("safeteleop_gym.perf.soak", "one simulated hour of shielded flight: memory and step time"),
 }
 

@@ -7,7 +7,8 @@ frame points along ``R(roll, pitch, yaw) @ d`` in the world frame, with ``R = Rz
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import pickle
+from dataclasses import dataclass, field, fields
 from enum import IntEnum
 
 import numpy as np
@@ -112,6 +113,31 @@ class SensorLayout:
 
     __hash__ = None  # mutable-free but array-valued: compare with ==, do not hash
 
+    def __reduce__(self):
+        # A layout crosses a vector env's pipe inside every frame: pickle it as bytes computed once,
+        # and unpickle equal bytes to one shared (immutable) layout per process.
+        state = self.__dict__.get("_pickled")
+        if state is None:
+            values = {f.name: getattr(self, f.name) for f in fields(self)}
+            state = pickle.dumps(values, protocol=pickle.HIGHEST_PROTOCOL)
+            object.__setattr__(self, "_pickled", state)
+        return (_layout_from_pickle, (state,))
+
+
+_LAYOUTS: dict[bytes, SensorLayout] = {}
+_LAYOUTS_KEPT = 64
+
+
+def _layout_from_pickle(state: bytes) -> SensorLayout:
+    """The layout pickled as ``state``: the same object for equal bytes (see ``SensorLayout.__reduce__``)."""
+    layout = _LAYOUTS.get(state)
+    if layout is None:
+        layout = SensorLayout(**pickle.loads(state))
+        if len(_LAYOUTS) >= _LAYOUTS_KEPT:
+            _LAYOUTS.pop(next(iter(_LAYOUTS)))
+        _LAYOUTS[state] = layout
+    return layout
+
 
 @dataclass(frozen=True, eq=False)
 class SensorFrame:
@@ -169,7 +195,37 @@ class SensorFrame:
 
     __hash__ = None
 
+    def __reduce__(self):
+        # Lean across process boundaries (a frame is in every step's info): raw bytes, no re-validation.
+        return (
+            _frame_from_pickle,
+            (
+                self.t,
+                self.altitude,
+                self.sonar_range.tobytes(),
+                self.sonar_status.tobytes(),
+                self.attitude.tobytes(),
+                self.velocity.tobytes(),
+                self.layout,
+            ),
+        )
+
     @property
     def valid(self) -> np.ndarray:
         """Boolean mask of sonars with an echo."""
         return self.sonar_status == SonarStatus.VALID
+
+
+def _frame_from_pickle(t, altitude, sonar_range, sonar_status, attitude, velocity, layout) -> SensorFrame:
+    """Rebuild a pickled, already validated frame; ``frombuffer`` arrays of bytes are read-only."""
+    frame = object.__new__(SensorFrame)
+    frame.__dict__.update(
+        t=t,
+        sonar_range=np.frombuffer(sonar_range, dtype=np.float64),
+        sonar_status=np.frombuffer(sonar_status, dtype=np.int8),
+        altitude=altitude,
+        attitude=np.frombuffer(attitude, dtype=np.float64),
+        velocity=np.frombuffer(velocity, dtype=np.float64),
+        layout=layout,
+    )
+    return frame

@@ -68,3 +68,30 @@ def test_frame_rejects_wrong_shapes_and_statuses():
         SensorFrame(0, [1.0], [0, 0], np.nan, [0, 0, 0], [0, 0, 0], layout)
     with pytest.raises(ValueError, match="sonar_status"):
         SensorFrame(0, [1.0, 1.0], [0, 7], np.nan, [0, 0, 0], [0, 0, 0], layout)
+
+
+def test_a_frame_survives_pickling_with_its_values_and_read_only_arrays():
+    import copy
+    import pickle
+
+    frame = _frame(_layout(), altitude=1.25)
+    for again in (pickle.loads(pickle.dumps(frame)), copy.deepcopy(frame)):
+        assert again == frame
+        assert again.t == 0.5 and again.altitude == 1.25
+        for name in ("sonar_range", "sonar_status", "attitude", "velocity"):
+            array = getattr(again, name)
+            assert array.dtype == getattr(frame, name).dtype
+            assert not array.flags.writeable, name
+        assert again.valid.tolist() == [True, False]
+
+
+def test_unpickled_frames_share_one_layout_object_per_process():
+    # A vector env's worker sends a frame every step: the receiver must not rebuild the layout each time.
+    import pickle
+
+    layout = _layout()
+    a, b = (pickle.loads(pickle.dumps(_frame(layout, r0=r))) for r in (1.0, 2.0))
+    assert a.layout is b.layout
+    assert a.layout == layout
+    assert pickle.loads(pickle.dumps(_layout(max_range=3.0))) != layout
+    assert len(pickle.dumps(a)) < 2 * len(pickle.dumps(layout))

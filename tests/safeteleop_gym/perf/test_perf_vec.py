@@ -1,0 +1,45 @@
+"""``safeteleop perf vec``: the table of single / sync / async env-steps per second (CI-sized runs)."""
+
+from __future__ import annotations
+
+import pytest
+
+from safeteleop_gym import cli
+from safeteleop_gym.perf.vec import format_table, measure, summarize
+
+
+@pytest.mark.parametrize("mode", ["single", "sync", "async"])
+def test_measure_counts_env_steps_of_every_worker(mode):
+    r = measure(mode, workers=2, shield=None, steps=20, warmup=2)
+    workers = 1 if mode == "single" else 2
+    assert r["workers"] == workers and r["steps"] == 20 * workers
+    assert r["env_steps_per_s"] == pytest.approx(r["steps"] / r["wall_s"])
+    if mode == "async":  # the workers' CPU time is read from their processes
+        assert r["workers_cpu_s"] > 0
+    else:
+        assert r["workers_cpu_s"] == 0
+
+
+def test_summary_gives_ratios_to_the_single_env_of_the_same_shield():
+    runs = [
+        {"shield": s, "mode": m, "workers": w, "env_steps_per_s": v, "cpu_us_per_env_step": 1.0}
+        for s, m, w, v in [
+            ("none", "single", 1, 100.0),
+            ("none", "single", 1, 120.0),
+            ("none", "async", 2, 180.0),
+            ("fastslam", "single", 1, 50.0),
+            ("fastslam", "async", 2, 90.0),
+        ]
+    ]
+    table = summarize(runs)
+    assert table[("none", "single", 1)]["median"] == 110.0
+    assert table[("none", "async", 2)]["ratio"] == pytest.approx(180.0 / 110.0)
+    assert table[("fastslam", "async", 2)]["ratio"] == pytest.approx(1.8)
+    text = format_table(table, [2], ["single", "async"])
+    assert "| none | 110 (100-120) | 180 |" in text
+    assert "| fastslam: ratio to single | 1.00x | 1.80x |" in text
+
+
+def test_perf_vec_rejects_an_unknown_mode(capsys):
+    assert cli.main(["perf", "vec", "--modes", "single,threads"]) == 2
+    assert "--modes: unknown 'threads'" in capsys.readouterr().out
