@@ -176,7 +176,9 @@ class SensorFrame:
         object.__setattr__(self, "altitude", float(self.altitude))
         object.__setattr__(self, "sonar_range", _frozen_array(self.sonar_range, (n,), "sonar_range"))
         status = _frozen_array(self.sonar_status, (n,), "sonar_status", dtype=np.int8)
-        if status.size and (status.min() < 0 or status.max() > 2):
+        # As unsigned bytes a negative int8 reads >= 128: one max() checks 0 <= s <= 2 (cheaper
+        # than two numpy reductions on a handful of values; frames are built every step).
+        if n and max(status.tobytes()) > 2:
             raise ValueError("sonar_status: values must be SonarStatus members (0, 1, 2)")
         object.__setattr__(self, "sonar_status", status)
         object.__setattr__(self, "attitude", _frozen_array(self.attitude, (3,), "attitude"))

@@ -131,7 +131,7 @@ class FastSLAMShield(ShieldBase):
         if self.velocity_estimate == "best":
             vel = self.slam.velocity()
         else:
-            vel = self.slam.weights @ self.slam.particle_velocities
+            vel = self.slam.mean_velocity()
         x, y, z = pos.tolist()
         ok = math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
         grid = self.slam.map_classes(window=(pos, self.map_window)) if ok else None

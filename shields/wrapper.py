@@ -8,6 +8,7 @@ adds ``decision.as_info()`` as ``info["shield"]``. It is a :class:`gymnasium.Wra
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -126,10 +127,13 @@ class ShieldWrapper(gym.Wrapper):
             raise gym.error.ResetNeeded("ShieldWrapper: call reset() before step()")
         decision = self.shield.step(self._frame, action)
         applied = np.asarray(decision.applied_action, dtype=np.float32)
-        if applied.shape != (4,) or not np.all(np.isfinite(applied)):
+        values = applied.tolist()
+        if applied.shape != (4,) or not all(map(math.isfinite, values)):
             # Nothing non-finite reaches the vehicle, whatever a user-supplied shield returns.
             applied = np.zeros(4, dtype=np.float32)
-        obs, reward, terminated, truncated, info = self.env.step(np.clip(applied, -1.0, 1.0))
+        elif max(values) > 1.0 or min(values) < -1.0:
+            applied = np.clip(applied, -1.0, 1.0)
+        obs, reward, terminated, truncated, info = self.env.step(applied)
         self._frame = info["sensors"]
         self._truth()
         self.last_decision = decision

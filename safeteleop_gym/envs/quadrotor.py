@@ -285,7 +285,6 @@ class QuadrotorEnv(gym.Env):
 
     def step(self, action):
         a = _check_action(action)
-        np.clip(a, -1.0, 1.0, out=a)
         self.backend.send_command(self.action_scales.command(a))
         frame = self._faults.apply(self.backend.read_frame())
         truth = self.backend.ground_truth()
@@ -380,16 +379,18 @@ def _unknown_truth() -> GroundTruth:
 
 
 def _check_action(action: Any) -> np.ndarray:
-    """``action`` as a new float64 array (4,), or ActionError saying what is wrong."""
+    """``action`` as a new float64 array (4,) clipped to ``[-1, 1]``, or ActionError saying what is wrong."""
     try:
         a = np.array(action, dtype=np.float64)
     except (TypeError, ValueError):
         raise ActionError(f"action: expected 4 numbers (vx, vy, vz, yaw_rate), got {action!r}") from None
     if a.shape != (4,):
         raise ActionError(f"action: expected shape (4,), got {a.shape}")
-    finite = np.isfinite(a)
-    if not finite.all():
-        raise ActionError(
-            f"action: must be finite, got {a.tolist()} (index {np.flatnonzero(~finite).tolist()})"
-        )
+    # On Python floats: numpy's reductions cost more than the rest of the check on 4 numbers.
+    values = a.tolist()
+    if not all(map(math.isfinite, values)):
+        bad = [i for i, x in enumerate(values) if not math.isfinite(x)]
+        raise ActionError(f"action: must be finite, got {values} (index {bad})")
+    if max(values) > 1.0 or min(values) < -1.0:
+        np.clip(a, -1.0, 1.0, out=a)
     return a

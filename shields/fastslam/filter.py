@@ -216,6 +216,7 @@ class FastSLAM:
         start = np.floor(position / res).astype(np.int64)
         self._lo = start - self._shape // 2
         self.grid_origin = self._lo * res
+        self._origin_list = self.grid_origin.tolist()
         self.maps.clear()
         self._pos[:] = position
         self._vel[:] = 0.0
@@ -240,13 +241,15 @@ class FastSLAM:
         layout = frame.layout
         if layout is not self.layout and layout.n != self.layout.n:
             raise ValueError(f"frame.layout: has {layout.n} sonars, the filter was built for {self.layout.n}")
-        c = np.asarray(control, dtype=np.float64)
-        if c.shape != (4,) or not np.all(np.isfinite(c)):
+        # Checked on Python floats: a numpy reduction per check would cost more than the rest here.
+        c = np.asarray(control, dtype=np.float64).tolist()
+        if not (isinstance(c, list) and len(c) == 4 and all(map(math.isfinite, c))):
             raise ActionError(f"control: must be 4 finite numbers (vx, vy, vz, yaw_rate), got {control!r}")
         dt = float(dt)
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt: must be a positive number of seconds, got {dt!r}")
-        self._control[:] = c[:3]
+        control3 = self._control
+        control3[0], control3[1], control3[2] = c[0], c[1], c[2]
         altitude = float(frame.altitude)
         if not (self.measurement_update and math.isfinite(altitude) and altitude >= 0):
             altitude = math.nan
@@ -345,6 +348,11 @@ class FastSLAM:
         w = np.exp(self._logw - self._logw.max())
         return w / w.sum()
 
+    def mean_velocity(self) -> np.ndarray:
+        """The weighted mean (3,) of the particles' predict-step velocities, m/s: ``weights @ velocities``."""
+        w = np.exp(self._logw - self._logw.max())
+        return (w / w.sum()) @ self._vel
+
     @property
     def shape(self) -> tuple[int, int, int]:
         """Cells per axis of each particle's map."""
@@ -352,15 +360,16 @@ class FastSLAM:
 
     def _window(self, window) -> tuple[np.ndarray, tuple[int, int, int]]:
         center, half = window
-        c = np.asarray(center, dtype=np.float64)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
+        c = np.asarray(center, dtype=np.float64).tolist()
+        if not (isinstance(c, list) and len(c) == 3 and all(map(math.isfinite, c))):
             raise ValueError(f"window: center must be 3 finite numbers (m), got {center!r}")
         half = float(half)
         if not (math.isfinite(half) and half > 0):
             raise ValueError(f"window: half_size_m must be a positive number, got {half!r}")
         res = self.resolution
         m = math.ceil(half / res - 1e-9)
-        lo = np.floor((c - self.grid_origin) / res).astype(np.int64) - m
+        # The same floor((c - origin) / res) as numpy's, on Python floats (bit-equal, IEEE doubles).
+        lo = np.array([math.floor((x - o) / res) - m for x, o in zip(c, self._origin_list, strict=True)])
         n = 2 * m + 1
         return lo, (n, n, n)
 

@@ -66,8 +66,9 @@ def test_frame_rejects_wrong_shapes_and_statuses():
     layout = _layout()
     with pytest.raises(ValueError, match="sonar_range"):
         SensorFrame(0, [1.0], [0, 0], np.nan, [0, 0, 0], [0, 0, 0], layout)
-    with pytest.raises(ValueError, match="sonar_status"):
-        SensorFrame(0, [1.0, 1.0], [0, 7], np.nan, [0, 0, 0], [0, 0, 0], layout)
+    for bad in ([0, 7], [-1, 0], [3, 2]):
+        with pytest.raises(ValueError, match="sonar_status"):
+            SensorFrame(0, [1.0, 1.0], bad, np.nan, [0, 0, 0], [0, 0, 0], layout)
 
 
 def test_a_frame_survives_pickling_with_its_values_and_read_only_arrays():
