@@ -19,7 +19,10 @@ a core. The exit status is 0 when both targets are met, 1 otherwise.
 from __future__ import annotations
 
 import argparse
+import cProfile
+import io
 import json
+import pstats
 import time
 
 import numpy as np
@@ -130,6 +133,84 @@ def measure_env(
     }
 
 
+# (label, file suffix, function): the parts of a shielded step, matched in the profile.
+PROFILE_PARTS = (
+    ("ShieldWrapper.step (the whole shielded step)", "shields/wrapper.py", "step"),
+    ("  QuadrotorEnv.step (the env)", "safeteleop_gym/envs/quadrotor.py", "step"),
+    ("  Shield.step", None, "step"),
+    ("    FloorEchoFilter", "shields/fastslam/floor_echo.py", "__call__"),
+    ("    FastSLAM.update", "shields/fastslam/filter.py", "update"),
+    ("      filter_step (numba kernel)", "shields/fastslam/_kernels.py", "filter_step"),
+    ("    FastSLAM.mean_velocity", "shields/fastslam/filter.py", "mean_velocity"),
+    ("    FastSLAM.map_classes", "shields/fastslam/filter.py", "map_classes"),
+    ("      gather_classes (numba kernel)", "shields/fastslam/_kernels.py", "gather_classes"),
+    ("    DecisionBlock.decide", "shields/decision/block.py", "decide"),
+    ("      volume checks (numba kernel)", "shields/decision/_kernels.py", "sweep"),
+    ("      finish (the Decision)", "shields/decision/block.py", "finish"),
+    ("  Decision.as_info", "shields/base.py", "as_info"),
+)
+
+
+def profile_env(
+    shield: str | None = "fastslam", world: str = "room", steps: int = 2000, seed: int = 0
+) -> dict:
+    """Where a shielded step's time goes: ``cProfile`` over ``steps`` steps after a warm-up.
+
+    Returns ``parts`` (label -> microseconds per step, cumulative, of :data:`PROFILE_PARTS`) and
+    ``text``, the 30 functions with the most time of their own. cProfile charges roughly half a
+    microsecond to every Python call it sees, so Python-heavy parts read high against kernels.
+    """
+    import gymnasium as gym
+
+    import safeteleop_gym
+    from safeteleop_gym.perf.env import fly
+
+    env = gym.make(
+        safeteleop_gym.ENV_ID,
+        world=world,
+        sensors="paper-sim",
+        task="goal",
+        shield=shield,
+        shield_kwargs={"seed": seed} if shield == "fastslam" else None,
+    )
+    try:
+        rng = np.random.default_rng(seed)
+        hold_steps = max(1, round(1.0 / env.unwrapped.dt))
+        env.reset(seed=seed)
+        fly(env, 300, hold_steps, rng)
+        env.reset()
+        shield_file = _shield_module_file(env)
+        profiler = cProfile.Profile()
+        profiler.enable()
+        fly(env, steps, hold_steps, rng)
+        profiler.disable()
+    finally:
+        env.close()
+    stats = pstats.Stats(profiler)
+    parts = {}
+    for label, suffix, function in PROFILE_PARTS:
+        suffix = shield_file if suffix is None else suffix
+        cumulative = sum(
+            v[3] for (file, _, name), v in stats.stats.items() if name == function and file.endswith(suffix)
+        )
+        if cumulative > 0:
+            parts[label] = 1e6 * cumulative / steps
+    text = io.StringIO()
+    pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(30)
+    return {"shield": shield or "none", "steps": steps, "parts": parts, "text": text.getvalue()}
+
+
+def _shield_module_file(env) -> str:
+    import inspect
+
+    wrapper = env
+    while wrapper is not None and not hasattr(wrapper, "shield"):
+        wrapper = getattr(wrapper, "env", None)
+    if wrapper is None:
+        return "<no shield>"
+    return inspect.getsourcefile(type(wrapper.shield)) or "<unknown>"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--iterations", type=int, default=20000, help="decision-block calls timed (default 20000)"
@@ -145,6 +226,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the env, the shield and the commands")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="also profile the shielded step (cProfile): its parts and the costliest functions",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -171,6 +257,14 @@ def run(args: argparse.Namespace) -> int:
         )
         if shield == "fastslam":
             ok = ok and r["rtf"] >= TARGET_RTF
+    if args.profile:
+        for shield in names:
+            prof = profile_env(shield, args.world, min(args.steps, 2000), args.seed)
+            results.setdefault("profile", {})[prof["shield"]] = prof["parts"]
+            print(f"profile of the shield={prof['shield']} step, us per step (cProfile, cumulative):")
+            for label, us in prof["parts"].items():
+                print(f"  {label:<48} {us:8.1f}")
+            print(prof["text"])
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)
