@@ -13,7 +13,7 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
     echo "setting up .venv (log: $log) ..."
     # torch first, pinned: the CPU wheel; an unpinned resolve pulls a multi-GB CUDA build.
     if ! { .venv/bin/python -m pip install "torch==2.13.0" \
-           && .venv/bin/python -m pip install -e ".[test,teleop,hardware,crazyflie,ray,mavsdk]"; } >"$log" 2>&1; then
+           && .venv/bin/python -m pip install -e ".[test,teleop,hardware,crazyflie,ray,mavsdk,octomap]"; } >"$log" 2>&1; then
         tail -n 30 "$log"
         echo "setup failed; the whole log is in $log" >&2
         exit 1

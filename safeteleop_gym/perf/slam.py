@@ -484,6 +484,30 @@ def print_experiment(rows: list[dict]) -> None:
 # ----------------------------------------------------------------------------- command line
 
 
+def octomap_ratios(flight: Flight, timings: list[dict]) -> list[dict]:
+    """OctoMap's insertion of the same rays per frame (:mod:`.octomap_anchor`) beside each timing."""
+    from safeteleop_gym.perf.octomap_anchor import time_octomap
+    from shields.fastslam.config import FastSLAMParams
+
+    rings = FastSLAMParams().cone_rings
+    rows = []
+    for res in sorted({t["resolution"] for t in timings}):
+        anchor = time_octomap(flight, res, rings)
+        rows.append({"octomap": anchor})
+        print(
+            f"OctoMap {res:5.2f} m: {anchor['median_us']:8.1f} us CPU per frame (median) inserting "
+            f"{anchor['rays_per_frame']:.0f} rays into one map"
+        )
+        for t in timings:
+            if t["resolution"] == res:
+                per_particle = t["cpu_median_us"] / t["particles"]
+                print(
+                    f"  FastSLAM {t['particles']:4d} particles: {per_particle:8.1f} us CPU per particle; "
+                    f"OctoMap / FastSLAM per particle = {anchor['median_us'] / per_particle:.1f}x"
+                )
+    return rows
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default="room", help="world preset to fly in (default: room)")
     parser.add_argument(
@@ -502,6 +526,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="run the accuracy study (filter vs dead reckoning, map agreement)",
     )
     parser.add_argument("--seeds", type=int, default=5, help="seeds of the accuracy study")
+    parser.add_argument(
+        "--octomap",
+        action="store_true",
+        help="also time OctoMap inserting the same rays into one map (needs octomap-python)",
+    )
     parser.add_argument("--json", metavar="PATH", help="write the results as JSON")
     parser.add_argument("--seed", type=int, default=0)
 
@@ -540,6 +569,8 @@ def run(args: argparse.Namespace) -> int:
             f"tiles {tm.tiles:6d}   resamples {tm.resamples:4d}{verdict}"
         )
     print(f"peak RSS of this process: {peak_rss_mb():.0f} MB")
+    if args.octomap:
+        results += octomap_ratios(flight, results)
     if args.sweep:
         print(f"sweep -> {args.sweep}")
         results += [asdict(t) for t in sweep_plot(flight, Path(args.sweep), seed=args.seed)]
