@@ -6,8 +6,10 @@ The suite mirrors the packages (``tests/safeteleop_gym/...``, ``tests/shields/..
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable, Sequence
+import signal
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +19,30 @@ from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 from safeteleop_gym.sensors import load_sensors
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+class Hang(AssertionError):
+    """A case ran past its time limit (see :func:`within`)."""
+
+
+@contextlib.contextmanager
+def within(seconds: float, what: str = "the case") -> Iterator[None]:
+    """Fail with :class:`Hang` if the block runs longer than ``seconds`` of wall-clock time.
+
+    A SIGALRM timer interrupts Python code wherever it is, so a hang is a failure naming the
+    case instead of a stuck suite (the main thread only; pytest-xdist runs tests there).
+    """
+
+    def expire(signum, frame):
+        raise Hang(f"{what} took more than {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture(scope="session")

@@ -6,12 +6,21 @@ Each takes the raw value and its field path (``boxes[3].half_extents``) and rais
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
+
+MAX_COORDINATE = 10_000.0
+"""m: the largest magnitude of any coordinate of a world (bounds, obstacles, start, goal)."""
+MIN_SIZE = 1e-3
+"""m: the smallest half extent, radius or height of an obstacle (1 mm)."""
+MAX_SIZE = 2 * MAX_COORDINATE
+"""m: the largest half extent, radius or height of an obstacle."""
 
 
 def join(path: str, key: str) -> str:
@@ -20,13 +29,14 @@ def join(path: str, key: str) -> str:
 
 
 def fmt(values: Any) -> str:
-    """A short human form of a number or a vector: ``[40, 0, 1.5]``."""
-    if isinstance(values, np.ndarray | list | tuple):
-        return "[" + ", ".join(fmt(v) for v in values) + "]"
-    if isinstance(values, float | int | np.floating | np.integer) and not isinstance(values, bool):
-        return f"{float(values):g}"
-    text = repr(values)
-    return text if len(text) <= 60 else text[:57] + "..."
+    """A short human form of a number or a vector: ``[40, 0, 1.5]`` (any value, bounded length)."""
+    if isinstance(values, np.ndarray | list | tuple) and len(values) <= 6:
+        if all(_is_number(v) for v in values):
+            return "[" + ", ".join(fmt(v) for v in values) + "]"
+    if _is_number(values):
+        x = validation.real(values)
+        return f"{x:g}" if x is not None and abs(x) < 1e300 else validation.show(values)
+    return validation.show(values)
 
 
 def fields(value: Any, path: str, allowed: Sequence[str], required: Sequence[str] = ()) -> dict[str, Any]:
@@ -52,6 +62,12 @@ def _is_number(value: Any) -> bool:
     )
 
 
+def _float(value: Any) -> float:
+    """A number (see :func:`_is_number`) as a float; an int beyond the float range is +-inf."""
+    x = validation.real(value)
+    return math.nan if x is None else x
+
+
 def _string_hint(value: Any) -> str:
     if isinstance(value, str):
         try:
@@ -67,9 +83,9 @@ def number(value: Any, path: str, *, positive: bool = False, nonnegative: bool =
     kind = "a positive number" if positive else "a non-negative number" if nonnegative else "a number"
     if not _is_number(value):
         raise ConfigError(f"{path}: must be {kind}, got {fmt(value)}{_string_hint(value)}")
-    x = float(value)
-    if not np.isfinite(x):
-        raise ConfigError(f"{path}: must be finite, got {fmt(x)}")
+    x = _float(value)
+    if not math.isfinite(x):
+        raise ConfigError(f"{path}: must be finite, got {fmt(value)}")
     if (positive and not x > 0) or (nonnegative and not x >= 0):
         raise ConfigError(f"{path}: must be {kind}, got {fmt(x)}")
     return x
@@ -77,7 +93,7 @@ def number(value: Any, path: str, *, positive: bool = False, nonnegative: bool =
 
 def integer(value: Any, path: str, *, minimum: int = 0, maximum: int | None = None) -> int:
     """An int in ``[minimum, maximum]`` (a float with an integral value is accepted)."""
-    ok = _is_number(value) and np.isfinite(float(value)) and float(value) == int(value)
+    ok = _is_number(value) and math.isfinite(_float(value)) and _float(value) == int(value)
     if not ok or int(value) < minimum or (maximum is not None and int(value) > maximum):
         upper = f" and <= {maximum}" if maximum is not None else ""
         raise ConfigError(f"{path}: must be an integer >= {minimum}{upper}, got {fmt(value)}")
@@ -93,11 +109,39 @@ def vector(value: Any, path: str, n: int = 3, *, positive: bool = False) -> np.n
     if not all(_is_number(v) for v in seq):
         bad = next(v for v in seq if not _is_number(v))
         raise ConfigError(f"{path}: must be {kind}, got {fmt(value)}{_string_hint(bad)}")
-    arr = np.array([float(v) for v in seq], dtype=np.float64)
+    arr = np.array([_float(v) for v in seq], dtype=np.float64)
     if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{path}: must be {n} finite numbers, got {fmt(arr)}")
+        raise ConfigError(f"{path}: must be {n} finite numbers, got {fmt(list(seq))}")
     if positive and not np.all(arr > 0):
         raise ConfigError(f"{path}: must be {kind}, got {fmt(arr)}")
+    return arr
+
+
+def position(value: Any, path: str, n: int = 3) -> np.ndarray:
+    """``n`` finite coordinates, m, each within +-:data:`MAX_COORDINATE`."""
+    arr = vector(value, path, n)
+    if np.any(np.abs(arr) > MAX_COORDINATE):
+        raise ConfigError(
+            f"{path}: coordinates must lie within +-{MAX_COORDINATE:g} m, got {fmt(arr.tolist())}"
+        )
+    return arr
+
+
+def size(value: Any, path: str) -> float:
+    """An obstacle's size (radius, height), m, in [:data:`MIN_SIZE`, :data:`MAX_SIZE`]."""
+    x = number(value, path, positive=True)
+    if not MIN_SIZE <= x <= MAX_SIZE:
+        raise ConfigError(f"{path}: must be in [{MIN_SIZE:g}, {MAX_SIZE:g}] m, got {fmt(x)}")
+    return x
+
+
+def sizes(value: Any, path: str) -> np.ndarray:
+    """3 sizes (half extents), m, each in [:data:`MIN_SIZE`, :data:`MAX_SIZE`]."""
+    arr = vector(value, path, positive=True)
+    if np.any(arr < MIN_SIZE) or np.any(arr > MAX_SIZE):
+        raise ConfigError(
+            f"{path}: every entry must be in [{MIN_SIZE:g}, {MAX_SIZE:g}] m, got {fmt(arr.tolist())}"
+        )
     return arr
 
 

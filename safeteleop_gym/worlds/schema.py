@@ -12,27 +12,33 @@ The schema (YAML shown; JSON and dicts alike)::
     goal: {position: [15, 0, 1.5], radius: 1.0}     # optional; radius optional (1 m)
     procedural: {generator: forest, ...}            # optional; see safeteleop_gym.worlds.procedural
 
-Rules beyond the types: every number finite; ``bounds.min < bounds.max`` on every axis; half
-extents, radii and heights positive; start and goal inside the closed bounds, above the floor and
-outside every obstacle. Errors are :class:`~safeteleop_gym.errors.ConfigError` whose message starts
+Rules beyond the types: every number finite, coordinates within +-10 km, half extents, radii and
+heights in [1 mm, 20 km]; ``bounds.min < bounds.max`` on every axis; at most
+:data:`MAX_OBSTACLES` obstacles; start and goal inside the closed bounds, above the floor and
+outside every obstacle (the simulator also keeps the start a hull's radius clear). A file is read
+within the limits of :mod:`safeteleop_gym.documents` (a regular file of at most 1 MiB, at most
+32 levels deep and 100 000 values with YAML aliases expanded); a dict is measured the same way.
+Errors are :class:`~safeteleop_gym.errors.ConfigError` whose message starts
 with the bad field's path, e.g. ``boxes[3].half_extents: must be 3 positive numbers, got [1, -2, 3]``.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from safeteleop_gym import documents
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.worlds import _checks as ck
 from safeteleop_gym.worlds.world import Box, Cylinder, Goal, Pose, World
 
+MAX_OBSTACLES = 2000
+"""Most boxes and cylinders a world file (or dict) may hold: each is a PyBullet shape to build
+and a term of every clearance query."""
 TOP_FIELDS = ("name", "bounds", "boxes", "cylinders", "start", "goal", "procedural")
 FILE_SUFFIXES = (".yaml", ".yml", ".json")
 
@@ -81,31 +87,29 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
 
 
 def _load_file(path: Path) -> World:
-    suffix = path.suffix.lower()
-    if suffix not in FILE_SUFFIXES:
+    kind = documents.suffix_kind(path)
+    if kind is None:
         raise ConfigError(
-            f"world: {path}: unsupported file type {suffix or '(none)'!r}; expected .yaml, .yml or .json"
+            f"world: {path}: unsupported file type {path.suffix.lower() or '(none)'!r}; "
+            "expected .yaml, .yml or .json"
         )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ConfigError(f"world: cannot read world file {path}: {reason}") from None
-    try:
-        data = json.loads(text) if suffix == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as e:
-        kind = "JSON" if suffix == ".json" else "YAML"
-        raise ConfigError(f"world: {path} is not valid {kind}: {e}") from None
+    data = documents.parse(documents.read_text(path, "world", "world file"), kind, f"world: {path}")
     if not isinstance(data, Mapping):
         raise ConfigError(f"world: {path} must hold a mapping with fields {', '.join(TOP_FIELDS)}")
     try:
-        return world_from_dict(data, default_name=path.stem)
+        return world_from_dict(data, default_name=path.stem, checked=True)
     except ConfigError as e:
         raise ConfigError(f"{e} (in {path})") from None
 
 
-def world_from_dict(data: Mapping[str, Any], *, default_name: str = "custom") -> World:
-    """Validate a dict of the schema above and build the World (see :func:`load_world`)."""
+def world_from_dict(data: Mapping[str, Any], *, default_name: str = "custom", checked: bool = False) -> World:
+    """Validate a dict of the schema above and build the World (see :func:`load_world`).
+
+    ``checked``: ``data`` was read by :mod:`safeteleop_gym.documents`, which bounded its size
+    and depth already (a dict from Python is measured here).
+    """
+    if not checked:
+        documents.check_plain(data, "world")
     d = ck.fields(data, "", TOP_FIELDS, required=("bounds", "start"))
 
     name = d.get("name", default_name)
@@ -113,27 +117,34 @@ def world_from_dict(data: Mapping[str, Any], *, default_name: str = "custom") ->
         raise ConfigError(f"name: must be a non-empty string, got {ck.fmt(name)}")
 
     b = ck.fields(d["bounds"], "bounds", ("min", "max"), required=("min", "max"))
-    lo = ck.vector(b["min"], "bounds.min")
-    hi = ck.vector(b["max"], "bounds.max")
+    lo = ck.position(b["min"], "bounds.min")
+    hi = ck.position(b["max"], "bounds.max")
     if not np.all(lo < hi):
         raise ConfigError(
             f"bounds: min must be below max on every axis, got min {ck.fmt(lo)} max {ck.fmt(hi)}"
         )
 
-    boxes = tuple(_box(v, f"boxes[{i}]") for i, v in enumerate(ck.sequence(d.get("boxes"), "boxes")))
-    cylinders = tuple(
-        _cylinder(v, f"cylinders[{i}]") for i, v in enumerate(ck.sequence(d.get("cylinders"), "cylinders"))
+    raw_boxes, raw_cylinders = (
+        ck.sequence(d.get("boxes"), "boxes"),
+        ck.sequence(d.get("cylinders"), "cylinders"),
     )
+    if len(raw_boxes) + len(raw_cylinders) > MAX_OBSTACLES:
+        raise ConfigError(
+            f"boxes: {len(raw_boxes)} boxes and {len(raw_cylinders)} cylinders, more than the "
+            f"{MAX_OBSTACLES} obstacles a world may hold"
+        )
+    boxes = tuple(_box(v, f"boxes[{i}]") for i, v in enumerate(raw_boxes))
+    cylinders = tuple(_cylinder(v, f"cylinders[{i}]") for i, v in enumerate(raw_cylinders))
 
     s = ck.fields(d["start"], "start", ("position", "yaw"), required=("position",))
-    start = Pose(ck.vector(s["position"], "start.position"), ck.number(s.get("yaw", 0.0), "start.yaw"))
+    start = Pose(ck.position(s["position"], "start.position"), ck.number(s.get("yaw", 0.0), "start.yaw"))
 
     goal = None
     if d.get("goal") is not None:
         g = ck.fields(d["goal"], "goal", ("position", "radius"), required=("position",))
         goal = Goal(
-            ck.vector(g["position"], "goal.position"),
-            ck.number(g.get("radius", 1.0), "goal.radius", positive=True),
+            ck.position(g["position"], "goal.position"),
+            ck.size(g.get("radius", 1.0), "goal.radius"),
         )
 
     world = World(
@@ -167,8 +178,8 @@ def world_from_dict(data: Mapping[str, Any], *, default_name: str = "custom") ->
 def _box(value: Any, path: str) -> Box:
     v = ck.fields(value, path, ("center", "half_extents", "yaw"), required=("center", "half_extents"))
     return Box(
-        center=ck.vector(v["center"], f"{path}.center"),
-        half_extents=ck.vector(v["half_extents"], f"{path}.half_extents", positive=True),
+        center=ck.position(v["center"], f"{path}.center"),
+        half_extents=ck.sizes(v["half_extents"], f"{path}.half_extents"),
         yaw=ck.number(v.get("yaw", 0.0), f"{path}.yaw"),
     )
 
@@ -176,9 +187,9 @@ def _box(value: Any, path: str) -> Box:
 def _cylinder(value: Any, path: str) -> Cylinder:
     v = ck.fields(value, path, ("center", "radius", "height"), required=("center", "radius", "height"))
     return Cylinder(
-        center=ck.vector(v["center"], f"{path}.center"),
-        radius=ck.number(v["radius"], f"{path}.radius", positive=True),
-        height=ck.number(v["height"], f"{path}.height", positive=True),
+        center=ck.position(v["center"], f"{path}.center"),
+        radius=ck.size(v["radius"], f"{path}.radius"),
+        height=ck.size(v["height"], f"{path}.height"),
     )
 
 
@@ -197,14 +208,25 @@ def _check_free(world: World, p: np.ndarray, path: str) -> None:
 
 def obstacle_containing(world: World, p: np.ndarray) -> str | None:
     """The field path (``boxes[2]``) of the first obstacle whose closed volume holds point ``p``."""
+    hit = nearest_obstacle(world, p)
+    return hit[0] if hit is not None and hit[1] == 0.0 else None
+
+
+def nearest_obstacle(world: World, p: np.ndarray) -> tuple[str, float] | None:
+    """The field path of the obstacle nearest to point ``p`` and its distance, m (0 inside);
+    None in a world without obstacles. Of equally near ones, the first (boxes before cylinders)."""
     from safeteleop_gym.worlds import _reference
 
     boxes, cylinders = world.packed
     pts = np.asarray(p, dtype=np.float64).reshape(1, 3)
-    for i in range(len(boxes)):
-        if _reference.distance(pts, boxes[i : i + 1], cylinders[:0], -np.inf)[0] == 0.0:
-            return f"boxes[{i}]"
-    for i in range(len(cylinders)):
-        if _reference.distance(pts, boxes[:0], cylinders[i : i + 1], -np.inf)[0] == 0.0:
-            return f"cylinders[{i}]"
-    return None
+    best: tuple[str, float] | None = None
+    for kind, packed, distances in (
+        ("boxes", boxes, _reference.box_distances),
+        ("cylinders", cylinders, _reference.cylinder_distances),
+    ):
+        if len(packed):
+            d = distances(pts, packed)[0]
+            i = int(np.argmin(d))
+            if best is None or d[i] < best[1]:
+                best = (f"{kind}[{i}]", float(d[i]))
+    return best
