@@ -8,6 +8,13 @@ another.
 
 The models shipped in ``agents/models/`` use :class:`SymlogFeatures` as their features extractor,
 so it lives here, where loading a model imports it.
+
+Trust: loading a model runs code. An SB3 ``.zip`` stores parts of the model with ``cloudpickle``,
+and unpickling can execute anything its author wrote; ``make_pilot(..., model_path=...)``,
+``safeteleop bench --pilots model.zip`` and ``safeteleop train --init model.zip`` therefore run
+with your permissions whatever the file holds. Load only models you made or trust as you would
+trust their author's code (docs/reliability.md, "Trust boundaries"); the shipped models are
+identified by their SHA-256 in every benchmark row.
 """
 
 from __future__ import annotations
@@ -73,6 +80,7 @@ def _check_model_file(path: Path) -> Path:
 
 
 def load_model(model_path: str | Path, algorithm: str = "ppo") -> BaseAlgorithm:
+    # Trust boundary: SB3's load unpickles parts of the file (see the module docstring).
     """Load a saved SB3 model on the CPU.
 
     Raises

@@ -26,7 +26,7 @@ import os
 import stat
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import yaml
 
@@ -42,12 +42,10 @@ MAX_VALUES = 100_000
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
-def read_text(
-    path: str | os.PathLike, where: str, what: str = "file", max_bytes: int = MAX_FILE_BYTES
-) -> str:
-    """The UTF-8 text of the regular file ``path``, at most ``max_bytes`` long.
+def open_regular(path: str | os.PathLike, where: str, what: str = "file") -> BinaryIO:
+    """``path`` opened for reading in binary, if it is a regular file (else a ConfigError).
 
-    Errors read ``{where}: cannot read {what} {path}: No such file or directory``.
+    A FIFO, a device or a directory is refused before any byte is read, so nothing blocks.
     """
     name = f"{what} {os.fspath(path)}"
     try:
@@ -56,23 +54,33 @@ def read_text(
     except OSError as e:
         raise ConfigError(f"{where}: cannot read {name}: {e.strerror or e}") from None
     try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            kind = "a directory" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
             raise ConfigError(f"{where}: {name} is {kind}")
-        if info.st_size > max_bytes:
-            raise ConfigError(
-                f"{where}: {name} holds {info.st_size} bytes, more than the {max_bytes} allowed"
-            )
         os.set_blocking(fd, True)
-        with os.fdopen(fd, "rb", closefd=True) as f:
-            fd = -1
+        return os.fdopen(fd, "rb", closefd=True)
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_text(
+    path: str | os.PathLike, where: str, what: str = "file", max_bytes: int = MAX_FILE_BYTES
+) -> str:
+    """The UTF-8 text of the regular file ``path``, at most ``max_bytes`` long.
+
+    Errors read ``{where}: cannot read {what} {path}: No such file or directory``.
+    """
+    name = f"{what} {os.fspath(path)}"
+    with open_regular(path, where, what) as f:
+        try:
+            size = os.fstat(f.fileno()).st_size
+            if size > max_bytes:
+                raise ConfigError(f"{where}: {name} holds {size} bytes, more than the {max_bytes} allowed")
             raw = f.read(max_bytes + 1)
-    except OSError as e:
-        raise ConfigError(f"{where}: cannot read {name}: {e.strerror or e}") from None
-    finally:
-        if fd >= 0:
-            os.close(fd)
+        except OSError as e:
+            raise ConfigError(f"{where}: cannot read {name}: {e.strerror or e}") from None
     if len(raw) > max_bytes:  # grew while being read
         raise ConfigError(f"{where}: {name} holds more than the {max_bytes} bytes allowed")
     try:

@@ -33,5 +33,13 @@ class BackendError(SafeTeleopError, RuntimeError):
     """A vehicle backend failed (link lost, vehicle not responding, log unreadable)."""
 
 
+class FlightLogError(BackendError):
+    """A flight log cannot be read or written.
+
+    The message names the file, the line and the field, e.g.
+    ``flight log 'f.jsonl' line 7: frame.sonar_range: must be 6 numbers, got 5``.
+    """
+
+
 class DependencyNotInstalled(SafeTeleopError, ImportError):
     """An optional dependency is missing; the message says which extra installs it."""

@@ -110,6 +110,13 @@ def non_negative(path: str, value: Any) -> float:
     return x
 
 
+def at_most(path: str, value: float, limit: float, unit: str = "") -> float:
+    """``value`` (a float already checked) if it is at most ``limit``."""
+    if not value <= limit:
+        raise ConfigError(f"{path}: must be at most {limit:g}{' ' + unit if unit else ''}, got {show(value)}")
+    return value
+
+
 def in_range(path: str, value: Any, lo: float, hi: float, *, open_lo: bool = False) -> float:
     """``value`` as a float in ``[lo, hi]`` (``(lo, hi]`` with ``open_lo``)."""
     x = number(path, value)

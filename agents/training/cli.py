@@ -118,7 +118,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--init",
         default=None,
         metavar="ZIP",
-        help="start from this saved PPO model (e.g. another pilot's) instead of from scratch",
+        help="start from this saved PPO model (e.g. another pilot's) instead of from scratch; "
+        "loading a model runs code stored in it (SB3 unpickles it): trusted files only",
     )
     parser.add_argument(
         "--select-every",

@@ -4,7 +4,13 @@ Format
 ------
 A flight log is a `JSON Lines <https://jsonlines.org>`_ file (gzip-compressed when the path ends
 in ``.gz``): one JSON object per line, flushed after every line so that a crash or a pulled
-battery loses at most the step in flight; a truncated last line is ignored on reading.
+battery loses at most the step in flight; a truncated last line is dropped on reading (with a
+warning). Recording never replaces a file unless told to (``record_overwrite=True``), and never
+the log being replayed.
+
+Reading is streaming and strict (:func:`read_flight_log`): every field of every line is checked
+(:mod:`.flight_log_schema`), and anything the writer would not have written is a
+:class:`~safeteleop_gym.errors.FlightLogError` naming the line and the field.
 
 Strict JSON throughout: a non-finite number is written as ``null`` (NaN) or the strings
 ``"inf"`` / ``"-inf"``; every finite float is written with Python's shortest round-trip ``repr``, so
@@ -24,11 +30,14 @@ thresholds, so that a replay gets the same.
 
 Then one **reset** line per episode and one **step** line per control period::
 
-    {"type": "reset", "episode": 0, "seed": 7, "frame": FRAME, "truth": TRUTH}
+    {"type": "reset", "episode": 0, "seed": 7, "frame": FRAME, "truth": TRUTH,
+     "world_key": "3f9a0c1b2d4e5f60", "world_seed": null}
     {"type": "step", "episode": 0, "step": 1, "frame": FRAME, "pilot_action": [4 floats],
      "applied_action": [4 floats], "shield": SHIELD, "truth": TRUTH, "reward": r,
      "terminated": false, "truncated": false, "link_lost": false}
 
+- ``world_key``, ``world_seed``: the content hash of the world flown (:attr:`World.key`) and the
+  seed a procedural one was drawn from; a replay into another world is refused.
 - ``FRAME``: the :class:`~safeteleop_gym.SensorFrame` the step ended with: ``t`` s,
   ``sonar_range`` m, ``sonar_status`` (0 VALID, 1 NO_ECHO, 2 INVALID), ``altitude`` m,
   ``attitude`` (roll, pitch, yaw) rad, ``velocity`` m/s (world frame).
@@ -53,6 +62,9 @@ import gzip
 import io
 import json
 import math
+import os
+import warnings
+import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,10 +73,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from safeteleop_gym.backends import flight_log_schema as schema
 from safeteleop_gym.backends.base import GroundTruth
-from safeteleop_gym.errors import BackendError, ConfigError
+from safeteleop_gym.documents import open_regular
+from safeteleop_gym.errors import BackendError, ConfigError, FlightLogError
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 from safeteleop_gym.shield_info import CONTRACT_KEYS
+from safeteleop_gym.validation import show
 
 FORMAT = "safeteleop-flight-log"
 VERSION = 1
@@ -105,16 +120,6 @@ def to_jsonable(value: Any) -> Any:
     return repr(value)
 
 
-def num(value: Any) -> float:
-    """A logged number back to a float (``None`` -> NaN, ``"inf"`` -> inf)."""
-    return math.nan if value is None else float(value)
-
-
-def array(value: Any, dtype=np.float64) -> np.ndarray:
-    """A logged list back to an array (``None`` entries -> NaN)."""
-    return np.array([num(v) for v in value], dtype=dtype)
-
-
 def layout_to_dict(layout: SensorLayout) -> dict[str, Any]:
     """The JSON form of a :class:`SensorLayout`."""
     return {
@@ -129,20 +134,6 @@ def layout_to_dict(layout: SensorLayout) -> dict[str, Any]:
     }
 
 
-def layout_from_dict(d: Mapping[str, Any]) -> SensorLayout:
-    """The inverse of :func:`layout_to_dict`."""
-    return SensorLayout(
-        directions=np.array(d["directions"], dtype=np.float64),
-        positions=np.array(d["positions"], dtype=np.float64),
-        fov=array(d["fov"]),
-        min_range=array(d["min_range"]),
-        max_range=array(d["max_range"]),
-        rate_hz=array(d["rate_hz"]),
-        names=tuple(d["names"]),
-        has_altimeter=bool(d["has_altimeter"]),
-    )
-
-
 def frame_to_dict(frame: SensorFrame) -> dict[str, Any]:
     """The JSON form of a :class:`SensorFrame` (its layout is the log header's)."""
     return {
@@ -153,19 +144,6 @@ def frame_to_dict(frame: SensorFrame) -> dict[str, Any]:
         "attitude": to_jsonable(frame.attitude),
         "velocity": to_jsonable(frame.velocity),
     }
-
-
-def frame_from_dict(d: Mapping[str, Any], layout: SensorLayout) -> SensorFrame:
-    """The inverse of :func:`frame_to_dict`."""
-    return SensorFrame(
-        t=num(d["t"]),
-        sonar_range=array(d["sonar_range"]),
-        sonar_status=np.array(d["sonar_status"], dtype=np.int8),
-        altitude=num(d["altitude"]),
-        attitude=array(d["attitude"]),
-        velocity=array(d["velocity"]),
-        layout=layout,
-    )
 
 
 def truth_to_dict(truth: GroundTruth | None) -> dict[str, Any] | None:
@@ -180,21 +158,6 @@ def truth_to_dict(truth: GroundTruth | None) -> dict[str, Any] | None:
         "min_clearance": _num(truth.min_clearance),
         "out_of_bounds": bool(truth.out_of_bounds),
     }
-
-
-def truth_from_dict(d: Mapping[str, Any] | None) -> GroundTruth | None:
-    """The inverse of :func:`truth_to_dict`."""
-    if d is None:
-        return None
-    nan3 = [None, None, None]
-    return GroundTruth(
-        position=array(d.get("position", nan3)),
-        velocity=array(d.get("velocity", nan3)),
-        attitude=array(d.get("attitude", nan3)),
-        collision=bool(d.get("collision", False)),
-        min_clearance=num(d.get("min_clearance")),
-        out_of_bounds=bool(d.get("out_of_bounds", False)),
-    )
 
 
 # ---- writing ------------------------------------------------------------------------------------
@@ -212,23 +175,44 @@ class FlightLogWriter:
     Parameters
     ----------
     path : str or Path
-        The file (``.gz``: gzip). An existing file is replaced.
+        The file (``.gz``: gzip). An existing file is refused unless ``overwrite``.
     layout : SensorLayout
         The sonar geometry of every frame.
     dt : float
         Control period, s.
     meta : dict, optional
         Free-form description stored in the header.
+    overwrite : bool
+        Replace an existing file.
+
+    Raises
+    ------
+    ConfigError
+        If ``path`` exists (without ``overwrite``) or cannot be created.
+    FlightLogError
+        From any method, when a line cannot be written (a full disk): the file then holds every
+        line before it, and a reader drops the one cut short.
     """
 
     def __init__(
-        self, path: str | Path, layout: SensorLayout, dt: float, meta: Mapping[str, Any] | None = None
+        self,
+        path: str | Path,
+        layout: SensorLayout,
+        dt: float,
+        meta: Mapping[str, Any] | None = None,
+        *,
+        overwrite: bool = False,
     ) -> None:
         self.path = Path(path)
         try:
-            self._f = _open(self.path, "w")
+            self._f = _open(self.path, "w" if overwrite else "x")
+        except FileExistsError:
+            raise ConfigError(
+                f"record: {str(path)!r} exists; choose another path, or replace it with "
+                "record_overwrite=True (FlightLogWriter: overwrite=True)"
+            ) from None
         except OSError as e:
-            raise ConfigError(f"record: cannot write a flight log at {str(path)!r} ({e})") from e
+            raise ConfigError(f"record: cannot write a flight log at {str(path)!r}: {_reason(e)}") from None
         self.layout = layout
         self.episode = -1
         self.step_index = 0
@@ -246,23 +230,45 @@ class FlightLogWriter:
 
     def _write(self, record: Mapping[str, Any]) -> None:
         if self._closed:
-            raise BackendError(f"flight log {str(self.path)!r} is closed")
-        self._f.write(json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n")
-        self._f.flush()
+            raise FlightLogError(f"flight log {str(self.path)!r} is closed")
+        try:
+            self._f.write(json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n")
+            self._f.flush()
+        except OSError as e:
+            self._abandon()
+            raise FlightLogError(f"flight log {str(self.path)!r}: cannot write: {_reason(e)}") from None
 
-    def reset(self, frame: SensorFrame, *, seed: int | None = None, truth: GroundTruth | None = None) -> None:
-        """Start an episode with its first frame."""
+    def _abandon(self) -> None:
+        """Stop writing after a failed write: close without flushing what could not be written."""
+        self._closed = True
+        try:
+            self._f.close()
+        except OSError:  # the same full disk, again; the file holds every complete line before
+            pass
+
+    def reset(
+        self,
+        frame: SensorFrame,
+        *,
+        seed: int | None = None,
+        truth: GroundTruth | None = None,
+        world_key: str | None = None,
+        world_seed: int | None = None,
+    ) -> None:
+        """Start an episode with its first frame (and the key and seed of the world it flies)."""
         self.episode += 1
         self.step_index = 0
-        self._write(
-            {
-                "type": "reset",
-                "episode": self.episode,
-                "seed": None if seed is None else int(seed),
-                "frame": frame_to_dict(frame),
-                "truth": truth_to_dict(truth),
-            }
-        )
+        record = {
+            "type": "reset",
+            "episode": self.episode,
+            "seed": None if seed is None else int(seed),
+            "frame": frame_to_dict(frame),
+            "truth": truth_to_dict(truth),
+        }
+        if world_key is not None:
+            record["world_key"] = str(world_key)
+            record["world_seed"] = None if world_seed is None else int(world_seed)
+        self._write(record)
 
     def step(
         self,
@@ -302,7 +308,10 @@ class FlightLogWriter:
         """Close the file; calling it twice is harmless."""
         if not self._closed:
             self._closed = True
-            self._f.close()
+            try:
+                self._f.close()
+            except OSError as e:
+                raise FlightLogError(f"flight log {str(self.path)!r}: cannot write: {_reason(e)}") from None
 
 
 # ---- reading ------------------------------------------------------------------------------------
@@ -325,6 +334,9 @@ class Episode:
         The decision of each step (``info["shield"]``), None without a shield.
     rewards : ndarray (steps,)
     terminated, truncated, link_lost : ndarray of bool (steps,)
+    world_key, world_seed : str or None, int or None
+        The content hash of the world flown (:attr:`World.key`) and the seed a procedural one was
+        drawn from, where the log records them.
     """
 
     seed: int | None
@@ -337,6 +349,8 @@ class Episode:
     terminated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     truncated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     link_lost: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    world_key: str | None = None
+    world_seed: int | None = None
 
     @property
     def steps(self) -> int:
@@ -361,43 +375,161 @@ class FlightLog:
     episodes: list[Episode]
 
 
+MAX_LINE_BYTES = 1 << 20
+"""Longest line read (a step line of a dozen sonars is about 1 kB; the header a few)."""
+
+
 def read_flight_log(path: str | Path) -> FlightLog:
-    """Read a flight log written by :class:`FlightLogWriter`.
+    """Read a flight log written by :class:`FlightLogWriter`, line by line, checking every field.
+
+    A last line cut short (a write interrupted by a crash, a gzip stream without its end) is
+    dropped with a :class:`RuntimeWarning` naming it; anything else that is not what the writer
+    writes is an error.
 
     Raises
     ------
-    BackendError
-        If the file cannot be read or is not a flight log (the message gives the line); a
-        truncated last line (a write cut short) is skipped.
+    FlightLogError
+        If the file cannot be read or a line is not what the format says: the message names the
+        file, the line and the field (``flight log 'f.jsonl' line 7: frame.t: missing``).
     """
     path = Path(path)
+    where = f"flight log {str(path)!r}"
     try:
-        with _open(path, "r") as f:
-            lines = f.read().split("\n")
-    except (OSError, EOFError) as e:
-        raise BackendError(f"flight log {str(path)!r}: cannot read it ({e})") from e
-    if lines and lines[-1] == "":
-        lines.pop()
-    records = []
-    for i, line in enumerate(lines, start=1):
+        raw = open_regular(path, "flight log", "file")
+    except ConfigError as e:
+        raise FlightLogError(str(e).replace("flight log: ", f"{where}: ", 1)) from None
+    reader = _LogReader(where)
+    with raw:
+        stream = gzip.GzipFile(fileobj=raw, mode="rb") if path.suffix == ".gz" else raw
+        lineno = 0
         try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError as e:
-            if i == len(lines):  # the last write was cut short
-                break
-            raise BackendError(f"flight log {str(path)!r} line {i}: not JSON ({e})") from None
-    if not records or records[0].get("format") != FORMAT:
-        raise BackendError(f"flight log {str(path)!r}: line 1 is not a {FORMAT} header")
-    header = records[0]
-    if header.get("version") != VERSION:
-        raise BackendError(f"flight log {str(path)!r}: version {header.get('version')!r}, expected {VERSION}")
-    layout = layout_from_dict(header["layout"])
-    episodes: list[Episode] = []
-    rows: dict[str, list] = {}
+            while True:
+                line = stream.readline(MAX_LINE_BYTES + 1)
+                if not line:
+                    break
+                lineno += 1
+                if len(line) > MAX_LINE_BYTES:
+                    raise FlightLogError(f"{where} line {lineno}: longer than {MAX_LINE_BYTES} bytes")
+                if not line.endswith(b"\n"):  # the writer ends every line: this one was cut short
+                    try:
+                        reader.line(lineno, line)
+                    except FlightLogError:
+                        _warn_cut(where, lineno)
+                    break
+                reader.line(lineno, line)
+        except EOFError:  # a gzip stream without its end: the recording was cut short
+            _warn_cut(where, lineno + 1)
+        except (OSError, zlib.error) as e:  # BadGzipFile is an OSError
+            raise FlightLogError(f"{where} line {lineno + 1}: cannot read it ({_reason(e)})") from None
+    return reader.finish(path)
 
-    def finish(ep: Episode | None) -> None:
-        if ep is None:
+
+def _warn_cut(where: str, lineno: int) -> None:
+    warnings.warn(
+        f"{where} line {lineno}: cut short (an interrupted write); dropped", RuntimeWarning, stacklevel=3
+    )
+
+
+def _reason(e: BaseException) -> str:
+    return str(getattr(e, "strerror", None) or e) or type(e).__name__
+
+
+class _LogReader:
+    """Builds a :class:`FlightLog` from its lines, in order, checking each."""
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.header: dict[str, Any] | None = None
+        self.layout: SensorLayout | None = None
+        self.episodes: list[Episode] = []
+        self.rows: dict[str, list] = {}
+
+    def line(self, lineno: int, raw: bytes) -> None:
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise FlightLogError(f"{self.where} line {lineno}: not UTF-8 text (byte {e.start})") from None
+        try:
+            record = json.loads(text, parse_constant=_refuse_constant)
+        except RecursionError:
+            raise FlightLogError(f"{self.where} line {lineno}: nested too deeply") from None
+        except ValueError as e:  # JSONDecodeError, NaN, an integer too long to convert
+            raise FlightLogError(f"{self.where} line {lineno}: not JSON ({e})") from None
+        try:
+            if self.header is None:
+                self._header(record)
+            else:
+                self._record(schema.mapping("line", record))
+        except (ValueError, TypeError) as e:
+            raise FlightLogError(f"{self.where} line {lineno}: {e}") from None
+
+    def _header(self, record: Any) -> None:
+        if not isinstance(record, Mapping) or record.get("format") != FORMAT:
+            raise ValueError(f"not a {FORMAT} header")
+        if record.get("version") != VERSION:
+            raise ValueError(f"version {show(record.get('version'))}, expected {VERSION}")
+        dt = schema.finite("dt", schema.field("", record, "dt"))
+        if not dt > 0:
+            raise ValueError(f"dt: must be a positive number, got {show(dt)}")
+        self.layout = schema.layout(schema.field("", record, "layout"))
+        meta = record.get("meta") or {}
+        schema.mapping("meta", meta)
+        created = record.get("created", "")
+        if not isinstance(created, str):
+            raise ValueError(f"created: must be a string, got {show(created)}")
+        self.header = {"dt": dt, "meta": dict(meta), "created": created}
+
+    def _record(self, rec: Mapping[str, Any]) -> None:
+        kind = schema.field("", rec, "type")
+        if kind == "reset":
+            self._close_episode()
+            index = schema.count("episode", schema.field("", rec, "episode"))
+            if index != len(self.episodes):
+                raise ValueError(f"episode: expected {len(self.episodes)} (the next episode), got {index}")
+            ep = Episode(seed=schema.seed("seed", rec.get("seed")))
+            ep.world_key = rec.get("world_key")
+            ep.world_seed = schema.seed("world_seed", rec.get("world_seed"))
+            ep.frames.append(schema.frame(schema.field("", rec, "frame"), self.layout))
+            ep.truths.append(schema.truth(rec.get("truth")))
+            self.episodes.append(ep)
+            self.rows = {
+                k: [] for k in ("pilot", "applied", "reward", "terminated", "truncated", "link_lost")
+            }
+        elif kind == "step":
+            if not self.episodes:
+                raise ValueError("type: a step before any reset")
+            ep = self.episodes[-1]
+            index = schema.count("episode", schema.field("", rec, "episode"))
+            if index != len(self.episodes) - 1:
+                raise ValueError(
+                    f"episode: expected {len(self.episodes) - 1} (the current episode), got {index}"
+                )
+            step = schema.count("step", schema.field("", rec, "step"))
+            if step != ep.steps + 1:
+                raise ValueError(f"step: expected {ep.steps + 1} (the next step), got {step}")
+            frame = schema.frame(schema.field("", rec, "frame"), self.layout)
+            truth = schema.truth(rec.get("truth"))
+            row = (
+                schema.action("pilot_action", schema.field("", rec, "pilot_action")),
+                schema.action("applied_action", schema.field("", rec, "applied_action")),
+                schema.logged_number("reward", rec.get("reward")),
+                schema.flag("terminated", rec.get("terminated", False)),
+                schema.flag("truncated", rec.get("truncated", False)),
+                schema.flag("link_lost", rec.get("link_lost", False)),
+            )
+            decision = schema.shield(rec.get("shield"))
+            ep.frames.append(frame)
+            ep.truths.append(truth)
+            ep.shield.append(decision)
+            for key, value in zip(self.rows, row, strict=True):
+                self.rows[key].append(value)
+        else:
+            raise ValueError(f"type: must be 'reset' or 'step', got {show(kind)}")
+
+    def _close_episode(self) -> None:
+        if not self.episodes:
             return
+        ep, rows = self.episodes[-1], self.rows
         ep.pilot_actions = np.array(rows["pilot"], dtype=np.float64).reshape(-1, 4)
         ep.applied_actions = np.array(rows["applied"], dtype=np.float64).reshape(-1, 4)
         ep.rewards = np.array(rows["reward"], dtype=np.float64)
@@ -405,42 +537,22 @@ def read_flight_log(path: str | Path) -> FlightLog:
         ep.truncated = np.array(rows["truncated"], dtype=bool)
         ep.link_lost = np.array(rows["link_lost"], dtype=bool)
 
-    current: Episode | None = None
-    for i, rec in enumerate(records[1:], start=2):
-        kind = rec.get("type")
-        try:
-            if kind == "reset":
-                finish(current)
-                current = Episode(seed=rec.get("seed"))
-                episodes.append(current)
-                rows = {k: [] for k in ("pilot", "applied", "reward", "terminated", "truncated", "link_lost")}
-                current.frames.append(frame_from_dict(rec["frame"], layout))
-                current.truths.append(truth_from_dict(rec.get("truth")))
-            elif kind == "step":
-                if current is None:
-                    raise ValueError("a step before any reset")
-                current.frames.append(frame_from_dict(rec["frame"], layout))
-                current.truths.append(truth_from_dict(rec.get("truth")))
-                rows["pilot"].append(array(rec["pilot_action"]))
-                rows["applied"].append(array(rec["applied_action"]))
-                current.shield.append(rec.get("shield"))
-                rows["reward"].append(num(rec.get("reward")))
-                rows["terminated"].append(bool(rec.get("terminated", False)))
-                rows["truncated"].append(bool(rec.get("truncated", False)))
-                rows["link_lost"].append(bool(rec.get("link_lost", False)))
-            else:
-                raise ValueError(f"unknown record type {kind!r}")
-        except (KeyError, TypeError, ValueError) as e:
-            raise BackendError(f"flight log {str(path)!r} line {i}: {e}") from None
-    finish(current)
-    return FlightLog(
-        path=path,
-        dt=float(header["dt"]),
-        layout=layout,
-        meta=dict(header.get("meta") or {}),
-        created=str(header.get("created", "")),
-        episodes=episodes,
-    )
+    def finish(self, path: Path) -> FlightLog:
+        if self.header is None:
+            raise FlightLogError(f"{self.where} line 1: holds no complete header line")
+        self._close_episode()
+        return FlightLog(
+            path=path,
+            dt=self.header["dt"],
+            layout=self.layout,
+            meta=self.header["meta"],
+            created=self.header["created"],
+            episodes=self.episodes,
+        )
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON")
 
 
 # ---- the recorder -------------------------------------------------------------------------------
@@ -478,15 +590,29 @@ class FlightRecorder(gym.Wrapper):
         Where to write (see the module docstring; ``.gz`` compresses).
     meta : dict, optional
         Stored in the header; the env's world, sensors, dt and shield are added when known.
+    overwrite : bool
+        Replace an existing file at ``path`` (never the log ``env`` replays).
+
+    ``close()`` closes the env even when the log cannot be finished (a full disk), then raises.
     """
 
-    def __init__(self, env: gym.Env, path: str | Path, meta: Mapping[str, Any] | None = None):
+    def __init__(
+        self,
+        env: gym.Env,
+        path: str | Path,
+        meta: Mapping[str, Any] | None = None,
+        *,
+        overwrite: bool = False,
+    ):
         super().__init__(env)
+        from safeteleop_gym.backends.replay import ReplayBackend
         from safeteleop_gym.envs.quadrotor import QuadrotorEnv
 
         base = env.unwrapped
         if not isinstance(base, QuadrotorEnv):
             raise ConfigError(f"record: expected a SafeTeleop env, got {type(base).__name__}")
+        if isinstance(base.backend, ReplayBackend) and _same_file(path, base.backend.log.path):
+            raise ConfigError(f"record: {str(path)!r} is the flight log being replayed; record elsewhere")
         info: dict[str, Any] = {}
         if base.world.name:
             info["world"] = base.world.name
@@ -502,12 +628,18 @@ class FlightRecorder(gym.Wrapper):
             params = backend.params
             info["vehicle"] = {f.name: getattr(params, f.name) for f in dataclasses.fields(params) if f.init}
         info.update(meta or {})
-        self.writer = FlightLogWriter(path, base.layout, base.dt, info)
-        self._seed: int | None = None
+        self.writer = FlightLogWriter(path, base.layout, base.dt, info, overwrite=overwrite)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
-        self.writer.reset(info["sensors"], seed=seed, truth=_truth_from_info(info, self.env))
+        base = self.env.unwrapped
+        self.writer.reset(
+            info["sensors"],
+            seed=seed,
+            truth=_truth_from_info(info, self.env),
+            world_key=base.world.key,
+            world_seed=base.world_seed,
+        )
         return obs, info
 
     def step(self, action):
@@ -529,8 +661,18 @@ class FlightRecorder(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
-        self.writer.close()
-        super().close()
+        try:
+            self.writer.close()
+        finally:
+            super().close()
+
+
+def _same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """Whether two paths name one file (through links too; a missing file is compared by path)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return Path(a).resolve() == Path(b).resolve()
 
 
 def decisions_equal(

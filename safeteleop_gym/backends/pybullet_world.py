@@ -2,7 +2,9 @@
 
 PyBullet holds geometry only; the vehicle's dynamics are integrated elsewhere (numba), so the
 simulation is never stepped. Each :class:`PyBulletWorld` owns one PyBullet client (DIRECT, or the
-GUI for ``render_mode="human"``), so several can live in one process.
+GUI for ``render_mode="human"``), so several can live in one process. The client is released by
+:meth:`PyBulletWorld.close`, or by a finalizer when the object is garbage-collected unclosed (an
+env dropped without ``close()``): a PyBullet client holds some 30 MB that Python cannot see.
 
 Bodies: all boxes and cylinders of a world are merged into *one* static compound body (Bullet
 keeps a bounding-volume tree over the children, so a query touches only nearby shapes), and the
@@ -24,6 +26,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import weakref
 
 import numpy as np
 import pybullet as p
@@ -41,6 +44,13 @@ NOSE_RGBA = (0.90, 0.15, 0.10, 1.0)
 SHAPE_CHUNK = 16
 """Most shapes per body: PyBullet keeps only the first 16 children of a compound collision shape,
 and its ``createVisualShapeArray`` segfaults beyond 16."""
+
+
+def _disconnect(cid: int) -> None:
+    try:
+        p.disconnect(physicsClientId=cid)
+    except p.error:  # already gone (e.g. the GUI window was closed)
+        pass
 
 
 def _quat_xyzw(yaw: float) -> tuple[float, float, float, float]:
@@ -75,6 +85,8 @@ class PyBulletWorld:
                 "(only one per process, and it needs a display)"
             )
         self._cid = cid
+        # Holds no reference to self, so an unclosed world can still be collected (and disconnected).
+        self._release = weakref.finalize(self, _disconnect, cid)
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
         self._key: str | None = None
@@ -353,9 +365,6 @@ class PyBulletWorld:
     def close(self) -> None:
         """Disconnect the client; calling it again is harmless."""
         if self._cid >= 0:
-            try:
-                p.disconnect(physicsClientId=self._cid)
-            except p.error:  # already gone (e.g. the GUI window was closed)
-                pass
+            self._release()
             self._cid = -1
             self._key = None

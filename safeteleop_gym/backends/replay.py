@@ -30,6 +30,7 @@ from safeteleop_gym.backends.flight_log import Episode, FlightLog, decisions_equ
 from safeteleop_gym.backends.registry import register_backend
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.sensor_frame import SensorFrame
+from safeteleop_gym.worlds import load_world
 
 
 class ReplayBackend(VehicleBackend):
@@ -44,7 +45,10 @@ class ReplayBackend(VehicleBackend):
         order, starting again from the first after the last.
     dt : float, optional
         The env's control period; must equal the log's.
-    world, sensors, max_speed, render_mode
+    world : World, optional
+        The env's world. When given, every replayed episode must have been flown in it (the log
+        records each episode's world key): replaying into another world is a ``ConfigError``.
+    sensors, max_speed, render_mode
         Accepted from the environment and ignored: the log fixes the sensors and the motion.
     """
 
@@ -82,6 +86,7 @@ class ReplayBackend(VehicleBackend):
                 """The live vehicle's parameters (shields derive braking thresholds from them)."""
             except (TypeError, ValueError) as e:
                 raise ConfigError(f"backend_kwargs.path: unusable vehicle parameters in the log ({e})") from e
+        self._world = None if world is None else load_world(world)
         self._fixed = episode
         self._next_episode = 0
         self.episode_index = -1
@@ -100,6 +105,7 @@ class ReplayBackend(VehicleBackend):
             self.episode_index = self._next_episode
             self._next_episode = (self._next_episode + 1) % len(self.log.episodes)
         self.episode = self.log.episodes[self.episode_index]
+        self._check_world(self.episode)
         self._k = 0
         self.exhausted = False
         self.commands = []
@@ -143,6 +149,25 @@ class ReplayBackend(VehicleBackend):
     def close(self) -> None:
         """Nothing to release; calling it twice is harmless."""
         self._closed = True
+
+    def _check_world(self, episode: Episode) -> None:
+        if self._world is None or episode.world_key is None:
+            return  # a log from before world keys were recorded, or no world to compare with
+        world = self._world
+        if world.is_procedural:
+            if episode.world_seed is None:
+                raise ConfigError(
+                    f"world: episode {self.episode_index} of {str(self.log.path)!r} flew a fixed world "
+                    f"({episode.world_key}), not the procedural {world.name or 'world'} given"
+                )
+            world = world.realize(episode.world_seed)
+        if world.key != episode.world_key:
+            logged = self.log.meta.get("world")
+            raise ConfigError(
+                f"world: episode {self.episode_index} of {str(self.log.path)!r} was flown in world "
+                f"{logged or ''} ({episode.world_key}), not in {world.name or 'the world given'} "
+                f"({world.key}); give the env the recorded world"
+            )
 
     def _episode(self) -> Episode:
         if self.episode is None:

@@ -36,6 +36,7 @@ from safeteleop_gym.bench.summary import (
     write_markdown,
 )
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
+from safeteleop_gym.validation import show
 from safeteleop_gym.worlds.families import FAMILIES
 from safeteleop_gym.worlds.splits import SPLITS
 from safeteleop_gym.worlds.world import World
@@ -60,6 +61,12 @@ DEFAULT_EPISODES = 10
 LEARNED = ("reckless-ppo", "adversarial-ppo")
 NOT_BENCHMARKABLE = {"keyboard": "it needs a person at the keys"}
 AXIS_FLAGS = ("pilots", "shields", "worlds", "faults", "episodes", "split")
+#: Bounds of the numeric flags: what one benchmark can plan, hold and run.
+MAX_MATRIX_EPISODES = 1_000_000
+MAX_EPISODE_TIME_S = 3600.0
+MAX_EPISODE_TIMEOUT_S = 7 * 24 * 3600.0
+MAX_WORKERS = 1024
+MAX_SEED = 2**31 - 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -73,7 +80,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + " (those registered); worlds "
         + ",".join(HEADLINE["worlds"])
         + f"; {HEADLINE['split']} seeds; enough per shield for a Wilson upper bound of "
-        + f"{100 * HEADLINE['ci_high_at_zero']:g} % at 0 collisions)."
+        + f"{100 * HEADLINE['ci_high_at_zero']:g} % at 0 collisions). Trust: --episode-fn and a "
+        "learned pilot's .zip run code (an SB3 model is unpickled); give only ones you trust."
     )
     parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(known_names("pilots")) + ")")
     parser.add_argument("--shields", help="comma list of shields (" + ",".join(known_names("shields")) + ")")
@@ -130,8 +138,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-plots", action="store_true", help="write no PNG files")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    # For tests and custom studies: another episode function, "module:function".
-    parser.add_argument("--episode-fn", help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--episode-fn",
+        metavar="MODULE:FUNCTION",
+        help="fly each episode with this function (custom studies, tests) instead of the built-in "
+        "one; imports MODULE and calls FUNCTION with your permissions: trusted code only",
+    )
 
 
 def _split(text: str | None, default: Sequence[str]) -> list[str]:
@@ -253,14 +265,7 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     _check_names("shields", shields, known_names("shields"))
     _check_worlds(worlds)
     _check_names("faults", faults, known_names("faults"))
-    if args.episodes is not None and args.episodes < 1:
-        raise ConfigError(f"episodes: expected a positive integer, got {args.episodes}")
-    if not (args.max_time > 0 and math.isfinite(args.max_time)):
-        raise ConfigError(f"max-time: expected a positive number of seconds, got {args.max_time}")
-    if args.workers < 0:
-        raise ConfigError(f"workers: expected 0 or more, got {args.workers}")
-    if args.seed_offset < 0:
-        raise ConfigError(f"seed-offset: expected 0 or more, got {args.seed_offset}")
+    _check_counts(args)
     if args.episode_fn is None:  # a real run: learned pilots need their shipped models
         for p in [p for p in pilots if p in LEARNED]:
             reason = _pilot_available(p)
@@ -273,6 +278,12 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     episodes = args.episodes
     if episodes is None:
         episodes = headline_episodes(len(pilots) * len(worlds)) if headline else DEFAULT_EPISODES
+    cells = len(pilots) * len(shields) * len(worlds) * len(faults)
+    if cells * episodes > MAX_MATRIX_EPISODES:
+        raise ConfigError(
+            f"episodes: {episodes} seeds x {cells} cells = {cells * episodes} episodes, more than the "
+            f"{MAX_MATRIX_EPISODES} one benchmark may plan; split the study into several --out"
+        )
     split = args.split or HEADLINE["split"]
     max_steps = max(1, round(args.max_time / DEFAULT_DT))
     specs = build_matrix(
@@ -293,13 +304,45 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     return specs, out, notes, order
 
 
+def _check_counts(args: argparse.Namespace) -> None:
+    """The numeric flags within what a benchmark can run (one line naming the flag otherwise)."""
+    if args.episodes is not None and not 1 <= args.episodes <= MAX_MATRIX_EPISODES:
+        raise ConfigError(
+            f"episodes: expected an integer in 1..{MAX_MATRIX_EPISODES}, got {show(args.episodes)}"
+        )
+    if not (0 < args.max_time <= MAX_EPISODE_TIME_S):
+        raise ConfigError(
+            f"max-time: expected a number of simulated seconds in (0, {MAX_EPISODE_TIME_S:g}], "
+            f"got {show(args.max_time)}"
+        )
+    if not 0 <= args.workers <= MAX_WORKERS:
+        raise ConfigError(f"workers: expected an integer in 0..{MAX_WORKERS}, got {show(args.workers)}")
+    last = MAX_SEED - (args.episodes or 0)
+    if not 0 <= args.seed_offset <= last:
+        raise ConfigError(f"seed-offset: expected an integer in 0..{last}, got {show(args.seed_offset)}")
+    timeout = args.episode_timeout
+    if timeout is not None and not (0 < timeout <= MAX_EPISODE_TIMEOUT_S):
+        raise ConfigError(
+            f"episode-timeout: expected a number of wall-clock seconds in (0, {MAX_EPISODE_TIMEOUT_S:g}], "
+            f"got {show(timeout)}"
+        )
+
+
 def _episode_fn(spec: str | None) -> Callable:
     if spec is None:
         return run_episode
     module, _, name = spec.partition(":")
-    if not name:
-        raise ConfigError(f"episode-fn: expected 'module:function', got {spec!r}")
-    return getattr(importlib.import_module(module), name)
+    if not module or not name:
+        raise ConfigError(f"episode-fn: expected 'module:function', got {show(spec)}")
+    try:
+        fn = getattr(importlib.import_module(module), name)
+    except ImportError as e:
+        raise ConfigError(f"episode-fn: cannot import {module!r} ({e})") from None
+    except AttributeError:
+        raise ConfigError(f"episode-fn: module {module!r} has no {name!r}") from None
+    if not callable(fn):
+        raise ConfigError(f"episode-fn: {spec} is not a function")
+    return fn
 
 
 def _check_time_limit(store: EpisodeStore, specs: Sequence[EpisodeSpec]) -> None:

@@ -99,9 +99,12 @@ class EpisodeStore:
 
     def __init__(self, directory: str | os.PathLike, *, retry_errors: bool = False) -> None:
         self.directory = Path(directory)
-        self.directory.mkdir(parents=True, exist_ok=True)
         self.path = self.directory / EPISODES_FILE
-        self._lock = (self.directory / ".episodes.lock").open("a")
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            self._lock = (self.directory / ".episodes.lock").open("a")
+        except OSError as e:
+            raise ConfigError(f"out: cannot write results in {self.directory}: {e.strerror or e}") from None
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

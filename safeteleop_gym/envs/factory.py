@@ -10,12 +10,14 @@ import gymnasium as gym
 
 from safeteleop_gym.envs.quadrotor import QuadrotorEnv
 from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.validation import show
 
 
 def make_env(
     shield: Any = None,
     shield_kwargs: Mapping[str, Any] | None = None,
     record: str | Path | None = None,
+    record_overwrite: bool = False,
     **env_kwargs: Any,
 ) -> gym.Env:
     """Build a :class:`QuadrotorEnv` from ``env_kwargs`` and, if ``shield`` is given, wrap it.
@@ -30,16 +32,32 @@ def make_env(
         Parameters of the shield.
     record : path, optional
         Write a flight log of every step there. The recorder is the outermost wrapper, so it sees
-        the shield's decisions as well as the sensor frames and ground truth.
+        the shield's decisions as well as the sensor frames and ground truth. An existing file is
+        refused (a ``ConfigError``) unless ``record_overwrite``; the log being replayed
+        (``backend="replay"``) is refused always.
+    record_overwrite : bool
+        Replace an existing file at ``record``.
     **env_kwargs
         The arguments of :class:`QuadrotorEnv`.
     """
+    if shield_kwargs is not None and not isinstance(shield_kwargs, Mapping):
+        raise ConfigError(
+            f"shield_kwargs: must be a dict of the shield's parameters, got {show(shield_kwargs)}"
+        )
+    if not isinstance(record_overwrite, bool):
+        raise ConfigError(f"record_overwrite: must be True or False, got {show(record_overwrite)}")
+    if record is None and record_overwrite:
+        raise ConfigError("record_overwrite: given without record=PATH")
     env = _make_shielded(shield, shield_kwargs, env_kwargs)
     if record is None:
         return env
     from safeteleop_gym.backends.flight_log import FlightRecorder
 
-    return FlightRecorder(env, record)
+    try:
+        return FlightRecorder(env, record, overwrite=record_overwrite)
+    except BaseException:  # a bad path must not leave the simulator open
+        env.close()
+        raise
 
 
 def _make_shielded(shield: Any, shield_kwargs: Mapping[str, Any] | None, env_kwargs: dict) -> gym.Env:
@@ -55,6 +73,6 @@ def _make_shielded(shield: Any, shield_kwargs: Mapping[str, Any] | None, env_kwa
         raise ConfigError(f"shield: the shields package cannot be imported ({e})") from e
     try:
         return shields.ShieldWrapper(env, shield=shield, **dict(shield_kwargs or {}))
-    except Exception:
+    except BaseException:
         env.close()
         raise

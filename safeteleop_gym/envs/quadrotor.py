@@ -202,8 +202,10 @@ class QuadrotorEnv(gym.Env):
         self.faults = resolve_faults(faults)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ConfigError(f"render_mode: must be None, 'human' or 'rgb_array', got {render_mode!r}")
-        self.dt = validation.positive("dt", dt)
-        self.max_speed = validation.positive("max_speed", max_speed)
+        self.dt = validation.at_most("dt", validation.positive("dt", dt), MAX_DT, "s")
+        self.max_speed = validation.at_most(
+            "max_speed", validation.positive("max_speed", max_speed), MAX_SPEED, "m/s"
+        )
         self.render_mode = render_mode
         self.task = make_task(task)
         self.time_limit = (
@@ -234,6 +236,17 @@ class QuadrotorEnv(gym.Env):
             raise ConfigError(
                 f"backend: expected one of {', '.join(backend_names())} or a VehicleBackend, got {backend!r}"
             )
+        try:
+            self._connect(template)
+        except BaseException:
+            if isinstance(backend, str):  # ours: a failed make leaves no simulator behind
+                self.backend.close()
+            raise
+        self._last_action = np.zeros(4)
+        self._closed = False
+
+    def _connect(self, template: World) -> None:
+        """Check the backend against the env's arguments and derive the spaces from it."""
         if self.split is not None and template.is_procedural and not self.backend.draws_worlds:
             raise ConfigError(f"split: the {type(self.backend).__name__} backend does not draw worlds")
         if not math.isclose(self.backend.dt, self.dt):
@@ -253,8 +266,6 @@ class QuadrotorEnv(gym.Env):
         self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(4,), dtype=np.float32)
         if abs(self.dt - 0.05) > 1e-12:
             self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt, 6)}
-        self._last_action = np.zeros(4)
-        self._closed = False
 
     # --- gymnasium API ---------------------------------------------------------------------------
 
@@ -363,6 +374,12 @@ class QuadrotorEnv(gym.Env):
             "sensors": frame,
         }
         return obs, info
+
+
+MAX_SPEED = 100.0
+"""Largest ``max_speed``, m/s (a racing quadrotor's; the simulated vehicle flies 5)."""
+MAX_DT = 1.0
+"""Longest control period, s."""
 
 
 def _unknown_truth() -> GroundTruth:

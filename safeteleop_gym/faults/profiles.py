@@ -20,7 +20,7 @@ field               valid range   meaning
 ``stuck_sonar``     index or None a sonar that freezes: from ``stuck_from`` on it repeats the
                                   reading it had then, whatever it sees
 ``stuck_from``      >= 0          when the sonar sticks, s since the episode started
-``latency``         >= 0          sensor latency, s: the shield and the observation get the frame
+``latency``         0 to 10       sensor latency, s: the shield and the observation get the frame
                                   measured ``latency`` ago (a whole number of control periods)
 ``yaw_bias``        abs <= pi     added to the IMU yaw, rad (the map is built rotated)
 ``velocity_bias``   finite        added to the velocity estimate, m/s (3 numbers, or one for all
@@ -38,43 +38,49 @@ import dataclasses
 import math
 import numbers
 import operator
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.validation import real, show
 
 _PREFIX = "faults"
+MAX_LATENCY_S = 10.0
+"""Longest sensor latency, s (the frames in flight are buffered: 200 at the default 20 Hz)."""
 
 
 def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{_PREFIX}.{name}: expected a number, got {value!r}")
-    x = float(value)
+    x = real(value)
+    if x is None:
+        raise ConfigError(f"{_PREFIX}.{name}: expected a number, got {show(value)}")
     if not math.isfinite(x):
-        raise ConfigError(f"{_PREFIX}.{name}: must be finite, got {value!r}")
+        raise ConfigError(f"{_PREFIX}.{name}: must be finite, got {show(value)}")
     return x
 
 
 def _probability(name: str, value: Any) -> float:
     p = _number(name, value)
     if not 0.0 <= p <= 1.0:
-        raise ConfigError(f"{_PREFIX}.{name}: must be a probability in [0, 1], got {value!r}")
+        raise ConfigError(f"{_PREFIX}.{name}: must be a probability in [0, 1], got {show(value)}")
     return p
 
 
 def _non_negative(name: str, value: Any, unit: str) -> float:
     x = _number(name, value)
     if x < 0.0:
-        raise ConfigError(f"{_PREFIX}.{name}: must be >= 0{unit}, got {value!r}")
+        raise ConfigError(f"{_PREFIX}.{name}: must be >= 0{unit}, got {show(value)}")
     return x
 
 
 def _sequence(name: str, value: Any, n: int, what: str) -> list:
-    try:
-        items = list(value)
-    except TypeError:
-        raise ConfigError(f"{_PREFIX}.{name}: expected {what}, got {value!r}") from None
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
+        raise ConfigError(f"{_PREFIX}.{name}: expected {what}, got {show(value)}")
+    if len(value) != n:
+        raise ConfigError(f"{_PREFIX}.{name}: expected {what}, got {len(value)} values")
+    items = list(value)
     if len(items) != n:
         raise ConfigError(f"{_PREFIX}.{name}: expected {what}, got {len(items)} values")
     return items
@@ -131,7 +137,9 @@ class FaultConfig:
         set_(self, "spurious_range", (lo, hi))
         s = self.stuck_sonar
         if s is not None:
-            bad = ConfigError(f"{_PREFIX}.stuck_sonar: expected a sonar index (int >= 0) or None, got {s!r}")
+            bad = ConfigError(
+                f"{_PREFIX}.stuck_sonar: expected a sonar index (int >= 0) or None, got {show(s)}"
+            )
             if isinstance(s, bool):
                 raise bad
             try:
@@ -143,9 +151,13 @@ class FaultConfig:
             set_(self, "stuck_sonar", s)
         set_(self, "stuck_from", _non_negative("stuck_from", self.stuck_from, " s"))
         set_(self, "latency", _non_negative("latency", self.latency, " s"))
+        if self.latency > MAX_LATENCY_S:
+            raise ConfigError(
+                f"{_PREFIX}.latency: must be at most {MAX_LATENCY_S:g} s, got {show(self.latency)}"
+            )
         b = _number("yaw_bias", self.yaw_bias)
         if abs(b) > math.pi:
-            raise ConfigError(f"{_PREFIX}.yaw_bias: must be in [-pi, pi] rad, got {self.yaw_bias!r}")
+            raise ConfigError(f"{_PREFIX}.yaw_bias: must be in [-pi, pi] rad, got {show(self.yaw_bias)}")
         set_(self, "yaw_bias", b)
         v = self.velocity_bias
         if isinstance(v, numbers.Real) or getattr(v, "shape", None) == ():
@@ -247,7 +259,8 @@ def resolve_faults(spec: None | str | Mapping[str, Any] | FaultConfig) -> FaultC
             return PROFILES[spec]
         except KeyError:
             raise ConfigError(
-                f"{_PREFIX}: unknown profile {spec!r}; profiles are {', '.join(PROFILES)} (or give a dict)"
+                f"{_PREFIX}: unknown profile {show(spec)}; profiles are {', '.join(PROFILES)} "
+                "(or give a dict)"
             ) from None
     if isinstance(spec, Mapping):
         unknown = [str(k) for k in spec if k not in FIELDS and k != "profile"]
@@ -259,10 +272,10 @@ def resolve_faults(spec: None | str | Mapping[str, Any] | FaultConfig) -> FaultC
         fields = dict(spec)
         base = fields.pop("profile", "none")
         if not isinstance(base, str):
-            raise ConfigError(f"{_PREFIX}.profile: expected a profile name, got {base!r}")
+            raise ConfigError(f"{_PREFIX}.profile: expected a profile name, got {show(base)}")
         if base not in PROFILES:
             raise ConfigError(
-                f"{_PREFIX}.profile: unknown profile {base!r}; profiles are {', '.join(PROFILES)}"
+                f"{_PREFIX}.profile: unknown profile {show(base)}; profiles are {', '.join(PROFILES)}"
             )
         return dataclasses.replace(PROFILES[base], **fields)
     raise ConfigError(

@@ -63,6 +63,10 @@ from safeteleop_gym.errors import ConfigError
 _VECTOR_FIELDS = ("inertia", "drag_linear", "drag_quadratic")
 
 
+MAX_RATE_HZ = 100_000.0
+"""Highest physics or controller rate, Hz (the simulator integrates ``physics_hz`` steps a second)."""
+
+
 @dataclass(frozen=True)
 class QuadrotorParams:
     """All constants of the quadrotor and its onboard velocity controller (SI units).
@@ -226,6 +230,9 @@ class QuadrotorParams:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be positive, got {getattr(self, name)!r}")
+        for name in ("physics_hz", "controller_hz"):  # the simulator steps at these rates
+            if not getattr(self, name) <= MAX_RATE_HZ:
+                raise ConfigError(f"{name}: must be at most {MAX_RATE_HZ:g} Hz, got {getattr(self, name)!r}")
         if not all(x > 0 for x in self.inertia):
             raise ConfigError(f"inertia: must be 3 positive numbers, got {self.inertia!r}")
         for name in ("drag_linear", "drag_quadratic"):

@@ -15,10 +15,13 @@ the distance from the disk centre to the cell's square is below the radius.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from safeteleop_gym import memory_budget
+from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 
 if TYPE_CHECKING:
@@ -79,7 +82,9 @@ def _grid_spec(
         if o.shape != (3,) or not np.all(np.isfinite(o)):
             raise ValueError(f"origin: must be 3 finite numbers, got {origin!r}")
     if shape is None:
-        n = np.ceil((world.bounds_max - o) / res - 1e-9).astype(np.int64)
+        n = np.ceil((world.bounds_max - o) / res - 1e-9)
+        _check_cells(math.prod(max(float(x), 1.0) for x in n), res, world.bounds_max - o)
+        n = n.astype(np.int64)
         if np.any(n <= 0):
             raise ValueError(
                 f"origin: {o.tolist()} leaves no cell below bounds.max {world.bounds_max.tolist()}"
@@ -90,7 +95,30 @@ def _grid_spec(
         if s.shape != (3,) or s.dtype.kind not in "iu" or np.any(s <= 0):
             raise ValueError(f"shape: must be 3 positive integers, got {shape!r}")
         dims = (int(s[0]), int(s[1]), int(s[2]))
+        _check_cells(float(dims[0]) * dims[1] * dims[2], res, res * np.array(dims, dtype=np.float64))
     return res, o, dims
+
+
+MAX_GRID_CELLS = 1 << 27
+"""Most cells of one ground-truth grid (134 million, about 0.5 GB with its temporaries and some
+seconds to build): 10 cm cells over FastSLAM's default 64 x 64 x 16 m map fit, 1 cm cells over a
+room do not."""
+_BYTES_PER_CELL = 4  # the bool grid, one window temporary, the oracle's int8 classes
+
+
+def _check_cells(cells: float, res: float, extent: np.ndarray) -> None:
+    """Refuse a grid too large to hold or build, naming the finest resolution that fits."""
+    volume = float(np.prod(np.maximum(extent, 0.0)))
+    finest = (volume / MAX_GRID_CELLS) ** (1 / 3)
+    if not cells <= MAX_GRID_CELLS:
+        raise ConfigError(
+            f"resolution: {res:g} m cells over {' x '.join(f'{e:g}' for e in extent)} m make "
+            f"{cells:.3g} cells, more than the {MAX_GRID_CELLS} a grid may hold; use cells of at "
+            f"least {finest:.2g} m"
+        )
+    memory_budget.check(
+        "resolution", cells * _BYTES_PER_CELL, f"a grid of {cells:.3g} cells", "use coarser cells"
+    )
 
 
 def occupancy_grid(

@@ -47,6 +47,7 @@ import math
 
 import numpy as np
 
+from safeteleop_gym import memory_budget
 from safeteleop_gym.errors import ActionError, ConfigError
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
@@ -182,7 +183,14 @@ class FastSLAM:
         self._ip = ip
 
         n = self.num_particles
-        self.maps = TileMap(n, tuple(cells), capacity=2 * self._per_particle_tiles + 8 * n)
+        capacity = 2 * self._per_particle_tiles + 8 * n
+        memory_budget.check(
+            "num_particles",
+            table_bytes + capacity * K.TILE_CELLS * 8,  # tables, the pool (float32 log-odds, int32 stamps)
+            f"{n} particles at {resolution:g} m",
+            "use fewer particles or coarser cells",
+        )
+        self.maps = TileMap(n, tuple(cells), capacity=capacity)
         self._pos = np.zeros((n, 3))
         self._vel = np.zeros((n, 3))
         self._logw = np.zeros(n)

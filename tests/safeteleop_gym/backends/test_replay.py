@@ -125,7 +125,8 @@ def test_a_truncated_last_line_is_skipped_and_bad_logs_are_named(tmp_path):
     w.close()
     text = path.read_text()
     path.write_text(text + text.splitlines()[-1][:40])  # a write cut short
-    assert read_flight_log(path).episodes[0].steps == 1
+    with pytest.warns(RuntimeWarning, match="line 4: cut short"):
+        assert read_flight_log(path).episodes[0].steps == 1
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"format": "something-else"}\n')
     with pytest.raises(BackendError, match="header"):

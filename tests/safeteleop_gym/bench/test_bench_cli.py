@@ -165,6 +165,14 @@ def test_ray_local_instance_gives_the_rows_of_local_processes(small_run, tmp_pat
         (["--faults", "cosmic"], "faults: unknown name 'cosmic'"),
         (["--episodes", "0"], "episodes"),
         (["--max-time", "-1"], "max-time"),
+        (["--episodes", str(10**30)], "episodes: expected an integer in 1..1000000, got <an integer of"),
+        (["--episodes", "300000", "--shields", "none,reactive,px4,fastslam,oracle"], "split the study"),
+        (["--max-time", "nan"], "max-time: expected a number of simulated seconds in (0, 3600]"),
+        (["--max-time", "1e308"], "max-time: expected a number of simulated seconds in (0, 3600]"),
+        (["--episode-timeout", "0"], "episode-timeout: expected a number of wall-clock seconds"),
+        (["--episode-timeout", "nan"], "episode-timeout: expected a number of wall-clock seconds"),
+        (["--workers", "1000000"], "workers: expected an integer in 0..1024"),
+        (["--seed-offset", str(2**40)], "seed-offset: expected an integer in 0.."),
     ],
 )
 def test_bad_flags_are_rejected_up_front(flags, message, tmp_path, capsys):
@@ -186,3 +194,17 @@ def test_bad_flags_are_rejected_up_front(flags, message, tmp_path, capsys):
     assert code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x" / EPISODES_FILE).exists()
+
+
+@pytest.mark.parametrize("kind", ["dev-null", "regular-file", "under-a-file"])
+def test_an_unusable_out_is_one_line(kind, tmp_path, capsys):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a directory")
+    out = {"dev-null": "/dev/null", "regular-file": str(a_file), "under-a-file": str(a_file / "out")}[kind]
+    flags = ["--pilots", "straight", "--shields", "none", "--worlds", "paper-wall", "--episodes", "1"]
+    code = _run([*flags, "--episode-fn", "test_bench_fake:fake_episode", "--out", out])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"safeteleop bench: error: out: cannot write results in {out}" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert a_file.read_text() == "not a directory"
