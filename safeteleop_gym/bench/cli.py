@@ -19,6 +19,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -27,7 +28,7 @@ from safeteleop_gym.bench import identity
 from safeteleop_gym.bench.episode import run_episode, trace_episode
 from safeteleop_gym.bench.matrix import EpisodeSpec, build_matrix
 from safeteleop_gym.bench.runner import make_runner
-from safeteleop_gym.bench.store import EpisodeStore
+from safeteleop_gym.bench.store import EpisodeStore, trusted_rows
 from safeteleop_gym.bench.summary import (
     episodes_for_bound,
     family_table,
@@ -419,10 +420,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         specs, out, notes, order = plan(args)
         fn = _episode_fn(args.episode_fn)
-        store = EpisodeStore(out, retry_errors=args.retry_errors)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            store = EpisodeStore(out, retry_errors=args.retry_errors)
     except ConfigError as e:
         print(f"safeteleop bench: error: {e}", file=sys.stderr)
         return 2
+    for w in caught:  # lines set aside: one line each way, not a Python warning with its source
+        print(f"bench: {w.message}", file=sys.stderr)
     with store:
         try:
             _check_time_limit(store, specs)
@@ -462,8 +467,9 @@ def run(args: argparse.Namespace) -> int:
                 disable=True if args.no_progress else None,
                 dynamic_ncols=True,
             )
+            finished = runner.run(todo, fn)
             try:
-                for row in runner.run(todo, fn):
+                for row in finished:
                     row["code_version"] = version
                     store.append(row)
                     done += 1
@@ -474,30 +480,32 @@ def run(args: argparse.Namespace) -> int:
                     bar.set_postfix(collisions=collisions, errors=errors, refresh=False)
             except KeyboardInterrupt:
                 interrupted = True
-            except (BackendError, DependencyNotInstalled) as e:  # Ray missing or unreachable
+            except (BackendError, DependencyNotInstalled, ConfigError) as e:  # Ray unreachable, disk full
+                finished.close()  # stops the workers
                 bar.close()
                 print(f"safeteleop bench: error: {e}", file=sys.stderr)
                 return 2
             finally:
                 bar.close()
         wall = time.time() - t0
-        with (out / "runs.jsonl").open("a", encoding="utf-8") as f:
-            f.write(
-                json.dumps(
-                    {
-                        "started": t0,
-                        "wall_time_s": wall,
-                        "episodes_cpu_time_s": cpu,
-                        "episodes_run": done,
-                        "errors": errors,
-                        "matrix_episodes": len(specs),
-                        "runner": where,
-                        "code_version": version,
-                        "interrupted": interrupted,
-                        "argv": sys.argv[1:],
-                    }
-                )
-                + "\n"
+        run_record = {
+            "started": t0,
+            "wall_time_s": wall,
+            "episodes_cpu_time_s": cpu,
+            "episodes_run": done,
+            "errors": errors,
+            "matrix_episodes": len(specs),
+            "runner": where,
+            "code_version": version,
+            "interrupted": interrupted,
+            "argv": sys.argv[1:],
+        }
+        try:
+            with (out / "runs.jsonl").open("a", encoding="utf-8") as f:
+                f.write(json.dumps(run_record) + "\n")
+        except OSError as e:  # the run's log only; the episodes are safe in episodes.jsonl
+            print(
+                f"bench: could not log this run in {out / 'runs.jsonl'}: {e.strerror or e}", file=sys.stderr
             )
         if interrupted:
             print(
@@ -513,7 +521,11 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         wanted = {s.key for s in specs}
-        rows = [r for r in store.rows if r.get("key") in wanted]
+        try:  # the summary counts what is on disk, each row checked again
+            rows = [r for r in trusted_rows(store.path) if r["key"] in wanted]
+        except ConfigError as e:
+            print(f"safeteleop bench: error: {e}", file=sys.stderr)
+            return 2
         seeds = sorted({s.seed for s in specs})
         split = SPLITS[specs[0].split]
         versions = sorted({str(r.get("code_version")) for r in rows})
@@ -526,7 +538,14 @@ def run(args: argparse.Namespace) -> int:
         ]
         # The example flights are deterministic: fly them again only when the matrix changed.
         traces = args.episode_fn is None and (done > 0 or not (out / "trajectory.png").exists())
-        paths = write_outputs(out, rows, specs, order, notes, plots=not args.no_plots, traces=traces)
+        try:
+            paths = write_outputs(out, rows, specs, order, notes, plots=not args.no_plots, traces=traces)
+        except OSError as e:  # each output is written whole or not at all
+            print(
+                f"safeteleop bench: error: cannot write the summary in {out}: {e.strerror or e}",
+                file=sys.stderr,
+            )
+            return 2
     print("bench: wrote " + ", ".join(str(p) for p in [out / "episodes.jsonl", *paths]), file=sys.stderr)
     if rows:
         print("\nCollision rate in % [Wilson 95 %] by world, every pilot pooled:\n")

@@ -84,7 +84,7 @@ class EpisodeSpec:
         the world's content hash when known (:attr:`world_key`).
         """
         return episode_key(
-            _pilot_id(self.pilot, self.pilot_sha256),
+            pilot_id(self.pilot, self.pilot_sha256),
             self.shield,
             self.world_key or self.world,
             self.faults,
@@ -105,7 +105,8 @@ def episode_key(pilot: str, shield: str, world: str, faults: str, seed: int) -> 
     return f"{pilot}|{shield}|{world}|{faults}|{int(seed)}"
 
 
-def _pilot_id(pilot: str, sha256: str | None) -> str:
+def pilot_id(pilot: str, sha256: str | None) -> str:
+    """The pilot part of an episode key: ``name@<12 hex of the model's SHA-256>`` for a learned pilot."""
     return f"{pilot}@{sha256[:12]}" if sha256 else pilot
 
 
@@ -114,7 +115,7 @@ def row_key(row: dict) -> str:
     if "key" in row:
         return str(row["key"])
     return episode_key(
-        _pilot_id(row["pilot"], row.get("pilot_sha256")),
+        pilot_id(row["pilot"], row.get("pilot_sha256")),
         row["shield"],
         row.get("world_key") or row["world"],
         row.get("faults", "none"),

@@ -24,6 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 
+from safeteleop_gym.bench.atomic_file import replace_atomically  # noqa: E402
 from safeteleop_gym.bench.summary import summarize  # noqa: E402
 
 _SHIELD_COLORS = {
@@ -97,7 +98,7 @@ def plot_family_rates(
     )
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    replace_atomically(path, lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
     return path
 
@@ -160,7 +161,7 @@ def plot_collision_rates(cells: Sequence[Mapping], path: str | os.PathLike) -> P
     )
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.75 / (3.3 * nrows + 0.7)))
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    replace_atomically(path, lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
     return path
 
@@ -204,7 +205,7 @@ def plot_clearance(rows: Sequence[Mapping], path: str | os.PathLike, max_m: floa
         fig.legend(loc="upper center", ncol=len(shields), frameon=False, title="shield")
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.75 / (3.1 * nrows + 0.7)))
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    replace_atomically(path, lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
     return path
 
@@ -290,7 +291,7 @@ def plot_trajectories(
         ax.set_visible(False)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=100)
+    replace_atomically(path, lambda tmp: fig.savefig(tmp, dpi=100))
     plt.close(fig)
     return path
 

@@ -33,6 +33,7 @@ from typing import Any, Protocol
 
 from safeteleop_gym.bench.episode import error_row
 from safeteleop_gym.bench.matrix import EpisodeSpec
+from safeteleop_gym.bench.row_schema import check_row, plain
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 
 EpisodeFn = Callable[[EpisodeSpec], dict]
@@ -47,13 +48,22 @@ class Runner(Protocol):
 
 
 def call_safely(fn: EpisodeFn, spec: EpisodeSpec) -> dict:
-    """``fn(spec)``, with any exception turned into an error row."""
+    """``fn(spec)`` as plain JSON values, with any exception, or a row that fails its checks
+    (:func:`~safeteleop_gym.bench.row_schema.check_row`, or another episode's key), turned into
+    an error row."""
     t0 = time.perf_counter()
     try:
-        return fn(spec)
+        row = plain(fn(spec))
     except Exception as e:  # noqa: BLE001  (an episode function should not raise; if it does, a row)
         tb = "".join(traceback.format_exception(type(e), e, e.__traceback__, limit=-6))
         return error_row(spec, e, tb, time.perf_counter() - t0)
+    try:
+        check_row(row, need_checksum=False)
+        if row["key"] != spec.key:
+            raise ValueError(f"key: {row['key']!r} is another episode's (expected {spec.key!r})")
+    except ValueError as e:
+        return error_row(spec, f"RowError: the episode function returned a row that fails its checks: {e}")
+    return row
 
 
 class InlineRunner:

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
+from safeteleop_gym.bench.atomic_file import replace_atomically
 from safeteleop_gym.shield_info import THREAT_LEVELS
 
 CELL_FIELDS = ("pilot", "shield", "world", "faults")
@@ -178,13 +179,15 @@ def summarize(
 
 def write_csv(path: str | os.PathLike, cells: Sequence[Mapping]) -> Path:
     """``summary.csv``: one line per cell, the columns of :data:`SUMMARY_COLUMNS`; empty = no value."""
-    path = Path(path)
-    with path.open("w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
-        w.writeheader()
-        for c in cells:
-            w.writerow({k: ("" if c.get(k) is None else c[k]) for k in SUMMARY_COLUMNS})
-    return path
+
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
+            w.writeheader()
+            for c in cells:
+                w.writerow({k: ("" if c.get(k) is None else c[k]) for k in SUMMARY_COLUMNS})
+
+    return replace_atomically(path, write)
 
 
 def _pct(x: float | None) -> str:
@@ -351,6 +354,5 @@ def markdown(
 
 def write_markdown(path: str | os.PathLike, cells: Sequence[Mapping], **kw: Any) -> Path:
     """``summary.md``: :func:`markdown` written to ``path``."""
-    path = Path(path)
-    path.write_text(markdown(cells, **kw), encoding="utf-8")
-    return path
+    text = markdown(cells, **kw)
+    return replace_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

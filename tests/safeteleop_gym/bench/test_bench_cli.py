@@ -80,7 +80,8 @@ def _run(argv) -> int:
 def _rows(out):
     rows, bad = read_rows(out / EPISODES_FILE)
     assert bad == 0
-    return {r["key"]: {k: v for k, v in r.items() if k not in ("wall_time_s", "cpu_time_s")} for r in rows}
+    times = ("wall_time_s", "cpu_time_s", "checksum")  # the checksum covers the times
+    return {r["key"]: {k: v for k, v in r.items() if k not in times} for r in rows}
 
 
 @pytest.fixture(scope="module")
@@ -133,15 +134,17 @@ def test_rerun_into_the_same_out_adds_nothing_and_is_quick(small_run):
     assert runs[-1]["episodes_run"] == 0
 
 
-def test_an_interrupted_run_resumes_exactly_once(small_run, tmp_path):
+def test_an_interrupted_run_resumes_exactly_once(small_run, tmp_path, capsys):
     out, _, _ = small_run
     lines = (out / EPISODES_FILE).read_text().splitlines()
     part = tmp_path / "part"
     part.mkdir()
     # 32 rows done, the 33rd cut mid-write by a kill
     (part / EPISODES_FILE).write_text("\n".join(lines[:32]) + "\n" + lines[32][:40])
-    with pytest.warns(RuntimeWarning, match="unreadable"):
-        assert _run([*SMALL, "--workers", "2", "--out", str(part), "--no-progress", "--no-plots"]) == 0
+    assert _run([*SMALL, "--workers", "2", "--out", str(part), "--no-progress", "--no-plots"]) == 0
+    assert "set aside 1 unreadable or untrusted line(s) in episodes.rejected.jsonl (line 33: cut short" in (
+        capsys.readouterr().err
+    )
     assert _rows(part) == _rows(out)
     assert len((part / EPISODES_FILE).read_text().splitlines()) == 40
 
