@@ -47,6 +47,7 @@ from safeteleop_gym.worlds.procedural import (
     ENDPOINT_DEFAULTS,
     ENDPOINT_FIELDS,
     MAX_ATTEMPTS_FIELD,
+    Placement,
     concrete,
     draw_endpoints,
     integer,
@@ -100,9 +101,11 @@ def draw(template: World, cfg: Mapping[str, Any], rng: np.random.Generator) -> W
     start, goal = draw_endpoints(template, cfg, rng, lambda p: obstacle_containing(template, p) is None)
     keep_clear = [start.position[:2]] + ([goal.position[:2]] if goal else [])
     floor = template.floor_z
-    placed = [fp.box_footprint(b) for b in template.boxes] + [
-        fp.cylinder_footprint(c) for c in template.cylinders
-    ]
+    placed = Placement(
+        [fp.box_footprint(b) for b in template.boxes]
+        + [fp.cylinder_footprint(c) for c in template.cylinders],
+        "fewer obstacles, a smaller max_attempts or min_gap, or a larger region",
+    )
 
     def fits(f: fp.Footprint, zr: tuple[float, float]) -> bool:
         lo, hi = fp.extent(f)
@@ -110,10 +113,7 @@ def draw(template: World, cfg: Mapping[str, Any], rng: np.random.Generator) -> W
             return False
         if any(fp.point_distance(p, f) <= clear for p in keep_clear):
             return False
-        for other, ozr in placed:
-            if zr[0] < ozr[1] and ozr[0] < zr[1] and fp.footprint_distance(f, other) < gap:
-                return False
-        return True
+        return placed.clear(f, gap, zr)
 
     cb, cc = cfg["boxes"], cfg["cylinders"]
     n_boxes = integer(rng, cb["count"])
@@ -130,7 +130,7 @@ def draw(template: World, cfg: Mapping[str, Any], rng: np.random.Generator) -> W
             f, zr = fp.box_footprint(box)
             if fits(f, zr):
                 boxes.append(box)
-                placed.append((f, zr))
+                placed.add(f, zr)
                 break
 
     cylinders: list[Cylinder] = []
@@ -143,7 +143,7 @@ def draw(template: World, cfg: Mapping[str, Any], rng: np.random.Generator) -> W
             f, zr = fp.cylinder_footprint(cyl)
             if fits(f, zr):
                 cylinders.append(cyl)
-                placed.append((f, zr))
+                placed.add(f, zr)
                 break
 
     return concrete(template, boxes, cylinders, start, goal)

@@ -74,6 +74,13 @@ def point_distance(p: np.ndarray, f: Footprint) -> float:
     return _point_rect(p, center, size, c, s)
 
 
+def bounding_radius(f: Footprint) -> float:
+    """Radius of the smallest circle about ``f.center`` that holds ``f``, m."""
+    if f.kind == "disk":
+        return float(f.size)
+    return math.hypot(float(f.size[0]), float(f.size[1]))
+
+
 def extent(f: Footprint) -> tuple[np.ndarray, np.ndarray]:
     """The axis-aligned bounding rectangle of ``f``: ``(min (2,), max (2,))``."""
     kind, center, size, c, s = f

@@ -42,6 +42,7 @@ from safeteleop_gym.worlds.procedural import (
     ENDPOINT_FIELDS,
     MAX_ATTEMPTS_FIELD,
     Budget,
+    Placement,
     concrete,
     draw_endpoints,
     family_preset,
@@ -84,8 +85,11 @@ def draw(template: World, cfg: Mapping[str, Any], rng: np.random.Generator) -> W
     keep_clear = [start.position[:2]] + ([goal.position[:2]] if goal else [])
     gap = uniform(rng, cfg["gap"])
     lo, hi = np.asarray(region["min"], float) + gap, np.asarray(region["max"], float) - gap
-    placed = [fp.box_footprint(b)[0] for b in template.boxes]
-    placed += [fp.cylinder_footprint(c)[0] for c in template.cylinders]
+    placed = Placement(
+        [(fp.box_footprint(b)[0], None) for b in template.boxes]
+        + [(fp.cylinder_footprint(c)[0], None) for c in template.cylinders],
+        _HINT,
+    )
     n = integer(rng, cfg["count"])
     if n and np.any(lo > hi):
         raise WorldGenerationError(
@@ -102,10 +106,10 @@ def draw(template: World, cfg: Mapping[str, Any], rng: np.random.Generator) -> W
                 np.all(xy - r >= lo)
                 and np.all(xy + r <= hi)
                 and all(fp.point_distance(p, disk) > cfg["clear_radius"] for p in keep_clear)
-                and all(fp.footprint_distance(disk, other) >= gap for other in placed)
+                and placed.clear(disk, gap)
             ):
                 pillars.append(Cylinder([xy[0], xy[1], template.floor_z + h / 2], r, h))
-                placed.append(disk)
+                placed.add(disk)
                 break
     return concrete(template, cylinders=pillars, start=start, goal=goal)
 

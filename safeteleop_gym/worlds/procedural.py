@@ -24,8 +24,10 @@ What every generator promises:
 * **A bounded budget.** Rejection sampling draws at most ``max_attempts`` times per thing it
   places; a generator that runs out raises :class:`~safeteleop_gym.errors.WorldGenerationError`
   naming the settings to change (``clutter`` alone skips the obstacle instead, its counts being
-  upper bounds). The budget counts draws, not seconds, so that a world stays a function of its
-  seed on any machine.
+  upper bounds). Spacing tests against placed obstacles share one budget per world
+  (:class:`Placement`, :data:`MAX_WORK`), so that many obstacles with a large ``max_attempts``
+  fail in about a second instead of running for minutes. Budgets count draws and tests, not
+  seconds, so that a world stays a function of its seed on any machine.
 * **Start and goal** are the template's, or drawn in ``start_region`` / ``goal_region`` (xy
   rectangles, the template's heights) where a generator takes them.
 
@@ -36,6 +38,7 @@ world file then names it like a built-in one.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -43,6 +46,7 @@ import numpy as np
 
 from safeteleop_gym.errors import WorldGenerationError
 from safeteleop_gym.worlds import _checks as ck
+from safeteleop_gym.worlds import footprints as fp
 from safeteleop_gym.worlds.registry import register_generator
 from safeteleop_gym.worlds.settings import Field, Integer, Region, normalize
 from safeteleop_gym.worlds.world import Box, Cylinder, Goal, Pose, World
@@ -152,6 +156,57 @@ class Budget:
         raise WorldGenerationError(
             f"procedural: no room for {self.what} after {self.limit} draws (max_attempts); {self.hint}"
         )
+
+
+MAX_WORK = 200_000
+"""Work one world's spacing tests may take: a bounding-circle test costs 1, an exact footprint
+distance :data:`EXACT_COST` (about 1 and 50-200 us of CPU): 2000 exact tests or 200 000 cheap
+ones, a second or two. The presets take at most 8100 (over seeds 0-99)."""
+EXACT_COST = 100
+
+
+class Placement:
+    """The footprints placed so far, and the work spent testing new ones against them.
+
+    Parameters
+    ----------
+    placed : list of (Footprint, (z_lo, z_hi) or None)
+        What is already there (the template's obstacles); ``None``: every height.
+    hint : str
+        Which settings to change, for the error once :data:`MAX_WORK` is spent.
+    """
+
+    def __init__(self, placed: list[tuple[fp.Footprint, tuple[float, float] | None]], hint: str) -> None:
+        self.placed = [(f, zr, fp.bounding_radius(f)) for f, zr in placed]
+        self.hint = hint
+        self.work = 0
+
+    def clear(self, f: fp.Footprint, gap: float, zr: tuple[float, float] | None = None) -> bool:
+        """Whether ``f`` is at least ``gap`` from every placed footprint whose heights overlap ``zr``."""
+        radius = fp.bounding_radius(f)
+        cx, cy = float(f.center[0]), float(f.center[1])
+        for other, ozr, oradius in self.placed:
+            if zr is not None and ozr is not None and not (zr[0] < ozr[1] and ozr[0] < zr[1]):
+                continue
+            self._spend(1)
+            if math.hypot(cx - float(other.center[0]), cy - float(other.center[1])) - radius - oradius >= gap:
+                continue  # the bounding circles are far enough apart: no exact test
+            self._spend(EXACT_COST)
+            if fp.footprint_distance(f, other) < gap:
+                return False
+        return True
+
+    def add(self, f: fp.Footprint, zr: tuple[float, float] | None = None) -> None:
+        """Place ``f``."""
+        self.placed.append((f, zr, fp.bounding_radius(f)))
+
+    def _spend(self, cost: int) -> None:
+        self.work += cost
+        if self.work > MAX_WORK:
+            raise WorldGenerationError(
+                f"procedural: {len(self.placed)} obstacles placed, and the spacing tests ran out of "
+                f"their budget ({MAX_WORK} units); {self.hint}"
+            )
 
 
 def uniform(rng: np.random.Generator, interval: list[float]) -> float:
