@@ -27,6 +27,10 @@ PERF_TARGETS: dict[str, tuple[str, str]] = {
     "shield": ("safeteleop_gym.perf.shield", "decision block and shielded-env speed"),
     "vec": ("safeteleop_gym.perf.vec", "env-steps/s of one env and of vectorised envs, by workers"),
     "soak": ("safeteleop_gym.perf.soak", "one simulated hour of shielded flight: memory and step time"),
+    "reliability": (
+        "safeteleop_gym.perf.reliability",
+        "every class of bad input: no raw error, no hang, no leak",
+    ),
 }
 
 

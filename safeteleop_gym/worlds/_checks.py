@@ -17,6 +17,8 @@ from safeteleop_gym.errors import ConfigError
 
 MAX_COORDINATE = 10_000.0
 """m: the largest magnitude of any coordinate of a world (bounds, obstacles, start, goal)."""
+MAX_ANGLE = 4 * math.pi
+"""Largest yaw, rad, in either direction."""
 MIN_SIZE = 1e-3
 """m: the smallest half extent, radius or height of an obstacle (1 mm)."""
 MAX_SIZE = 2 * MAX_COORDINATE
@@ -125,6 +127,16 @@ def position(value: Any, path: str, n: int = 3) -> np.ndarray:
             f"{path}: coordinates must lie within +-{MAX_COORDINATE:g} m, got {fmt(arr.tolist())}"
         )
     return arr
+
+
+def angle(value: Any, path: str) -> float:
+    """A yaw, rad, within +-:data:`MAX_ANGLE` (a number beyond was most likely given in degrees)."""
+    x = number(value, path)
+    if not abs(x) <= MAX_ANGLE:
+        raise ConfigError(
+            f"{path}: must be an angle within +-{MAX_ANGLE:.4g} rad (two turns), got {fmt(x)}; in degrees?"
+        )
+    return x
 
 
 def size(value: Any, path: str) -> float:

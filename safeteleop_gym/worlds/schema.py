@@ -137,7 +137,7 @@ def world_from_dict(data: Mapping[str, Any], *, default_name: str = "custom", ch
     cylinders = tuple(_cylinder(v, f"cylinders[{i}]") for i, v in enumerate(raw_cylinders))
 
     s = ck.fields(d["start"], "start", ("position", "yaw"), required=("position",))
-    start = Pose(ck.position(s["position"], "start.position"), ck.number(s.get("yaw", 0.0), "start.yaw"))
+    start = Pose(ck.position(s["position"], "start.position"), ck.angle(s.get("yaw", 0.0), "start.yaw"))
 
     goal = None
     if d.get("goal") is not None:
@@ -180,7 +180,7 @@ def _box(value: Any, path: str) -> Box:
     return Box(
         center=ck.position(v["center"], f"{path}.center"),
         half_extents=ck.sizes(v["half_extents"], f"{path}.half_extents"),
-        yaw=ck.number(v.get("yaw", 0.0), f"{path}.yaw"),
+        yaw=ck.angle(v.get("yaw", 0.0), f"{path}.yaw"),
     )
 
 

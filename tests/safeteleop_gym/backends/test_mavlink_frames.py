@@ -111,7 +111,10 @@ def test_custom_orientation_uses_the_quaternion():
 def test_direction_quaternion_round_trip(v):
     d = np.asarray(v) / np.linalg.norm(v)
     q = mf.direction_to_quaternion(d)
-    np.testing.assert_allclose(mf.orientation_direction(100, q), d, atol=1e-9)
+    # Where 1 + cos < 1e-12 (straight back) the half turn about z stands in for the shortest arc,
+    # rounding away a sideways component of up to sqrt(2e-12) = 1.4e-6 (hypothesis found
+    # [-0.5, 0, 1e-9]).
+    np.testing.assert_allclose(mf.orientation_direction(100, q), d, atol=2e-6)
 
 
 def test_direction_to_orientation_inverts_the_canonical_ones():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -140,3 +141,18 @@ def test_large_and_binary_files_are_refused(tmp_path: Path):
 def test_plain_data_limits_are_generous_for_real_worlds():
     w = load_world(with_(boxes=[{"center": [5, 5, 1], "half_extents": [0.2, 0.2, 1]}] * 100))
     assert len(w.boxes) == 100
+
+
+@pytest.mark.parametrize(("field", "where"), [("start", "start.yaw"), ("box", "boxes[0].yaw")])
+def test_a_yaw_beyond_two_turns_is_refused(field, where):
+    spec = {
+        "bounds": {"min": [-2, -10, 0], "max": [30, 10, 4]},
+        "boxes": [
+            {"center": [20, 0, 2], "half_extents": [0.1, 10, 2], "yaw": 90.0 if field == "box" else 0.0}
+        ],
+        "start": {"position": [0, 0, 1.5], "yaw": 90.0 if field == "start" else 3.0},
+    }
+    with pytest.raises(
+        ConfigError, match=rf"^{re.escape(where)}: must be an angle within \+-12.57 rad .*in degrees\?"
+    ):
+        load_world(spec)
