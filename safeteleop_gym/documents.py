@@ -109,6 +109,8 @@ def parse(text: str, kind: str, where: str) -> Any:
             return None
         _measure(node, where)
         return loader.construct_document(node)
+    except ConfigError:  # a limit, already worded (ConfigError is a ValueError: not the one below)
+        raise
     except yaml.YAMLError as e:
         raise ConfigError(f"{where} is not valid YAML: {_one_line(e)}") from None
     except RecursionError:  # the pure-Python composer, on nesting libyaml would have refused

@@ -201,21 +201,10 @@ def _world_files(tmp: Path) -> list[tuple[str, str, tuple]]:
     add("JSON NaN", "nan.json", json.dumps(WORLD).replace("1.5", "NaN", 1))
     add("an empty file", "empty.yaml", "")
     add("a list, not a mapping", "list.yaml", "[1, 2, 3]\n")
-    crowded = dict(WORLD)
-    crowded["procedural"] = {
-        "generator": "clutter",
-        "boxes": {"count": 1000},
-        "cylinders": {"count": 1000},
-        "max_attempts": 100_000,
-    }
-    add("clutter 1000 + 1000 at max_attempts 1e5", "crowded.json", json.dumps(crowded))
-    crowded["procedural"] = {
-        "generator": "clutter",
-        "boxes": {"count": 50},
-        "cylinders": {"count": 50},
-        "max_attempts": 10_000,
-    }
-    add("clutter 50 + 50 at max_attempts 1e4", "crowded50.json", json.dumps(crowded))
+    for count, attempts, exp in ((1000, 100_000, 5), (50, 10_000, 4)):
+        crowded = {**WORLD, "procedural": {"generator": "clutter", "max_attempts": attempts}}
+        crowded["procedural"].update(boxes={"count": count}, cylinders={"count": count})
+        add(f"clutter {count} + {count} at max_attempts 1e{exp}", f"crowded{count}.json", json.dumps(crowded))
     fifo = tmp / "fifo.yaml"
     os.mkfifo(fifo)
     files.append(("a FIFO", str(fifo)))

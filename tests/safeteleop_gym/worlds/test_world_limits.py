@@ -33,6 +33,7 @@ def refused(spec, match: str) -> str:
         load_world(spec)
     msg = str(e.value)
     assert "\n" not in msg and len(msg) < 400, msg
+    assert msg.count("world:") <= 1, f"said twice: {msg}"
     return msg
 
 
