@@ -98,7 +98,7 @@ def measure_env(
     import safeteleop_gym
     from safeteleop_gym.perf.env import fly
 
-    kwargs = {"seed": seed} if shield == "fastslam" else None
+    kwargs = {"seed": seed} if shield in ("fastslam", "fastslam-guard") else None
     env = gym.make(
         safeteleop_gym.ENV_ID,
         world=world,

@@ -389,6 +389,124 @@ def map_agreement(slam, world) -> tuple[float, int]:
     return float(((grid.data == OCCUPIED) == truth)[seen].mean()), int(seen.sum())
 
 
+def map_quality(slam, world) -> dict:
+    """How the best particle's map compares with ground truth on the map's own grid.
+
+    ``agreement``: share of the observed cells (not unknown) whose class matches the truth;
+    ``recall``: share of the observed obstacle cells (occupied in truth, floor cells left out)
+    that the map marks occupied: whether the map keeps what it saw; ``precision``: share of the
+    cells marked occupied that are occupied in truth (floor included).
+    """
+    from shields.fastslam import OCCUPIED, UNKNOWN
+
+    grid = slam.map_classes()
+    truth = world.occupancy_grid(grid.resolution, origin=grid.origin, shape=grid.shape).data
+    seen = grid.data != UNKNOWN
+    occupied = grid.data == OCCUPIED
+    z_lo = grid.origin[2] + grid.resolution * np.arange(grid.shape[2])
+    above_floor = np.broadcast_to(z_lo >= world.floor_z - 1e-9, grid.shape)
+    obstacles = seen & truth & above_floor
+    return {
+        "agreement": float((occupied == truth)[seen].mean()),
+        "recall": float(occupied[obstacles].mean()) if obstacles.any() else math.nan,
+        "precision": float(truth[occupied].mean()) if occupied.any() else math.nan,
+        "observed_cells": int(seen.sum()),
+        "observed_obstacle_cells": int(obstacles.sum()),
+    }
+
+
+MAP_QUALITY_CONFIGS = ((10, 1.0), (10, 0.5), (30, 0.25))
+"""(particles, resolution): the paper's configuration, the guard's, and the fine map."""
+
+
+def map_quality_study(
+    flight: Flight,
+    world,
+    seeds=range(3),
+    configs=MAP_QUALITY_CONFIGS,
+    rules=("any", "covered"),
+    guard: bool = True,
+) -> list[dict]:
+    """The map after ``flight`` per configuration and clearing rule (``clear_occupied``), over seeds;
+    with ``guard``, also the map ``fastslam-guard`` decides on (:func:`guard_map_run`)."""
+    from shields.fastslam import FastSLAM
+
+    rows = []
+    for n, res in configs:
+        for rule in rules:
+            runs = []
+            for seed in seeds:
+                slam = FastSLAM(
+                    flight.frames[0].layout, num_particles=n, resolution=res, seed=seed, clear_occupied=rule
+                )
+                slam.reset(flight.start)
+                for frame, u in zip(flight.frames, flight.controls, strict=True):
+                    slam.update(frame, u, flight.dt)
+                runs.append(map_quality(slam, world))
+            row = {"particles": n, "resolution": res, "clear_occupied": rule, "seeds": len(runs)}
+            for key in ("agreement", "recall", "precision"):
+                values = [r[key] for r in runs]
+                row[key], row[key + "_min"] = float(np.mean(values)), float(np.min(values))
+            row["observed_obstacle_cells"] = int(np.mean([r["observed_obstacle_cells"] for r in runs]))
+            rows.append(row)
+    if guard:
+        runs = [guard_map_run(flight, world, seed) for seed in seeds]
+        row = {"particles": 10, "resolution": 0.5, "clear_occupied": "guard", "seeds": len(runs)}
+        for key in ("agreement", "recall", "precision"):
+            values = [r[key] for r in runs]
+            row[key], row[key + "_min"] = float(np.mean(values)), float(np.min(values))
+        row["observed_obstacle_cells"] = int(np.mean([r["observed_obstacle_cells"] for r in runs]))
+        rows.append(row)
+    return rows
+
+
+def guard_map_run(flight: Flight, world, seed: int) -> dict:
+    """The map ``fastslam-guard`` decides on after ``flight``: its FastSLAM (0.5 m, 19-ray cones, grid
+    faces off the start) with the obstacle memory kept over the window it reads each step."""
+    from shields.fastslam import FREE, OCCUPIED, UNKNOWN, FastSLAM
+    from shields.fastslam.floor_echo import FloorEchoFilter
+    from shields.fastslam_guard import GUARD_SLAM_DEFAULTS
+    from shields.obstacle_memory import ObstacleMemory
+
+    layout = flight.frames[0].layout
+    res = 0.5
+    params = {**GUARD_SLAM_DEFAULTS, "grid_offset": (0.5 * res, 0.5 * res, 0.0)}
+    params.pop("velocity_time_constant"), params.pop("velocity_noise")  # the recorded commands drive it
+    slam = FastSLAM(layout, num_particles=10, resolution=res, seed=seed, **params)
+    slam.reset(flight.start)
+    memory = ObstacleMemory(layout, slam.shape, slam.params.echo_margin)
+    floor = FloorEchoFilter(layout)
+    for frame, u in zip(flight.frames, flight.controls, strict=True):
+        seen = floor(frame)
+        slam.update(seen, u, flight.dt)
+        pos = slam.pose()
+        memory.carve(slam.grid_origin, res, pos, 0.38)
+        memory.apply(slam.map_classes(window=(pos, 7.7)), slam.grid_origin, seen, pos)
+
+    class _Guarded:  # the map the block sees: FastSLAM's classes, remembered cells occupied
+        def map_classes(self):
+            g = slam.map_classes()
+            data = g.data.copy()
+            data[(data == UNKNOWN) & memory.carved] = FREE
+            data[memory.kept] = OCCUPIED
+            return type(g)(data, g.origin, g.resolution)
+
+    return map_quality(_Guarded(), world)
+
+
+def print_map_quality(rows: list[dict]) -> None:
+    print(
+        f"{'config':>14}  {'clearing':<8} {'recall (min)':>14} {'agreement (min)':>16} {'precision':>10} "
+        f"{'obstacle cells':>15}"
+    )
+    for r in rows:
+        print(
+            f"{r['particles']:4d} @ {r['resolution']:4.2f} m  {r['clear_occupied']:<8} "
+            f"{r['recall']:6.3f} ({r['recall_min']:.3f}) {r['agreement']:8.3f} ({r['agreement_min']:.3f}) "
+            f"{r['precision']:10.3f} {r['observed_obstacle_cells']:15d}"
+        )
+
+
 def accuracy_run(
     flight: Flight,
     world,
@@ -525,6 +643,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="run the accuracy study (filter vs dead reckoning, map agreement)",
     )
+    parser.add_argument(
+        "--map-quality",
+        action="store_true",
+        help="the map-quality benchmark: recall of observed obstacle cells and agreement, per clearing rule",
+    )
     parser.add_argument("--seeds", type=int, default=5, help="seeds of the accuracy study")
     parser.add_argument(
         "--octomap",
@@ -541,6 +664,12 @@ def run(args: argparse.Namespace) -> int:
         f"FastSLAM on a {len(flight.frames) * flight.dt:g} s {args.source} flight in '{args.world}' "
         f"({len(flight.frames)} updates, paper-sim sensors)"
     )
+    if args.map_quality:
+        rows = map_quality_study(flight, world, seeds=range(args.seeds))
+        print_map_quality(rows)
+        if args.json:
+            Path(args.json).write_text(json.dumps({"map_quality": rows}, indent=1))
+        return 0
     if args.experiment:
         rows = experiment(flight, world, seeds=range(args.seeds))
         print_experiment(rows)

@@ -18,7 +18,9 @@ Every simulated minute (``--sample-every``) it records:
 * ``collisions`` (contacts begun, cumulative), ``collision_steps`` (steps in contact,
   cumulative) and ``drift_m``, the horizontal distance between the shield's position estimate
   (its map frame: the start pose) and the true displacement since the start: what an hour of
-  dead-reckoning-free SLAM does to the shield's sense of where the walls are.
+  dead-reckoning-free SLAM does to the shield's sense of where the walls are; and, for a shield
+  that keeps one (``fastslam-guard``), ``dead_reckoning_drift_m``: the same for the noise-free
+  integration of the velocity estimate it feeds FastSLAM (the yardstick SLAM must beat).
 
 The series is printed as it grows and saved to ``--out`` (``soak.json``: the settings, the series
 and the verdict; ``soak.csv``; ``soak.png`` unless ``--no-plot``). The verdict compares the last
@@ -51,6 +53,7 @@ SERIES_FIELDS = (
     "collisions",
     "collision_steps",
     "drift_m",
+    "dead_reckoning_drift_m",
     "rss_mb",
     "step_ms_mean",
     "step_ms_p50",
@@ -110,15 +113,26 @@ def rss_mb() -> float:
     return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
 
 
-def _find_slam(env) -> Any:
+def _find_shield(env) -> Any:
     e = env
     while e is not None:
         shield = e.__dict__.get("shield") if hasattr(e, "__dict__") else None
-        slam = getattr(shield, "slam", None)
-        if slam is not None:
-            return slam
+        if shield is not None:
+            return shield
         e = getattr(e, "env", None)
     return None
+
+
+def _find_slam(env) -> Any:
+    return getattr(_find_shield(env), "slam", None)
+
+
+def _yardstick_drift(env, true_displacement: np.ndarray) -> float:
+    """Horizontal error of the shield's noise-free dead reckoning (``dead_reckoning``), m; NaN if none."""
+    dr = getattr(_find_shield(env), "dead_reckoning", None)
+    if dr is None:
+        return math.nan
+    return float(np.linalg.norm(np.asarray(dr, dtype=np.float64)[:2] - true_displacement[:2]))
 
 
 def _map_stats(slam) -> tuple[float, int]:
@@ -192,7 +206,7 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
     )
     echo(
         f"{'min':>6} {'RSS MB':>8} {'step ms':>8} {'p99 ms':>7} {'cpu ms':>7} {'map MB':>7} {'tiles':>6} "
-        f"{'objects':>8} {'resets':>6} {'contacts':>8} {'drift m':>7}"
+        f"{'objects':>8} {'resets':>6} {'contacts':>8} {'drift m':>7} {'DR m':>7}"
     )
     step = 0
     try:
@@ -223,6 +237,7 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
             shield_info = info.get("shield") or {}
             estimate = np.asarray(shield_info.get("position", [math.nan] * 3), dtype=np.float64)
             drift = float(np.linalg.norm(estimate[:2] - (info["position"][:2] - start[:2])))
+            yardstick = _yardstick_drift(env, info["position"] - start)
             row = {
                 "minute": round(step * dt / 60.0, 6),
                 "sim_time_s": round(step * dt, 6),
@@ -231,6 +246,7 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
                 "collisions": collisions,
                 "collision_steps": collision_steps,
                 "drift_m": drift if math.isfinite(drift) else None,
+                "dead_reckoning_drift_m": yardstick if math.isfinite(yardstick) else None,
                 "rss_mb": rss_mb(),
                 "step_ms_mean": float(ms.mean()),
                 "step_ms_p50": float(np.percentile(ms, 50)),
@@ -246,7 +262,7 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
                 f"{row['minute']:6.1f} {row['rss_mb']:8.1f} {row['step_ms_mean']:8.3f} "
                 f"{row['step_ms_p99']:7.2f} {row['cpu_ms_mean']:7.3f} {row['map_mb']:7.2f} "
                 f"{row['tiles']:6d} {row['py_objects']:8d} {resets:6d} {collisions:8d} "
-                f"{drift:7.2f}"
+                f"{drift:7.2f} {yardstick:7.2f}"
             )
     finally:
         env.close()

@@ -237,3 +237,180 @@ def sweep(data, origin, res, outside, p, u, half_side, length, step):
             break
         s_prev = s
     return d_occ, d_unk
+
+
+# --------------------------------------------------------------------------- swept hull
+
+
+@numba.njit(cache=True)
+def _slab(p, u, lo, hi):
+    """Entry and exit parameters of the ray ``p + t u`` through the box ``[lo, hi]`` (``t0 > t1``: misses)."""
+    t0 = -math.inf
+    t1 = math.inf
+    for c in range(3):
+        if u[c] != 0.0:
+            inv = 1.0 / u[c]
+            a = (lo[c] - p[c]) * inv
+            b = (hi[c] - p[c]) * inv
+            if a > b:
+                a, b = b, a
+            t0 = max(t0, a)
+            t1 = min(t1, b)
+        elif p[c] < lo[c] or p[c] > hi[c]:
+            return math.inf, -math.inf
+    return t0, t1
+
+
+@numba.njit(cache=True)
+def box_distance(x, lo, hi):
+    """Distance from point ``x`` to the box ``[lo, hi]`` (0 inside), m."""
+    d2 = 0.0
+    for c in range(3):
+        e = max(lo[c] - x[c], 0.0, x[c] - hi[c])
+        d2 += e * e
+    return math.sqrt(d2)
+
+
+@numba.njit(cache=True)
+def closest_approach(p, u, t_lo, t_hi, lo, hi):
+    """``min over t in [t_lo, t_hi]`` of the distance from ``p + t u`` to the box ``[lo, hi]``, m.
+
+    Exact: the squared distance is a convex piecewise quadratic in ``t`` whose pieces end where a
+    coordinate crosses a face plane; each piece's minimum is its vertex clamped to the piece.
+    """
+    ts = np.empty(8)
+    n = 0
+    ts[n] = t_lo
+    n += 1
+    for c in range(3):
+        if u[c] != 0.0:
+            for b in (lo[c], hi[c]):
+                t = (b - p[c]) / u[c]
+                if t_lo < t < t_hi:
+                    ts[n] = t
+                    n += 1
+    ts[n] = t_hi
+    n += 1
+    ts[:n].sort()
+    x = np.empty(3)
+    best = math.inf
+    for m in range(n - 1):
+        a = ts[m]
+        b = ts[m + 1]
+        mid = 0.5 * (a + b)
+        # On this piece each axis is below, within or above its slab throughout: f^2 = sum (q + r t)^2.
+        qr = 0.0
+        rr = 0.0
+        for c in range(3):
+            xc = p[c] + mid * u[c]
+            if xc < lo[c]:
+                q, r = p[c] - lo[c], u[c]
+            elif xc > hi[c]:
+                q, r = p[c] - hi[c], u[c]
+            else:
+                continue
+            qr += q * r
+            rr += r * r
+        t = a if rr == 0.0 else min(max(-qr / rr, a), b)
+        for c in range(3):
+            x[c] = p[c] + t * u[c]
+        best = min(best, box_distance(x, lo, hi))
+    return best
+
+
+@numba.njit(cache=True)
+def sweep_hull(data, origin, res, outside, p, u, radius, length):
+    """Volume check against cell boxes: the hull (a ball of ``radius``) swept along ``u`` for ``length``.
+
+    A non-free cell is met at the first slide ``s`` at which the ball centred on ``p + s u``
+    reaches the cell's box grown by ``radius`` on every side (the ray ``p + s u`` enters it). The
+    grown box holds the ball's true reach (a box with rounded edges) and exceeds it only at the
+    cell's edges and corners, by at most ``radius (sqrt(3) - 1)``: a wall alongside is seen exactly
+    where it is, never a cell's width nearer. The distance reported is ``s + radius``, measured
+    from the vehicle's centre like :func:`sweep`'s (the square's slide to a face ahead is the
+    ball's slide plus its radius), so the classifier's thresholds mean the same; cells are visited
+    up to ``s = length - radius``.
+
+    Cells the ball already touches at ``s = 0`` count as in :func:`sweep`: met at 0 if the motion
+    approaches them, ignored otherwise. Those ignored set the clearance the vehicle already has,
+    ``c`` (the distance from ``p`` to the nearest of them, the cell holding ``p`` aside, which
+    says nothing of where the surface is): a cell met later counts only if the
+    motion brings the centre nearer to it than ``c`` (:func:`closest_approach`), so a vehicle inside
+    the margin of a wall may slide along the wall's next cells, not only its first. Only the cells
+    in the bounding box of the swept ball are visited. Same arguments and result as :func:`sweep`
+    (``radius`` replaces ``half_side``; no slide step: the distances are exact).
+    """
+    reach = length - radius
+    inv = 1.0 / res
+    nx, ny, nz = data.shape
+    lo_i = np.empty(3, dtype=np.int64)
+    hi_i = np.empty(3, dtype=np.int64)
+    for c in range(3):
+        e = p[c] + reach * u[c]
+        a = min(p[c], e) - radius
+        b = max(p[c], e) + radius
+        lo_i[c] = int(math.floor((a - origin[c]) * inv))
+        hi_i[c] = int(math.floor((b - origin[c]) * inv))
+    pc = np.array([(p[0] - origin[0]) * inv, (p[1] - origin[1]) * inv, (p[2] - origin[2]) * inv])
+    du = np.array([u[0] * inv, u[1] * inv, u[2] * inv])
+    lo = np.empty(3)
+    hi = np.empty(3)
+    cell_lo = np.empty(3)
+    cell_hi = np.empty(3)
+    # Pass 1: the clearance held now, from the cells touched at the start that the motion leaves.
+    clearance = math.inf
+    for i in range(lo_i[0], hi_i[0] + 1):
+        for j in range(lo_i[1], hi_i[1] + 1):
+            for k in range(lo_i[2], hi_i[2] + 1):
+                inside = 0 <= i < nx and 0 <= j < ny and 0 <= k < nz
+                cls = data[i, j, k] if inside else outside
+                if cls == FREE:
+                    continue
+                cell_lo[0] = origin[0] + i * res
+                cell_lo[1] = origin[1] + j * res
+                cell_lo[2] = origin[2] + k * res
+                for c in range(3):
+                    cell_hi[c] = cell_lo[c] + res
+                d = box_distance(p, cell_lo, cell_hi)
+                if 0.0 < d <= radius and not approaches(pc, du, i, j, k):
+                    clearance = min(clearance, d)
+    d_occ = math.inf
+    d_unk = math.inf
+    for i in range(lo_i[0], hi_i[0] + 1):
+        for j in range(lo_i[1], hi_i[1] + 1):
+            for k in range(lo_i[2], hi_i[2] + 1):
+                if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
+                    cls = data[i, j, k]
+                else:
+                    cls = outside
+                if cls == FREE:
+                    continue
+                best = d_occ if cls == OCCUPIED else d_unk
+                if best == 0.0:
+                    continue
+                cell_lo[0] = origin[0] + i * res
+                cell_lo[1] = origin[1] + j * res
+                cell_lo[2] = origin[2] + k * res
+                for c in range(3):
+                    cell_hi[c] = cell_lo[c] + res
+                    lo[c] = cell_lo[c] - radius
+                    hi[c] = cell_hi[c] + radius
+                t0, t1 = _slab(p, u, lo, hi)
+                if t0 > t1 or t1 < 0.0 or t0 > reach:
+                    continue
+                if t0 <= 0.0:  # touched at the start: only if the motion approaches the cell
+                    if not approaches(pc, du, i, j, k):
+                        continue
+                    t0 = 0.0
+                else:
+                    if clearance < math.inf:
+                        t_end = min(t1, reach)
+                        if closest_approach(p, u, t0, t_end, cell_lo, cell_hi) >= clearance:
+                            continue  # no nearer than what the vehicle already slides along
+                    t0 += radius
+                if t0 < best:
+                    if cls == OCCUPIED:
+                        d_occ = t0
+                    else:
+                        d_unk = t0
+    return d_occ, d_unk

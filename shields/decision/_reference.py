@@ -95,3 +95,75 @@ def sweep(data, origin, res, outside, p, u, half_side, length, step) -> tuple[fl
             break
         s_prev = s
     return found[0], found[1]
+
+
+def closest_approach(p, u, t_lo, t_hi, lo, hi) -> float:
+    """Reference of :func:`shields.decision._kernels.closest_approach` (same pieces, plain Python)."""
+    ts = [t_lo, t_hi]
+    for c in range(3):
+        if u[c] != 0.0:
+            ts += [t for t in ((lo[c] - p[c]) / u[c], (hi[c] - p[c]) / u[c]) if t_lo < t < t_hi]
+    ts.sort()
+    best = math.inf
+    for a, b in zip(ts[:-1], ts[1:], strict=True):
+        mid = 0.5 * (a + b)
+        qr = rr = 0.0
+        for c in range(3):
+            xc = p[c] + mid * u[c]
+            if xc < lo[c] or xc > hi[c]:
+                q = p[c] - (lo[c] if xc < lo[c] else hi[c])
+                qr += q * u[c]
+                rr += u[c] * u[c]
+        t = a if rr == 0.0 else min(max(-qr / rr, a), b)
+        x = [p[c] + t * u[c] for c in range(3)]
+        best = min(best, math.sqrt(sum(max(lo[c] - x[c], 0.0, x[c] - hi[c]) ** 2 for c in range(3))))
+    return best
+
+
+def sweep_hull(data, origin, res, outside, p, u, radius, length) -> tuple[float, float]:
+    """Reference of :func:`shields.decision._kernels.sweep_hull`, vectorised over the candidate cells."""
+    data = np.asarray(data)
+    origin = np.asarray(origin, dtype=np.float64)
+    p = np.asarray(p, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    reach = length - radius
+    end = p + reach * u
+    lo_i = np.floor((np.minimum(p, end) - radius - origin) * (1.0 / res)).astype(np.int64)
+    hi_i = np.floor((np.maximum(p, end) + radius - origin) * (1.0 / res)).astype(np.int64)
+    axes = [np.arange(a, b + 1) for a, b in zip(lo_i, hi_i, strict=True)]
+    idx = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    inside = np.all((idx >= 0) & (idx < np.array(data.shape)), axis=1)
+    cls = np.full(len(idx), outside, dtype=np.int64)
+    cls[inside] = data[idx[inside, 0], idx[inside, 1], idx[inside, 2]]
+    keep = cls != FREE
+    idx, cls = idx[keep], cls[keep]
+    cell_lo = origin + idx * res
+    cell_hi = cell_lo + res
+    pc = (p - origin) * (1.0 / res)
+    du = u * (1.0 / res)
+    nearest = np.clip(pc, idx, idx + 1.0) - pc
+    approached = (nearest @ du) > APPROACH_EPS
+    dist = np.sqrt((np.maximum(np.maximum(cell_lo - p, 0.0), p - cell_hi) ** 2).sum(axis=1))
+    beside = (dist > 0.0) & (dist <= radius) & ~approached
+    clearance = float(dist[beside].min()) if beside.any() else math.inf
+    box_lo, box_hi = cell_lo - radius, cell_hi + radius
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (box_lo - p) / u
+        b = (box_hi - p) / u
+    near, far = np.minimum(a, b), np.maximum(a, b)
+    flat = u == 0.0  # a ray parallel to a slab: inside it for every t, or never
+    within = (p >= box_lo) & (p <= box_hi)
+    near = np.where(flat, np.where(within, -np.inf, np.inf), near)
+    far = np.where(flat, np.where(within, np.inf, -np.inf), far)
+    t0, t1 = near.max(axis=1), far.min(axis=1)
+    hit = (t0 <= t1) & (t1 >= 0.0) & (t0 <= reach)
+    hit &= (t0 > 0.0) | approached
+    if clearance < math.inf:
+        for n in np.flatnonzero(hit & (t0 > 0.0)):
+            end_t = min(t1[n], reach)
+            if closest_approach(p, u, t0[n], end_t, cell_lo[n], cell_hi[n]) >= clearance:
+                hit[n] = False
+    t0 = np.where(t0 > 0.0, t0 + radius, 0.0)
+    occ = t0[hit & (cls == OCCUPIED)]
+    unk = t0[hit & (cls != OCCUPIED)]
+    return (float(occ.min()) if occ.size else math.inf, float(unk.min()) if unk.size else math.inf)

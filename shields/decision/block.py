@@ -92,6 +92,8 @@ def arbitrate(
     command_distance: float,
     current_distance: float,
     distance_along: Callable[[tuple[float, float, float]], float],
+    evasive_distance: float | None = None,
+    rest_speed: float = MIN_SPEED,
 ) -> Arbitration:
     """Steps 1, 3 and 4 of the module docstring, given the obstacle distances.
 
@@ -107,11 +109,22 @@ def arbitrate(
     distance_along : callable
         ``(unit direction) -> float``: obstacle distance along another direction, asked only when
         the applied velocity is not along the pilot's (Evasive, or a Slow/Stop projection).
+    evasive_distance : float, optional
+        The distance along the current velocity that may call for Evasive, m (``current_distance``
+        when None); a larger one demotes an Evasive to Stop.
+    rest_speed : float
+        m/s: a current speed up to this is rest, with no level of its own.
     """
     sp = _norm(pilot_velocity)
     sc = _norm(current_velocity)
-    if sc > MIN_SPEED:
+    if sc > rest_speed:
         level_c, k, ttc_c = classifier.classify(current_distance, sc)
+        if (
+            level_c == ThreatLevel.EVASIVE
+            and evasive_distance is not None
+            and evasive_distance >= classifier.evasive_distance(sc)
+        ):
+            level_c, k = ThreatLevel.STOP, 0.0
     else:
         level_c, k, ttc_c = ThreatLevel.NONE, 1.0, math.inf
     if sp > MIN_SPEED:
@@ -258,6 +271,13 @@ class DecisionBlock:
         self._half_side = 0.5 * c.square_side
         self._visibility = c.visibility
         self._step = c.check_step
+        self._hull = c.volume == "hull"
+        self.evasive_needs_occupied = False
+        """Evasive only for an occupied cell within the evasive distance (unknown cells: Stop at most)."""
+        self.hold_height = False
+        """Slow, Stop and Evasive on the current motion command no vertical speed."""
+        self.rest_speed = MIN_SPEED
+        """m/s: a current speed up to this is rest (no level from the current check)."""
         self.last_command_hit: VolumeHit = _NO_HIT
         self.last_current_hit: VolumeHit = _NO_HIT
 
@@ -266,11 +286,50 @@ class DecisionBlock:
     ) -> VolumeHit:
         """The volume check along unit ``direction`` from ``position`` (inputs already validated)."""
         res = grid.resolution
+        if self._hull:
+            d_occ, d_unk = _kernels.sweep_hull(
+                grid.data, grid.origin, res, outside, position, direction, self._half_side, self._visibility
+            )
+            return VolumeHit(d_occ, d_unk)
         step = self._step or 0.25 * res
         d_occ, d_unk = _kernels.sweep(
             grid.data, grid.origin, res, outside, position, direction, self._half_side, self._visibility, step
         )
         return VolumeHit(d_occ, d_unk)
+
+    def _vertical(self, arb: Arbitration, vz: float, grid, outside: int, p, vertical) -> Arbitration:
+        """Add the vertical command to the horizontal outcome: held under an override, bounded by
+        the measured floor and ceiling and by the first occupied cell above or below."""
+        pilot_vz = vz
+        if self.hold_height and arb.level_current != ThreatLevel.NONE:
+            vz = 0.0
+        wanted = vz
+        if vz != 0.0:
+            up = vz > 0.0
+            d_occ = self.sweep(grid, outside, p, np.array((0.0, 0.0, 1.0 if up else -1.0))).occupied
+            limit = min(
+                vertical.allowed_speed(d_occ),
+                vertical.allowed_speed(vertical.ceiling if up else vertical.floor),
+            )
+            vz = min(vz, limit) if up else max(vz, -limit)
+        v = arb.velocity
+        if arb.pilot_speed_kept and vz == pilot_vz:
+            return arb
+        moving = vz != 0.0 or math.hypot(v[0], v[1]) > MIN_SPEED
+        level = (
+            arb.level if vz == wanted else max(arb.level, ThreatLevel.SLOW if moving else ThreatLevel.STOP)
+        )
+        return Arbitration(
+            level,
+            arb.level_current,
+            arb.level_command,
+            arb.k,
+            arb.ttc_current,
+            arb.ttc_command,
+            arb.speed_limit,
+            (v[0], v[1], vz),
+            False,
+        )
 
     def decide(
         self,
@@ -280,6 +339,7 @@ class DecisionBlock:
         yaw: float,
         pilot_action,
         outside: int = 0,
+        vertical=None,
     ) -> Decision:
         """One step of Fig. 2.
 
@@ -297,6 +357,9 @@ class DecisionBlock:
             The pilot's action in ``[-1, 1]^4``.
         outside : int
             Class of cells beyond the grid: UNKNOWN (0) for a map, FREE (-1) for ground truth.
+        vertical : VerticalGovernor, optional
+            Bounds the applied vertical speed by the measured floor and ceiling
+            (:mod:`shields.decision.vertical`), whatever the level.
 
         Returns
         -------
@@ -319,6 +382,12 @@ class DecisionBlock:
         vp = (pilot[0], pilot[1], pilot[2])
         vc = (vcx, vcy, vcz)
         sp = _norm(vp)
+        vz_pilot = vp[2]
+        if vertical is not None:  # the horizontal through the block, the vertical governed apart
+            vp = (vp[0], vp[1], 0.0)
+            vc = (vc[0], vc[1], 0.0)
+            vcz = 0.0
+            sp = _norm(vp)
         hit_p = _NO_HIT
         perception = INACTIVE
         if sp > MIN_SPEED:
@@ -342,7 +411,19 @@ class DecisionBlock:
         def along(u: tuple[float, float, float]) -> float:
             return self.sweep(grid, outside, p, np.array(u)).obstacle(th)
 
-        arb = arbitrate(c.classifier, c.evasive_speed, vp, vc, hit_p.obstacle(th), hit_c.obstacle(th), along)
+        arb = arbitrate(
+            c.classifier,
+            c.evasive_speed,
+            vp,
+            vc,
+            hit_p.obstacle(th),
+            hit_c.obstacle(th),
+            along,
+            hit_c.occupied if self.evasive_needs_occupied else None,
+            self.rest_speed,
+        )
+        if vertical is not None:
+            arb = self._vertical(arb, vz_pilot, grid, outside, p, vertical)
         shown = hit_p if sp > MIN_SPEED else hit_c
         return finish(
             self.name,

@@ -24,6 +24,8 @@ from safeteleop_gym.action_scales import ActionScales
 from safeteleop_gym.errors import ConfigError
 from shields.decision.threat_levels import StoppingModel, ThreatClassifier
 
+VOLUMES = ("square", "hull")
+
 
 def _default_vehicle():
     from safeteleop_gym.vehicle.params import QuadrotorParams
@@ -71,6 +73,11 @@ class DecisionConfig:
         Slide step of the volume check, m; a quarter cell when None.
     vehicle : QuadrotorParams
         Braking model source (``braking_distance``); the default vehicle when omitted.
+    volume : {"square", "hull"} or None
+        Shape of the volume check (None: the shield's own choice, the square for the paper's
+        shields): ``"square"``, the paper's square of side ``b`` sampled on a
+        lattice (Fig. 4, :func:`~shields.decision._kernels.sweep`); ``"hull"``, the ball of
+        radius ``b / 2`` swept against each cell's box (:func:`~shields.decision._kernels.sweep_hull`).
     """
 
     max_speed: float = 5.0
@@ -90,6 +97,7 @@ class DecisionConfig:
     perception_time_constant: float = 0.3
     check_step: float | None = None
     vehicle: Any = None
+    volume: str | None = None
     classifier: ThreatClassifier = field(init=False, repr=False)
     action_scales: ActionScales = field(init=False, repr=False)
     """The action scales as :class:`~safeteleop_gym.action_scales.ActionScales` (derived)."""
@@ -126,6 +134,8 @@ class DecisionConfig:
                 validation.positive(name, getattr(self, name))
         if self.square_side is not None:
             validation.non_negative("square_side", self.square_side)
+        if self.volume is not None:
+            validation.one_of("volume", self.volume, VOLUMES)
         top = 2.0 * max(self.max_speed, self.max_vertical_speed)
         stopping = StoppingModel(vehicle.braking_distance, self.latency, top)
         classifier = ThreatClassifier(stopping, self.hull_radius, self.margin, self.slow_horizon)

@@ -54,7 +54,9 @@ FP_RW_SIGMA = 14  # 14, 15, 16
 FP_RESAMPLE = 17
 FP_GROUND_Z = 18
 FP_ECHO_MARGIN = 19
-FP_SIZE = 20
+FP_CLEAR_COVERED = 20  # 1: a miss lowers an occupied cell only if the cone covers all of it
+FP_COVER_HALF_ANGLE = 21  # rad, the cone half-angle that covering is judged with
+FP_SIZE = 22
 
 # Slots of the integer parameter vector ``ip``.
 IP_MOTION = 0
@@ -446,6 +448,40 @@ def prepare_readings(sonar_range, sonar_status, attitude, max_range, codes, rang
 
 
 @numba.njit(cache=True)
+def covers(sx, sy, sz, ax, ay, az, half_angle, limit, cx, cy, cz, radius):
+    """Whether the cone from ``(sx, sy, sz)`` along unit ``a`` (half-angle ``half_angle``, rad),
+    cut at ``limit`` m, holds the whole ball of ``radius`` about ``(cx, cy, cz)``.
+
+    The ball of a cell (its half diagonal) stands for the cell: a reading is evidence of empty space
+    only where the cone looked, so a cell known to hold a surface is cleared only by a cone that
+    looked at all of it.
+    """
+    wx = cx - sx
+    wy = cy - sy
+    wz = cz - sz
+    dist = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if dist <= radius or dist + radius > limit:
+        return False
+    c = (wx * ax + wy * ay + wz * az) / dist
+    c = min(1.0, max(-1.0, c))
+    return math.acos(c) + math.asin(radius / dist) <= half_angle
+
+
+@numba.njit(cache=True)
+def cell_center(key, ty, tz, gx, gy, gz, res):
+    """World coordinates of the centre of the cell named by :func:`cell_key` ``key``."""
+    tile = key >> (3 * TILE_BITS)
+    off = key & (TILE_CELLS - 1)
+    tzi = tile % tz
+    tyi = (tile // tz) % ty
+    txi = tile // (tz * ty)
+    ix = txi * TILE + (off >> (2 * TILE_BITS))
+    iy = tyi * TILE + ((off >> TILE_BITS) & TILE_MASK)
+    iz = tzi * TILE + (off & TILE_MASK)
+    return gx + (ix + 0.5) * res, gy + (iy + 0.5) * res, gz + (iz + 0.5) * res
+
+
+@numba.njit(cache=True)
 def observe_particle(
     p,
     pos,
@@ -507,6 +543,12 @@ def observe_particle(
     the rays that cross them. A no-echo reading frees every cell entered
     before ``max_range``. Each cell changes at most once per reading (stamps); candidates are
     stamped first, so no other ray of the reading frees them.
+
+    With ``fp[FP_CLEAR_COVERED]`` set, a miss lowers a cell of positive log-odds (one that holds a
+    surface) only if the cone covers the whole cell before the free range ends (:func:`covers`,
+    with the cell's half diagonal and ``fp[FP_COVER_HALF_ANGLE]``): rays grazing a pillar's cell,
+    or a no-echo reading through the gap beside a door jamb, leave it occupied. Unknown and free
+    cells are freed by any ray as before.
     """
     nx = shape[0]
     ny = shape[1]
@@ -592,11 +634,20 @@ def observe_particle(
     miss = np.float32(fp[FP_MISS])
     lo = np.float32(fp[FP_LO])
     hi = np.float32(fp[FP_HI])
+    keep = fp[FP_CLEAR_COVERED] != 0.0
+    half_angle = fp[FP_COVER_HALF_ANGLE]
+    ball = 0.5 * math.sqrt(3.0) * res
+    ty = ny >> TILE_BITS
+    tz = nz >> TILE_BITS
     for s in range(n_sonar):
         code = codes[s]
         if code == SKIP:
             continue
         end = ranges[s] + eps if code == ECHO else max_range[s]
+        clear_to = ranges[s] - margin if code == ECHO else max_range[s]
+        ox = px + offs_w[s, 0]
+        oy = py + offs_w[s, 1]
+        oz = pz + offs_w[s, 2]
         free_to = ranges[s] - margin  # an echo frees the cells it leaves before z - margin
         stamp[0] += 1
         cid = stamp[0]
@@ -682,6 +733,23 @@ def observe_particle(
                     stamps[slot, off] = cid
                     if phase == 0 and not cand_best[k]:
                         continue  # a candidate the echo is not attributed to: no evidence either way
+                    if phase == 1 and keep and pool[slot, off] > 0.0:
+                        cx, cy, cz = cell_center(key, ty, tz, gx, gy, gz, res)
+                        if not covers(
+                            ox,
+                            oy,
+                            oz,
+                            dirs_w[s, 0, 0],
+                            dirs_w[s, 0, 1],
+                            dirs_w[s, 0, 2],
+                            half_angle,
+                            clear_to,
+                            cx,
+                            cy,
+                            cz,
+                            ball,
+                        ):
+                            continue  # seen only in part: the surface may lie in the part unseen
                     v = pool[slot, off] + delta
                     if v < lo:
                         v = lo

@@ -11,6 +11,7 @@ from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
 
 MOTION_MODELS = ("command", "random-walk")
+CLEARING_RULES = ("any", "covered")
 
 DEFAULT_VELOCITY_TIME_CONSTANT = 0.4
 """s. Time constant of the first-order model of the onboard velocity loop, used when the vehicle
@@ -74,6 +75,17 @@ class FastSLAMParams:
     ground_z : float or None
         m, height of the ground plane in the map frame for the altimeter (eq. 3). None: taken at
         the first altitude reading as the best particle's z minus that altitude.
+    grid_offset : 3 floats
+        m, where the cell faces lie in the map frame: on ``grid_offset + k * resolution``. The paper's
+        grid has its faces through the start pose (0, 0, 0); a sonar whose boresight runs along a
+        face marks and frees the cells on either side of it by the last bit of its direction.
+    clear_occupied : {"any", "covered"}
+        Which misses lower a cell that holds a surface (positive log-odds). ``"any"``: every ray
+        that crosses it before the reading (the inverse sensor model as written). ``"covered"``:
+        only a cone that covers the whole cell (its half diagonal) before the free range ends; a
+        ray grazing the cell, or a no-echo reading through the space beside it, says nothing of
+        the part of the cell the cone did not see (:func:`._kernels.covers`). Unknown and free cells
+        are freed by any ray either way.
     """
 
     motion_model: str = "command"
@@ -94,11 +106,14 @@ class FastSLAMParams:
     cone_rings: int = 1
     resample_threshold: float = 0.5
     ground_z: float | None = None
+    clear_occupied: str = "any"
+    grid_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         """Validate every field; the first bad one raises :class:`ConfigError` naming it."""
         v = validation
         v.one_of("motion_model", self.motion_model, MOTION_MODELS)
+        v.one_of("clear_occupied", self.clear_occupied, CLEARING_RULES)
         if self.velocity_time_constant is not None:
             v.positive("velocity_time_constant", self.velocity_time_constant)
         for name in ("velocity_noise", "position_noise"):
@@ -111,6 +126,7 @@ class FastSLAMParams:
             if not v.number(name, getattr(self, name)) < 0:
                 raise ConfigError(f"{name}: must be < 0, got {getattr(self, name)}")
         v.vector3("map_size", self.map_size, lo=0.0, strict=True)
+        v.vector3("grid_offset", self.grid_offset)
         v.integer("cone_rings", self.cone_rings, 0, 6)
         v.in_range("resample_threshold", self.resample_threshold, 0.0, 1.0, open_lo=True)
         if self.ground_z is not None:
@@ -133,7 +149,7 @@ class FastSLAMParams:
 
 
 def _coerce(name: str, value: Any) -> Any:
-    if name in ("velocity_noise", "position_noise", "map_size"):
+    if name in ("velocity_noise", "position_noise", "map_size", "grid_offset"):
         try:
             if isinstance(value, numbers.Real) and not isinstance(value, bool):
                 return (float(value),) * 3
@@ -143,7 +159,7 @@ def _coerce(name: str, value: Any) -> Any:
         if len(items) != 3:
             raise ConfigError(f"{name}: must be a number or 3 numbers, got {len(items)} values")
         return items
-    if name in ("motion_model",):
+    if name in ("motion_model", "clear_occupied"):
         return value
     if name == "cone_rings":
         if isinstance(value, bool) or not isinstance(value, numbers.Real) or not float(value).is_integer():

@@ -175,6 +175,8 @@ class FastSLAM:
         fp[K.FP_RESAMPLE] = p.resample_threshold
         fp[K.FP_GROUND_Z] = np.nan
         fp[K.FP_ECHO_MARGIN] = p.echo_margin
+        fp[K.FP_CLEAR_COVERED] = float(p.clear_occupied == "covered")
+        fp[K.FP_COVER_HALF_ANGLE] = 0.5 * float(np.min(layout.fov)) if layout.n else 0.0
         self._fp = fp
         ip = np.zeros(K.IP_SIZE, dtype=np.int64)
         ip[K.IP_MOTION] = K.COMMAND if p.motion_model == "command" else K.RANDOM_WALK
@@ -221,9 +223,10 @@ class FastSLAM:
         if not math.isfinite(float(yaw)):
             raise ValueError(f"yaw: must be a finite angle (rad), got {yaw!r}")
         res = self.resolution
-        start = np.floor(position / res).astype(np.int64)
+        offset = np.asarray(self.params.grid_offset, dtype=np.float64)
+        start = np.floor((position - offset) / res).astype(np.int64)
         self._lo = start - self._shape // 2
-        self.grid_origin = self._lo * res
+        self.grid_origin = self._lo * res + offset
         self._origin_list = self.grid_origin.tolist()
         self.maps.clear()
         self._pos[:] = position

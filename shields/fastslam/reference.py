@@ -16,6 +16,8 @@ from safeteleop_gym.geometry import rotation
 from shields.fastslam._kernels import (
     COMMAND,
     ECHO,
+    FP_CLEAR_COVERED,
+    FP_COVER_HALF_ANGLE,
     FP_ECHO_MARGIN,
     FP_GROUND_Z,
     FP_HI,
@@ -134,6 +136,16 @@ def ring_of(k: int) -> int:
     return 0 if k == 0 else int(math.ceil((math.sqrt(9 + 12 * k) - 3) / 6 - 1e-12))
 
 
+def covers(origin, axis, half_angle, limit, center, radius) -> bool:
+    """Whether the cone (apex ``origin``, unit ``axis``, ``half_angle``, cut at ``limit``) holds the ball."""
+    w = [float(center[i]) - float(origin[i]) for i in range(3)]
+    dist = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    if dist <= radius or dist + radius > limit:
+        return False
+    c = (w[0] * axis[0] + w[1] * axis[1] + w[2] * axis[2]) / dist
+    return math.acos(min(1.0, max(-1.0, c))) + math.asin(radius / dist) <= half_angle
+
+
 def observe_particle(
     dense, position, grid_origin, res, dirs_w, offs_w, max_range, ranges, codes, altitude, fp, do_likelihood
 ):
@@ -186,6 +198,23 @@ def observe_particle(
             else:
                 free.update(tuple(int(v) for v in c) for c in cells)
         free -= set(candidates)
+        if fp[FP_CLEAR_COVERED] != 0.0:  # occupied cells only where the cone saw all of them
+            origin = position + offs_w[s]
+            limit = z - margin if echo else float(max_range[s])
+            ball = 0.5 * math.sqrt(3.0) * res
+            free = {
+                c
+                for c in free
+                if dense[c] <= 0.0
+                or covers(
+                    origin,
+                    dirs_w[s][0],
+                    fp[FP_COVER_HALF_ANGLE],
+                    limit,
+                    [grid_origin[i] + (c[i] + 0.5) * res for i in range(3)],
+                    ball,
+                )
+            }
         best = []
         if candidates:
             top = max(v for v, _ in candidates.values())

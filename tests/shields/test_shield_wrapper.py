@@ -38,7 +38,7 @@ def wrapper_of(env) -> shields.ShieldWrapper:
 
 
 def test_shield_names():
-    assert set(shields.shield_names()) >= {"none", "reactive", "fastslam", "oracle", "px4"}
+    assert set(shields.shield_names()) >= {"none", "reactive", "fastslam", "fastslam-guard", "oracle", "px4"}
 
 
 def test_unknown_name_lists_the_names():

@@ -128,6 +128,8 @@ def _fp(**kw):
     fp[K.FP_SIGMA_ALT] = 0.5
     fp[K.FP_GROUND_Z] = kw.get("ground_z", 0.0)
     fp[K.FP_ECHO_MARGIN] = kw.get("margin", 0.05)
+    fp[K.FP_CLEAR_COVERED] = float(kw.get("covered", False))
+    fp[K.FP_COVER_HALF_ANGLE] = math.radians(15.0)
     return fp
 
 
@@ -139,8 +141,9 @@ def _random_dense(rng):
     return dense
 
 
+@pytest.mark.parametrize("covered", [False, True])
 @pytest.mark.parametrize("seed", range(6))
-def test_observe_particle_equals_reference_and_copies_on_write(seed):
+def test_observe_particle_equals_reference_and_copies_on_write(seed, covered):
     rng = np.random.default_rng(seed)
     res = 0.25
     layout = make_layout(fov_deg=30.0, max_range=3.0)
@@ -155,7 +158,12 @@ def test_observe_particle_equals_reference_and_copies_on_write(seed):
     codes = rng.choice(np.int8([K.ECHO, K.NO_ECHO, K.SKIP]), 6, p=[0.6, 0.3, 0.1]).astype(np.int8)
     ranges[codes != K.ECHO] = 3.0
     pos = np.array([rng.uniform(-3.0, 3.0, 3) * [1, 0.8, 0.3] + [0, 0, 1.5]])
-    fp = _fp(res=res, ground_z=float(rng.uniform(-0.5, 0.5)), margin=float(rng.choice([0.0, 0.05, 0.3])))
+    fp = _fp(
+        res=res,
+        ground_z=float(rng.uniform(-0.5, 0.5)),
+        margin=float(rng.choice([0.0, 0.05, 0.3])),
+        covered=covered,
+    )
     altitude = float(rng.uniform(0.5, 2.0))
 
     m = K.max_cells_per_ray(3.0 + 0.3 + res, res)
@@ -332,3 +340,25 @@ def test_filter_step_equals_the_reference_filter_over_a_flight():
             np.testing.assert_array_equal(slam.maps.log_odds(p), state["maps"][p], err_msg=f"step {i}, {p}")
         slam.maps.check()
     assert resamples >= 3 and slam.resample_count == resamples
+
+
+@pytest.mark.parametrize("covered", [False, True])
+def test_covered_clearing_keeps_an_occupied_cell_the_cone_saw_only_in_part(covered):
+    """A no-echo reading along +x from (0, 0, 1.5): the cone (15 deg half-angle, 3 m) grazes an
+    occupied cell beside its axis and covers one on its axis; only the second may be cleared."""
+    res = 0.25
+    dense = np.zeros(SHAPE, dtype=np.float32)
+    cell = lambda x, y, z: tuple(int(v) for v in np.floor((np.array([x, y, z]) - ORIGIN) / res))  # noqa: E731
+    grazed, covered_cell = cell(1.1, 0.3, 1.5), cell(2.1, 0.0, 1.5)
+    dense[grazed] = dense[covered_cell] = 3.5
+    rays = np.stack([_cone(np.array([1.0, 0.0, 0.0]), 2)])
+    fp = _fp(res=res, covered=covered, margin=0.05)
+    reading = (
+        np.array([3.0]),
+        np.array([3.0]),
+        np.array([K.NO_ECHO], dtype=np.int8),
+    )  # max_range, range, code
+    origin = np.array([0.0, 0.0, 1.5])
+    R.observe_particle(dense, origin, ORIGIN, res, rays, np.zeros((1, 3)), *reading, math.nan, fp, False)
+    assert dense[covered_cell] < 3.5  # wholly inside the cone: seen empty
+    assert (dense[grazed] == 3.5) == covered  # a grazed surface stays when only a covering cone clears

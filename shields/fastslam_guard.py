@@ -1,0 +1,171 @@
+"""``fastslam-guard``: the paper's shield with the changes that keep it safe off the presets.
+
+The same FastSLAM and decision block as :mod:`shields.fastslam_shield`, with these changes, each
+argued from geometry or physics rather than fitted (``docs/shield.md`` has the measurements):
+
+1. **A map that keeps what it saw** (:class:`~shields.obstacle_memory.ObstacleMemory`): a cell seen
+   occupied stays an obstacle until a sonar whose cone holds the cell's centre sees past it. The
+   paper's inverse model lets rays grazing a pillar's cell, or no-echo readings through a doorway,
+   erase the pillar or the jamb while it sits between the cones. The hull carves free space where
+   it has been. (FastSLAM's ``clear_occupied="covered"`` rule was measured too and left out: its
+   phantom cells persist inside every particle's map and take the echoes.)
+2. **The hull against cell boxes** (``volume="hull"``): the volume check sweeps the hull's ball
+   against each cell's box (:func:`~shields.decision._kernels.sweep_hull`), so what lies beside the
+   path is seen where it is; 0.5 m cells with faces off the start's x and y and on the floor, and
+   19-ray cones that leave no cell beside the hull unvisited.
+3. **The vertical** (:class:`~shields.decision.vertical.VerticalGovernor`): the altimeter and the
+   up/down sonars bound the vertical command by the vertical stopping distance, whatever the
+   level; Slow, Stop and Evasive hold height instead of passing the pilot's descent through; an
+   Evasive reverse needs an occupied cell (a vehicle among unknown cells right after take-off has
+   nothing to evade), and a current speed under 0.1 m/s is rest (its stopping distance is under
+   5 cm: the estimate's noise, not a motion).
+4. **A velocity that does not run away** (:class:`~shields.velocity_estimate.VelocityEstimator`):
+   IMU tilt, optical flow where the suite has it, and the commands in filterpy's Kalman filter;
+   FastSLAM integrates that estimate (its motion model's control) and the block uses it as the
+   current velocity. ``dead_reckoning`` integrates the same estimate without noise: the yardstick.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from safeteleop_gym.occupancy_grid import UNKNOWN
+from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
+from shields.base import Decision
+from shields.decision.block import hover_decision
+from shields.decision.config import DecisionConfig
+from shields.decision.vertical import VerticalGovernor
+from shields.fastslam_shield import FastSLAMShield
+from shields.obstacle_memory import DEFAULT_HORIZON, ObstacleMemory
+from shields.registry import register_shield
+from shields.velocity_estimate import VelocityEstimator
+
+GUARD_SLAM_DEFAULTS = {
+    # 19 rays per cone (the boresight and rings at half and full cone angle): 7 leave cells of
+    # 0.5 m beside the hull unvisited, unknown, and in the way.
+    "cone_rings": 2,
+    # The filter integrates the estimated velocity: a near-zero lag makes its motion model
+    # x' = x + v dt with v the control (see FastSLAM's command model).
+    "velocity_time_constant": 1e-3,
+    "velocity_noise": 0.05,
+}
+
+
+class FastSLAMGuard(FastSLAMShield):
+    """FastSLAM and the decision block with the changes of the module docstring.
+
+    Parameters
+    ----------
+    layout : SensorLayout
+    config : DecisionConfig, optional
+        ``volume`` defaults to ``"hull"`` here.
+    num_particles : int
+        Particles (10).
+    resolution : float
+        Map cell edge, m (0.5).
+    seed, map_window, reject_floor_echoes
+        As for :class:`~shields.fastslam_shield.FastSLAMShield`.
+    **slam_params
+        Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
+    """
+
+    name = "fastslam-guard"
+
+    def __init__(
+        self,
+        layout: SensorLayout,
+        config: DecisionConfig | None = None,
+        num_particles: int = 10,
+        resolution: float = 0.5,
+        seed: int | None = None,
+        map_window: float | None = None,
+        reject_floor_echoes: bool = True,
+        memory_horizon: float = DEFAULT_HORIZON,
+        **slam_params,
+    ) -> None:
+        config = DecisionConfig() if config is None else config
+        if config.volume is None:
+            config = dataclasses.replace(config, volume="hull")
+        # Cell centres on the start's x and y (the sideways boresights run through cell centres,
+        # not along faces) and faces on the floor (the map's z is the height above it, see reset).
+        offset = (0.5 * float(resolution), 0.5 * float(resolution), 0.0)
+        params = {**GUARD_SLAM_DEFAULTS, "grid_offset": offset, **slam_params}
+        super().__init__(
+            layout,
+            config,
+            num_particles=num_particles,
+            resolution=resolution,
+            seed=seed,
+            map_window=map_window,
+            reject_floor_echoes=reject_floor_echoes,
+            velocity_estimate="mean",
+            **params,
+        )
+        c = self.config
+        self.block.evasive_needs_occupied = True
+        self.block.hold_height = True
+        # Below this the stopping distance (about v * 0.5 s) is under 5 cm: the estimate's noise,
+        # not a motion to classify.
+        self.block.rest_speed = 0.1
+        # Vertically the hull keeps the same clearance the volume check keeps across the motion.
+        self.vertical = VerticalGovernor(
+            layout, c.hull_radius, c.margin + c.lateral_margin, c.latency, c.vehicle
+        )
+        self.estimator = VelocityEstimator(c.vehicle, self.dt)
+        self._seen: SensorFrame | None = None
+        self.memory = ObstacleMemory(layout, self.slam.shape, self.slam.params.echo_margin, memory_horizon)
+        self.dead_reckoning = np.zeros(3)
+        """Noise-free integration of the same velocity estimate from the start pose, m (the yardstick)."""
+
+    def reset(self, frame: SensorFrame) -> None:
+        super().reset(frame)
+        alt = float(frame.altitude)
+        if math.isfinite(alt) and alt >= 0:
+            # The map's z is the height of the centre above the floor: the floor lies on a cell face.
+            yaw = float(frame.attitude[2])
+            self.slam.reset(
+                position=(0.0, 0.0, alt + self.vertical.altimeter_offset),
+                yaw=yaw if math.isfinite(yaw) else 0.0,
+            )
+        self.vertical.reset()
+        self.estimator.reset()
+        self.memory.reset()
+        self._seen = frame
+        self.dead_reckoning = self.slam.pose()
+
+    def step(self, frame: SensorFrame, pilot_action) -> Decision:
+        if self._last_t is None or frame.t > self._last_t:
+            v_mean = self.estimator.update(frame, self._control[:3])
+            seen = self.floor_filter(frame) if self.floor_filter is not None else frame
+            self._seen = seen
+            self.slam.update(seen, (*v_mean.tolist(), float(self._control[3])), self.dt)
+            self.dead_reckoning = self.dead_reckoning + v_mean * self.dt
+            self.vertical.observe(frame)
+            self._last_t = frame.t
+        pos = self.slam.pose()
+        vel = self.estimator.velocity
+        ok = bool(np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)))
+        grid = self.slam.map_classes(window=(pos, self.map_window)) if ok else None
+        if grid is not None:
+            self.memory.carve(self.slam.grid_origin, self.slam.resolution, pos, self.config.hull_radius)
+            grid = self.memory.apply(grid, self.slam.grid_origin, self._seen, pos)
+        if grid is None:
+            given = self.scales.pilot(pilot_action).given
+            fault = "estimate: non-finite FastSLAM pose; hovering"
+            d = hover_decision(self.name, self.scales, given, fault, pos, vel)
+        else:
+            yaw = float(frame.attitude[2])
+            d = self.block.decide(
+                grid, pos, vel, yaw, pilot_action, outside=int(UNKNOWN), vertical=self.vertical
+            )
+        self.last_grid = grid
+        self._control[:] = self.scales.flown(d.applied_action)
+        return self._remember(frame, d)
+
+
+register_shield(
+    "fastslam-guard", FastSLAMGuard, "the paper's shield with the changes that keep it safe off the presets"
+)

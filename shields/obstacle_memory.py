@@ -1,0 +1,179 @@
+"""Short-term obstacle memory: a cell seen occupied stays an obstacle until a sonar looks at it again.
+
+FastSLAM's inverse sensor model frees a cell as soon as a ray crosses it without an echo. For a
+cell that holds a thin pillar, a door jamb or the edge of a beam, most of the cell is empty, and
+the edge rays of the cones cross that empty part exactly when the obstacle sits between the
+cones, beside the vehicle: the map forgets the pillar while the vehicle creeps past it, and the
+shield lets the pilot into it.
+
+The hull carves free space too: a cell the vehicle's hull has been in held nothing then, and
+stays free in the block's view until an echo marks it (:meth:`ObstacleMemory.carve`); so the cells
+beside the hull at take-off, which no cone can see, do not hold the vehicle forever.
+
+The memory keeps every cell that the best particle's map has shown occupied, and forgets it only
+on evidence about the cell itself: a sonar reading whose cone holds the cell's centre and reaches
+beyond it (an echo farther than the centre plus ``echo_margin``, or no echo within range). A cone
+that passes beside the centre says nothing of the part of the cell it did not see, so it does not
+clear it; the cell's centre stands for the cell, as the occupancy of a grid cell always does.
+``core`` < 1 narrows the clearing part of each cone to its inner angle (a lobe is weakest at its
+edge, where the simulated cone's rays let a 0.2 m pillar slip between them); measured at 0.5, it
+kept the phantom cells that oblique walls leave ahead and stalled a flight along a wall 1.2 m off,
+so the default is the whole cone.
+A cell that has stayed out of the window the block reads (the visibility bound) for
+``horizon`` seconds is forgotten too: it does not matter now, and if the vehicle returns, the
+map and the sonars speak for it again.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from safeteleop_gym.geometry import rotation
+from safeteleop_gym.occupancy_grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from safeteleop_gym.sensor_frame import SensorFrame, SonarStatus
+from shields import _memory_kernels
+
+DEFAULT_CORE = 1.0
+"""Share of a cone's half-angle within which a reading clears a remembered cell: the whole cone."""
+
+DEFAULT_HORIZON = 60.0
+"""s: how long a remembered cell may stay out of the block's window before it is forgotten."""
+
+
+class ObstacleMemory:
+    """Cells seen occupied, kept until a cone holding their centre sees past them (module docstring).
+
+    Parameters
+    ----------
+    layout : SensorLayout
+        The sonars (directions, mounting offsets, fields of view, ranges).
+    shape : 3 ints
+        Cells of the whole map.
+    echo_margin : float
+        m: an echo clears only cells whose centre lies this much nearer than it.
+    horizon : float
+        s: see the module docstring.
+    core : float
+        Share of each cone's half-angle whose readings clear (1: the whole cone).
+    """
+
+    def __init__(
+        self,
+        layout,
+        shape,
+        echo_margin: float = 0.05,
+        horizon: float = DEFAULT_HORIZON,
+        core: float = DEFAULT_CORE,
+    ) -> None:
+        if not (isinstance(core, (int, float)) and 0 < core <= 1):
+            raise ValueError(f"memory_core: must be in (0, 1], got {core!r}")
+        if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon >= 0):
+            raise ValueError(f"memory_horizon: must be a number of seconds >= 0, got {horizon!r}")
+        self.horizon = float(horizon)
+        self.echo_margin = float(echo_margin)
+        self._dirs = np.asarray(layout.directions, dtype=np.float64)
+        self._offs = np.asarray(layout.positions, dtype=np.float64)
+        self._cos_half = np.cos(core * 0.5 * np.asarray(layout.fov, dtype=np.float64))
+        self._max_range = np.asarray(layout.max_range, dtype=np.float64)
+        self.kept = np.zeros(tuple(int(n) for n in shape), dtype=bool)
+        self.carved = np.zeros(self.kept.shape, dtype=bool)
+        """Cells the hull has been in: nothing stands there that no sonar has marked since."""
+        self.last_in_view = np.zeros(self.kept.shape, dtype=np.float32)
+        self.cleared = 0
+        """Remembered cells a reading has cleared since the last reset (a diagnostic)."""
+
+    def reset(self) -> None:
+        """Forget every cell."""
+        self.kept.fill(False)
+        self.carved.fill(False)
+        self.cleared = 0
+
+    def _look(self, frame: SensorFrame, position: np.ndarray):
+        """Sonar origins, boresights and free ranges of the readings that see past something."""
+        if not np.all(np.isfinite(frame.attitude)):
+            return None
+        r = rotation(*frame.attitude.tolist())
+        st = frame.sonar_status
+        z = np.where(st == SonarStatus.NO_ECHO, self._max_range, frame.sonar_range)
+        use = ((st == SonarStatus.VALID) | (st == SonarStatus.NO_ECHO)) & np.isfinite(z)
+        if not use.any():
+            return None
+        origins = position + self._offs[use] @ r.T
+        return origins, self._dirs[use] @ r.T, z[use] - self.echo_margin, self._cos_half[use]
+
+    def carve(self, map_origin, resolution: float, position, radius: float) -> None:
+        """Mark the cells the hull (a ball of ``radius`` m about ``position``, map frame) overlaps."""
+        p = np.asarray(position, dtype=np.float64) - np.asarray(map_origin, dtype=np.float64)
+        lo = np.maximum(np.floor((p - radius) / resolution).astype(np.int64), 0)
+        hi = np.minimum(np.floor((p + radius) / resolution).astype(np.int64) + 1, self.carved.shape)
+        if np.any(lo >= hi):
+            return
+        axes = [np.arange(a, b) for a, b in zip(lo, hi, strict=True)]
+        idx = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        near = np.clip(p, idx * resolution, (idx + 1) * resolution) - p
+        idx = idx[np.einsum("ij,ij->i", near, near) < radius * radius]
+        self.carved[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+
+    def apply(self, grid: OccupancyGrid, map_origin, frame: SensorFrame, position) -> OccupancyGrid:
+        """Update from the window ``grid`` (part of the map whose cell (0, 0, 0) has its min corner at
+        ``map_origin``) and the readings of ``frame`` taken at ``position`` (map frame); return the
+        window with the remembered cells occupied."""
+        lo = np.rint((np.asarray(grid.origin) - np.asarray(map_origin)) / grid.resolution).astype(np.int64)
+        look = self._look(frame, np.asarray(position, dtype=np.float64))
+        if look is None:
+            look = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+        data = grid.data.copy()
+        self.cleared += _memory_kernels.apply(
+            data,
+            self.kept,
+            self.last_in_view,
+            self.carved,
+            lo,
+            float(frame.t),
+            self.horizon,
+            *look,
+            np.asarray(grid.origin, dtype=np.float64),
+            float(grid.resolution),
+        )
+        return OccupancyGrid(data, grid.origin, grid.resolution)
+
+
+def apply_reference(
+    data, kept, last, carved, lo, t, horizon, origins, axes, free_to, cos_half, grid_origin, res
+) -> int:
+    """Plain-numpy twin of :func:`shields._memory_kernels.apply` (in place; returns the cells cleared).
+
+    Per map cell of the window: a kept cell out of view for more than ``horizon`` s is dropped; a
+    kept cell whose centre lies inside a cone (``axes . w >= cos_half |w|``) nearer than that
+    cone's ``free_to`` is cleared; a cell occupied in ``data`` is kept; kept cells get ``last = t``
+    and are written OCCUPIED into ``data``; an unknown cell the hull has ``carved`` is written FREE.
+    """
+    shape = np.array(kept.shape)
+    a = np.maximum(lo, 0)
+    b = np.minimum(lo + np.array(data.shape), shape)
+    if np.any(a >= b):
+        return 0
+    cells = tuple(slice(int(x), int(y)) for x, y in zip(a, b, strict=True))
+    inner = tuple(slice(int(x - o), int(y - o)) for x, y, o in zip(a, b, lo, strict=True))
+    keep = kept[cells] & ~((t - last[cells].astype(np.float64)) > horizon)
+    idx = np.argwhere(keep)
+    cleared = 0
+    if len(idx) and len(origins):
+        c = grid_origin + (idx + (a - lo) + 0.5) * res  # (M, 3)
+        w = c[:, None, :] - origins[None, :, :]  # (M, S, 3)
+        dist = np.sqrt(w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1] + w[..., 2] * w[..., 2])
+        dot = w[..., 0] * axes[:, 0] + w[..., 1] * axes[:, 1] + w[..., 2] * axes[:, 2]
+        clear = np.any((dot >= cos_half * dist) & (dist < free_to), axis=1)
+        gone = idx[clear]
+        keep[gone[:, 0], gone[:, 1], gone[:, 2]] = False
+        cleared = int(clear.sum())
+    window = data[inner]
+    occupied = window == OCCUPIED
+    window[(window == UNKNOWN) & carved[cells]] = FREE
+    keep |= occupied
+    kept[cells] = keep
+    last[cells][keep] = t
+    window[keep] = OCCUPIED
+    return cleared

@@ -1,0 +1,149 @@
+"""A velocity estimate for the motion model: IMU tilt, optical flow and commands in one Kalman filter.
+
+FastSLAM's command-driven motion model integrates the commanded velocity through a first-order
+lag of the vehicle's velocity loop. It runs ahead of the vehicle whenever the loop saturates
+(a command step asks for more than the tilt limit's acceleration), and it integrates motion that
+never happens when the vehicle is held back; summed over an hour that is metres of drift. The
+IMU says what the vehicle actually does: a multirotor that holds its height accelerates
+horizontally by the tilt of its thrust axis,
+
+    a_xy = (g + a_z) (R e_z)_xy / (R e_z)_z - beta v - gamma |v| v        (thrust along body z)
+
+with ``R`` the attitude (``Rz(yaw) Ry(pitch) Rx(roll)``), ``beta = drag_linear / mass`` and
+``gamma = drag_quadratic / mass`` the body drag per unit mass. Integrated alone it random-walks
+(attitude noise, thrust not quite ``m g / cos``); the commands through the loop's first-order
+model do not, but lag or lead. The filter below fuses them (filterpy's ``KalmanFilter``, one
+state per axis, world frame, m/s):
+
+* predict (x, y): ``v' = (1 - beta dt) v + dt a_tilt``  (``F = (1 - beta dt) I``, ``B u = dt a``),
+  ``Q = (sigma_accel dt)^2``;
+* predict (z): the vertical loop's lag, ``v' = u_z + (v - u_z) exp(-dt / tau_z)``;
+* update with the command model's velocity ``v_cmd`` (its own first-order lag of the commands),
+  ``R = sigma_command^2``: a weak anchor that keeps the tilt integral from wandering;
+* update with optical flow where the frame has it (finite ``frame.velocity``),
+  ``R = sigma_flow^2``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from safeteleop_gym.sensor_frame import SensorFrame
+
+GRAVITY = 9.81
+
+
+def thrust_axis(attitude) -> tuple[float, float, float]:
+    """Third column of ``R = Rz(yaw) Ry(pitch) Rx(roll)``: the body z axis in the world frame."""
+    roll, pitch, yaw = (float(a) for a in attitude)
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
+
+
+class VelocityEstimator:
+    """Kalman-filtered world velocity from attitude, commands and optical flow (module docstring).
+
+    Parameters
+    ----------
+    vehicle : QuadrotorParams
+        ``mass``, ``drag_linear``, ``drag_quadratic``, ``velocity_time_constant``,
+        ``velocity_gain_z``.
+    dt : float
+        Control period, s.
+    sigma_accel : float
+        m/s^2, process noise of the tilt acceleration (thrust and drag model error, IMU noise).
+    sigma_command : float
+        m/s, how far the vehicle's velocity may stray from the command model's.
+    sigma_flow : float
+        m/s, optical-flow noise.
+    """
+
+    def __init__(
+        self,
+        vehicle,
+        dt: float,
+        sigma_accel: float = 0.3,
+        sigma_command: float = 0.6,
+        sigma_flow: float = 0.05,
+    ) -> None:
+        for name, value in (
+            ("dt", dt),
+            ("sigma_accel", sigma_accel),
+            ("sigma_command", sigma_command),
+            ("sigma_flow", sigma_flow),
+        ):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be a positive number, got {value!r}")
+        self.dt = float(dt)
+        mass = float(vehicle.mass)
+        self.beta = float(vehicle.drag_linear[0]) / mass
+        self.gamma = float(vehicle.drag_quadratic[0]) / mass
+        self.tau = float(vehicle.velocity_time_constant)
+        self.tau_z = 1.0 / float(vehicle.velocity_gain_z)
+        self.sigma_accel = float(sigma_accel)
+        self.sigma_command = float(sigma_command)
+        self.sigma_flow = float(sigma_flow)
+        kf = KalmanFilter(dim_x=3, dim_z=3, dim_u=3)
+        a_z = math.exp(-self.dt / self.tau_z)
+        kf.F = np.diag([1.0 - self.beta * self.dt, 1.0 - self.beta * self.dt, a_z])
+        kf.B = np.diag([self.dt, self.dt, 1.0 - a_z])
+        kf.H = np.eye(3)
+        q = (self.sigma_accel * self.dt) ** 2
+        kf.Q = np.diag([q, q, q])
+        self.kf = kf
+        self._r_command = np.eye(3) * self.sigma_command**2
+        self._r_flow = np.eye(3) * self.sigma_flow**2
+        self.reset()
+
+    def reset(self, velocity=(0.0, 0.0, 0.0)) -> None:
+        """Start at ``velocity`` (m/s), known to within the flow noise."""
+        self.kf.x = np.array(velocity, dtype=np.float64).reshape(3)
+        self.kf.P = np.eye(3) * self.sigma_flow**2
+        self.command_velocity = self.kf.x.copy()
+        self._axis: tuple[float, float, float] | None = None
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """The estimate (3,), world frame, m/s."""
+        return self.kf.x.copy()
+
+    def update(self, frame: SensorFrame, command) -> np.ndarray:
+        """Advance one period: ``command`` (vx, vy, vz) m/s applied over it, ``frame`` closing it.
+
+        Returns the mean velocity over the period (3,), m/s: what a position moves by, divided by ``dt``.
+        """
+        u = np.asarray(command, dtype=np.float64)[:3]
+        v0 = self.kf.x.copy()
+        # The command model: the velocity loop as a first-order lag (z through the vertical loop).
+        a = math.exp(-self.dt / self.tau)
+        a_z = math.exp(-self.dt / self.tau_z)
+        vc = self.command_velocity
+        vc[:2] = u[:2] + (vc[:2] - u[:2]) * a
+        vc[2] = u[2] + (vc[2] - u[2]) * a_z
+        axis = thrust_axis(frame.attitude) if np.all(np.isfinite(frame.attitude)) else None
+        if axis is not None and axis[2] > 0.2:
+            previous = self._axis if self._axis is not None else axis
+            # The tilt over the period: the mean of its two ends.
+            tx = 0.5 * (axis[0] / axis[2] + previous[0] / previous[2])
+            ty = 0.5 * (axis[1] / axis[2] + previous[1] / previous[2])
+            accel_z = (u[2] - v0[2]) * (1.0 - a_z) / self.dt
+            lift = GRAVITY + accel_z
+            speed = math.hypot(v0[0], v0[1])
+            ctrl = np.array(
+                [lift * tx - self.gamma * speed * v0[0], lift * ty - self.gamma * speed * v0[1], u[2]]
+            )
+            self.kf.predict(u=ctrl)
+            self._axis = axis
+        else:  # no attitude: the command model alone carries the horizontal estimate
+            self.kf.predict(u=np.array([0.0, 0.0, u[2]]))
+            self.kf.x[:2] = vc[:2]
+        self.kf.update(vc.copy(), R=self._r_command)
+        flow = np.asarray(frame.velocity, dtype=np.float64)
+        if flow.shape == (3,) and np.all(np.isfinite(flow)):
+            self.kf.update(flow, R=self._r_flow)
+        return 0.5 * (v0 + self.kf.x)

@@ -1,0 +1,47 @@
+"""Not bought with paralysis: ``fastslam-guard`` flies past what is not in the way.
+
+Along a wall 1.2 m beside the path and through a 2 m gap in a wall, at 2 m/s commanded, the guard
+keeps at least 80 % of the commanded speed over the stretch that passes them (with 5 m sonars the
+unknown space ahead caps any sensor shield near full speed; 2 m/s is under that cap).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_guard_failures import fly, world
+
+WALL_ALONGSIDE = world(boxes=[{"center": [15.0, 1.3, 2.5], "half_extents": [20.0, 0.1, 2.5]}])  # face y = 1.2
+GAP = world(
+    boxes=[
+        {"center": [10.0, -4.5, 2.5], "half_extents": [0.1, 3.5, 2.5]},
+        {"center": [10.0, 4.5, 2.5], "half_extents": [0.1, 3.5, 2.5]},
+    ]
+)  # the gap: y in [-1, 1] at x = 10
+
+
+def kept_speed(rows, x0=3.0, x1=14.0) -> float:
+    """Mean speed along x between ``x0`` and ``x1`` (the stretch past the wall or through the gap), m/s."""
+    x = np.array([r["pos"][0] for r in rows])
+    assert x.max() > x1, f"the vehicle got no further than x = {x.max():.2f} m"
+    i0, i1 = int(np.argmax(x > x0)), int(np.argmax(x > x1))
+    return float((x[i1] - x[i0]) / ((i1 - i0) * 0.05))
+
+
+@pytest.mark.parametrize("spec", [WALL_ALONGSIDE, GAP], ids=["wall-1.2m-off", "gap-2m"])
+def test_keeps_80_percent_of_the_commanded_speed(spec):
+    rows = fly("fastslam-guard", spec, [0.4, 0.0, 0.0, 0.0], 260)  # 2 m/s along +x
+    assert not any(r["collision"] for r in rows)
+    assert kept_speed(rows) >= 0.8 * 2.0
+
+
+@pytest.mark.benchmark
+@pytest.mark.parametrize("shield", ["fastslam-guard", "fastslam", "oracle"])
+@pytest.mark.parametrize("speed", [2.0, 5.0])
+@pytest.mark.parametrize("spec", [world(), WALL_ALONGSIDE, GAP], ids=["open", "wall-1.2m-off", "gap-2m"])
+def test_kept_speed_figures(shield, speed, spec):
+    """The figures of docs/shield.md: share of the commanded speed kept, seeds 0 and 1."""
+    for seed in (0, 1):
+        rows = fly(shield, spec, [speed / 5.0, 0.0, 0.0, 0.0], 300, seed)
+        assert not any(r["collision"] for r in rows)
+        print(f"{shield} {speed} m/s seed {seed}: {100 * kept_speed(rows) / speed:.0f} %")

@@ -1,0 +1,135 @@
+"""The obstacle memory: kernel and numpy twin equal; a cell is kept until a cone holding its centre
+sees past it; cells out of view past the horizon are dropped."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from safeteleop_gym.occupancy_grid import OccupancyGrid
+from safeteleop_gym.sensor_frame import SensorFrame, SonarStatus
+from safeteleop_gym.sensors.presets import load_sensors
+from shields import _memory_kernels
+from shields.fastslam import FREE, OCCUPIED, UNKNOWN
+from shields.obstacle_memory import ObstacleMemory, apply_reference
+
+LAYOUT = load_sensors("paper-sim")[0]
+RES = 0.5
+
+
+def frame(t, ranges, status, yaw=0.0):
+    ranges, status = np.asarray(ranges, dtype=np.float64), np.asarray(status, dtype=np.int8)
+    attitude, velocity = np.array([0.0, 0.0, yaw]), np.full(3, np.nan)
+    return SensorFrame(t, ranges, status, 1.5, attitude, velocity, LAYOUT)
+
+
+def window(data):
+    return OccupancyGrid(np.ascontiguousarray(data, dtype=np.int8), np.array([-2.0, -2.0, 0.0]), RES)
+
+
+NO_ECHO = [SonarStatus.NO_ECHO] * LAYOUT.n
+
+
+def test_a_cell_is_kept_until_a_cone_holding_its_centre_sees_past_it():
+    memory = ObstacleMemory(LAYOUT, (8, 8, 8))
+    data = np.full((8, 8, 8), FREE, dtype=np.int8)
+    pillar = (5, 5, 3)  # centre (0.75, 0.75, 1.75): 45 deg left of the front sonar, between cones
+    data[pillar] = OCCUPIED
+    position = np.array([0.0, 0.0, 1.7])  # the front sonar (5 cm up) at the height of the centre
+    memory.apply(window(data), np.array([-2.0, -2.0, 0.0]), frame(0.0, [5.0] * LAYOUT.n, NO_ECHO), position)
+    data[pillar] = FREE  # the map forgets it (rays through the cell's empty part)
+    out = memory.apply(
+        window(data), np.array([-2.0, -2.0, 0.0]), frame(0.05, [5.0] * LAYOUT.n, NO_ECHO), position
+    )
+    assert out.data[pillar] == OCCUPIED  # no cone holds its centre: kept
+    # Yawed 45 deg left, the front cone's core looks straight at it and sees nothing within 5 m.
+    out = memory.apply(
+        window(data),
+        np.array([-2.0, -2.0, 0.0]),
+        frame(0.1, [5.0] * LAYOUT.n, NO_ECHO, yaw=math.pi / 4),
+        position,
+    )
+    assert out.data[pillar] == FREE and memory.cleared == 1
+
+
+def test_an_echo_nearer_than_the_cell_does_not_clear_it():
+    memory = ObstacleMemory(LAYOUT, (8, 8, 8))
+    data = np.full((8, 8, 8), UNKNOWN, dtype=np.int8)
+    data[6, 4, 3] = OCCUPIED  # centre (1.25, 0.25, 1.75), ahead
+    position = np.array([0.0, 0.0, 1.5])
+    ranges = [0.6] + [5.0] * (LAYOUT.n - 1)  # the front sonar echoes at 0.6 m
+    status = [SonarStatus.VALID] + NO_ECHO[1:]
+    memory.apply(window(data), np.array([-2.0, -2.0, 0.0]), frame(0.0, ranges, status), position)
+    data[6, 4, 3] = UNKNOWN
+    out = memory.apply(window(data), np.array([-2.0, -2.0, 0.0]), frame(0.05, ranges, status), position)
+    assert out.data[6, 4, 3] == OCCUPIED
+
+
+def test_out_of_view_past_the_horizon_is_forgotten():
+    memory = ObstacleMemory(LAYOUT, (16, 16, 8), horizon=5.0)
+    data = np.full((8, 8, 8), FREE, dtype=np.int8)
+    data[1, 1, 1] = OCCUPIED
+    silent = frame(0.0, [math.nan] * LAYOUT.n, [SonarStatus.INVALID] * LAYOUT.n)
+    memory.apply(window(data), np.zeros(3) - [2.0, 2.0, 0.0], silent, np.zeros(3))
+    assert memory.kept.sum() == 1
+    far = OccupancyGrid(np.full((8, 8, 8), FREE, dtype=np.int8), np.array([2.0, 2.0, 0.0]), RES)  # elsewhere
+    memory.apply(far, np.array([-2.0, -2.0, 0.0]), silent, np.zeros(3))
+    data[1, 1, 1] = FREE
+    late = frame(6.0, [math.nan] * LAYOUT.n, [SonarStatus.INVALID] * LAYOUT.n)
+    out = memory.apply(window(data), np.array([-2.0, -2.0, 0.0]), late, np.zeros(3))
+    assert out.data[1, 1, 1] == FREE
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_kernel_equals_reference(seed):
+    rng = np.random.default_rng(seed)
+    shape = (12, 10, 6)
+    kept = rng.random(shape) < 0.2
+    carved = rng.random(shape) < 0.3
+    last = rng.uniform(0.0, 10.0, shape).astype(np.float32)
+    data = rng.choice(np.int8([FREE, FREE, UNKNOWN, OCCUPIED]), size=(7, 6, 5))
+    lo = rng.integers(-3, 8, 3)
+    s = 4
+    origins = rng.uniform(-2, 2, (s, 3))
+    axes = rng.normal(size=(s, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    free_to, cos_half = rng.uniform(0.5, 5.0, s), np.cos(rng.uniform(0.1, 0.6, s))
+    origin = rng.uniform(-3, 0, 3)
+    args = (10.0, 3.0, origins, axes, free_to, cos_half, origin, 0.5)
+    k1, l1, d1 = kept.copy(), last.copy(), data.copy()
+    k2, l2, d2 = kept.copy(), last.copy(), data.copy()
+    c1 = _memory_kernels.apply(d1, k1, l1, carved, lo, *args)
+    c2 = apply_reference(d2, k2, l2, carved, lo, *args)
+    assert c1 == c2
+    np.testing.assert_array_equal(k1, k2)
+    np.testing.assert_array_equal(l1, l2)
+    np.testing.assert_array_equal(d1, d2)
+
+
+def test_the_hull_carves_free_space_an_echo_can_refill():
+    memory = ObstacleMemory(LAYOUT, (8, 8, 8))
+    origin = np.array([-2.0, -2.0, 0.0])
+    memory.carve(origin, RES, np.array([0.0, 0.0, 1.5]), 0.38)
+    assert memory.carved.sum() == 8  # the ball of 0.38 m about a cell corner overlaps 2 x 2 x 2 cells
+    data = np.full((8, 8, 8), UNKNOWN, dtype=np.int8)
+    data[4, 3, 3] = OCCUPIED  # one of the carved cells, marked by an echo since
+    silent = frame(0.0, [math.nan] * LAYOUT.n, [SonarStatus.INVALID] * LAYOUT.n)
+    out = memory.apply(window(data), origin, silent, np.zeros(3))
+    assert out.data[4, 4, 3] == FREE and out.data[4, 3, 3] == OCCUPIED and out.data[0, 0, 0] == UNKNOWN
+
+
+def test_only_the_core_of_a_cone_clears_when_asked():
+    """With ``core=0.5`` a cell 13 deg off the front sonar's axis (inside the 15 deg cone, outside
+    its 7.5 deg core) stays remembered under a no-echo reading."""
+    memory = ObstacleMemory(LAYOUT, (8, 8, 8), core=0.5)
+    origin = np.array([-2.0, -2.0, 0.0])
+    data = np.full((8, 8, 8), FREE, dtype=np.int8)
+    data[6, 4, 3] = OCCUPIED  # centre (1.25, 0.25, 1.75)
+    bearing = math.atan2(0.25, 1.25 - 0.2)  # 13.4 deg from the front sonar at x = 0.2
+    position = np.array([0.0, 0.0, 1.7])
+    memory.apply(window(data), origin, frame(0.0, [5.0] * LAYOUT.n, NO_ECHO), position)
+    data[6, 4, 3] = FREE
+    out = memory.apply(window(data), origin, frame(0.05, [5.0] * LAYOUT.n, NO_ECHO), position)
+    assert math.radians(7.5) < bearing < math.radians(15.0) and out.data[6, 4, 3] == OCCUPIED
