@@ -147,7 +147,7 @@ def sweep_hull(data, origin, res, outside, p, u, radius, length) -> tuple[float,
     beside = (dist > 0.0) & (dist <= radius) & ~approached
     clearance = float(dist[beside].min()) if beside.any() else math.inf
     box_lo, box_hi = cell_lo - radius, cell_hi + radius
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # tiny u: +-inf is right
         a = (box_lo - p) / u
         b = (box_hi - p) / u
     near, far = np.minimum(a, b), np.maximum(a, b)

@@ -67,6 +67,13 @@ def test_frames_over_the_link_match_the_simulator(sitl_pair):
     first = cli.reset()
     assert first.layout is cli.layout and first.t < 0.1
     frame = fly(cli, [0, 0, 0, 0], 10)
+    # Compare once the vehicle holds still: a frame over the link is some milliseconds older than
+    # the simulator's, which on a loaded machine is centimetres while it still settles.
+    for _ in range(400):
+        if abs(float(vehicle.truth.velocity[2])) < 0.01 and np.abs(vehicle.truth.velocity).max() < 0.02:
+            break
+        frame = fly(cli, [0, 0, 0, 0], 1)
+    frame = fly(cli, [0, 0, 0, 0], 2)
     sim = vehicle.frame
     np.testing.assert_array_equal(frame.sonar_status, sim.sonar_status)
     valid = sim.sonar_status == SonarStatus.VALID
