@@ -299,67 +299,66 @@ def summary(results: Results) -> str:
     return _table(["experiment", "the paper", "ours: median (range) over seeds"], rows)
 
 
-register_part(
-    Part(
-        name="scenario1",
-        summary="paper scenario 1 (Fig. 6-7) over seeds",
-        run=_experiment("scenario1"),
-        full=_sizes(["flight_seeds"], False),
-        quick=_sizes(["flight_seeds"], True),
-        blocks={"table": scenario1_table, "summary": summary},
-        figures=("fig6.png", "fig7.png"),
-        minutes=2.0,
+def _register(name: str, summary: str, sizes: Sequence[str], **part: Any) -> None:
+    """Register the paper experiment ``name`` as a part, its full and quick runs at the ``sizes`` given."""
+    full, quick = (_sizes(sizes, q) for q in (False, True))
+    register_part(
+        Part(
+            name=name,
+            summary=summary,
+            run=_experiment(name.replace("-", "_")),
+            full=full,
+            quick=quick,
+            **part,
+        )
     )
+
+
+_register(
+    "scenario1",
+    "paper scenario 1 (Fig. 6-7) over seeds",
+    ["flight_seeds"],
+    blocks={"table": scenario1_table, "summary": summary},
+    figures=("fig6.png", "fig7.png"),
+    minutes=2.0,
 )
-register_part(
-    Part(
-        name="scenario2",
-        summary="paper scenario 2 (Fig. 8-9) over seeds",
-        run=_experiment("scenario2"),
-        full=_sizes(["flight_seeds"], False),
-        quick=_sizes(["flight_seeds"], True),
-        blocks={"table": scenario2_table},
-        figures=("fig8.png", "fig9.png"),
-        minutes=2.5,
-    )
+
+_register(
+    "scenario2",
+    "paper scenario 2 (Fig. 8-9) over seeds",
+    ["flight_seeds"],
+    blocks={"table": scenario2_table},
+    figures=("fig8.png", "fig9.png"),
+    minutes=2.5,
 )
-register_part(
-    Part(
-        name="real-world",
-        summary="the paper's real-world FastSLAM test (Fig. 10-12) over runs",
-        run=_experiment("real_world"),
-        full=_sizes(["runs"], False),
-        quick=_sizes(["runs"], True),
-        blocks={
-            "table": real_world_table,
-            "positions": real_world_positions,
-            "yardstick": real_world_yardstick,
-        },
-        figures=("fig10.png", "fig11.png", "fig12.png"),
-        minutes=0.5,
-    )
+
+_register(
+    "real-world",
+    "the paper's real-world FastSLAM test (Fig. 10-12) over runs",
+    ["runs"],
+    blocks={
+        "table": real_world_table,
+        "positions": real_world_positions,
+        "yardstick": real_world_yardstick,
+    },
+    figures=("fig10.png", "fig11.png", "fig12.png"),
+    minutes=0.5,
 )
-register_part(
-    Part(
-        name="table1",
-        summary="Table I over drawn poses and attitudes",
-        run=_experiment("table1"),
-        full=_sizes(["sweep_seeds", "sweep_trials"], False),
-        quick=_sizes(["sweep_seeds", "sweep_trials"], True),
-        blocks={"sweep": table1_sweep},
-        figures=("table1_sweep.png",),
-        minutes=3.0,
-    )
+
+_register(
+    "table1",
+    "Table I over drawn poses and attitudes",
+    ["sweep_seeds", "sweep_trials"],
+    blocks={"sweep": table1_sweep},
+    figures=("table1_sweep.png",),
+    minutes=3.0,
 )
-register_part(
-    Part(
-        name="table1-hand-placed",
-        summary="Table I at the hand-placed poses (for reference) over seeds",
-        run=_experiment("table1_hand_placed"),
-        full=_sizes(["hand_placed_seeds"], False),
-        quick=_sizes(["hand_placed_seeds"], True),
-        blocks={"table": table1_hand_placed},
-        figures=("fig13.png",),
-        minutes=0.5,
-    )
+
+_register(
+    "table1-hand-placed",
+    "Table I at the hand-placed poses (for reference) over seeds",
+    ["hand_placed_seeds"],
+    blocks={"table": table1_hand_placed},
+    figures=("fig13.png",),
+    minutes=0.5,
 )
