@@ -102,13 +102,15 @@ async def _mavsdk_flight(port: int, vehicle: SitlVehicle) -> dict:
     await drone.offboard.set_velocity_ned(VelocityNedYaw(0.5, 0.0, 0.0, 0.0))
     await drone.offboard.start()
     t0 = time.monotonic()
-    x0 = float(vehicle.truth.position[0])
+    x0, steps0 = float(vehicle.truth.position[0]), vehicle.steps
     samples = []
     while time.monotonic() - t0 < 30.0:
         await asyncio.sleep(1.0)
         samples.append((time.monotonic() - t0, float(vehicle.truth.velocity[0]), vehicle.firmware.mode))
     out["samples"] = samples
     out["offboard_distance"] = float(vehicle.truth.position[0]) - x0
+    # Simulated seconds: a loaded machine runs the vehicle slower than the wall clock.
+    out["offboard_sim_s"] = (vehicle.steps - steps0) * vehicle.dt
     out["offboard_mode"] = str(await _first(drone.telemetry.flight_mode()))
     await drone.action.hold()
     await asyncio.sleep(2.5)
@@ -144,7 +146,8 @@ def test_mavsdk_takes_off_holds_offboard_velocity_for_30_s_holds_and_lands(perso
     assert len(out["samples"]) >= 20 and out["samples"][-1][0] >= 29.5
     assert all(mode == OFFBOARD[personality] for _, _, mode in out["samples"])
     assert all(abs(vx - 0.5) < 0.05 for _, vx, _ in out["samples"])
-    assert out["offboard_distance"] == pytest.approx(15.0, abs=1.0)
+    assert out["offboard_sim_s"] > 15.0
+    assert out["offboard_distance"] == pytest.approx(0.5 * out["offboard_sim_s"], abs=1.0)
     assert out["offboard_mode"] == "OFFBOARD"  # MAVSDK's name for PX4 OFFBOARD and ArduPilot GUIDED
     assert out["hold_mode"] == "HOLD" and out["hold_speed"] < 0.1
     assert not out["armed_after"] and not out["in_air_after"] and out["land_s"] < 12.0
