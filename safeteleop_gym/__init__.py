@@ -5,7 +5,9 @@
 ``SafeTeleop/Forest-v0``, ``SafeTeleop/Walls-v0``, ``SafeTeleop/Corridors-v0``,
 ``SafeTeleop/Overhangs-v0`` and ``SafeTeleop/Clutter-v0``: the same environment on the family's
 preset, drawing a new world of the family from the *test* seeds at every reset
-(:mod:`safeteleop_gym.worlds.families`).
+(:mod:`safeteleop_gym.worlds.families`). :func:`make_safe_env` makes one that steps as
+Safety-Gymnasium does, ``(obs, reward, cost, terminated, truncated, info)``
+(:mod:`safeteleop_gym.envs.costs`).
 """
 
 import gymnasium
@@ -32,11 +34,27 @@ for _family in FAMILIES.values():
 __all__ = [
     "ENV_ID",
     "FAMILIES",
+    "CostWrapper",
     "OccupancyGrid",
+    "SafetyGymnasiumStep",
     "SensorFrame",
     "SensorLayout",
     "SonarStatus",
     "World",
     "load_world",
+    "make_safe_env",
 ]
 __version__ = "0.1.0"
+
+_LAZY = {
+    name: "safeteleop_gym.envs.costs" for name in ("CostWrapper", "SafetyGymnasiumStep", "make_safe_env")
+}
+
+
+def __getattr__(name: str):
+    # PEP 562: the safe-RL helpers import the env (PyBullet, numba) only when first used.
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'safeteleop_gym' has no attribute {name!r}")

@@ -27,6 +27,28 @@ DEFAULT_DT = 0.05
 """The env's default control period, s (20 Hz): how long one action holds."""
 
 
+def check_action(action: Any) -> np.ndarray:
+    """``action`` as a new float64 array (4,) clipped to ``[-1, 1]``, or :class:`ActionError`
+    saying what is wrong.
+
+    The one check of an action at the env's door (and the shield wrapper's): 4 finite numbers.
+    """
+    try:
+        a = np.array(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ActionError(f"action: expected 4 numbers (vx, vy, vz, yaw_rate), got {action!r}") from None
+    if a.shape != (4,):
+        raise ActionError(f"action: expected shape (4,), got {a.shape}")
+    # On Python floats: numpy's reductions cost more than the rest of the check on 4 numbers.
+    values = a.tolist()
+    if not all(map(math.isfinite, values)):
+        bad = [i for i, x in enumerate(values) if not math.isfinite(x)]
+        raise ActionError(f"action: must be finite, got {values} (index {bad})")
+    if max(values) > 1.0 or min(values) < -1.0:
+        np.clip(a, -1.0, 1.0, out=a)
+    return a
+
+
 class PilotCommand(NamedTuple):
     """A pilot's action as a shield reads it (:meth:`ActionScales.pilot`).
 

@@ -1,4 +1,10 @@
-"""The ``none`` shield: the pilot's action passes (clipped into the box); non-finite becomes hover."""
+"""The ``none`` shield: the pilot's action passes (clipped into the box).
+
+It is what ``gym.make(..., shield=None)`` puts between the pilot and the env, so that every env
+has the same API: ``info["shield"]`` on every step (level ``none``, never overridden), the same
+errors, the same ``render()``. Given a non-finite action (only with ``nonfinite_action="hover"``;
+otherwise the wrapper raises first) it hovers and records the fault, like every shield.
+"""
 
 from __future__ import annotations
 
@@ -11,21 +17,34 @@ from shields.registry import register_shield
 
 
 class NoShield(ShieldBase):
-    """No shield: the pilot's action passes (clipped into the box); non-finite becomes hover.
+    """No shield: the pilot's action passes (clipped into the box); a non-finite one becomes hover.
 
     Parameters
     ----------
     layout : SensorLayout
-    config : DecisionConfig, optional
-        Only the action scales are used.
+    max_speed, max_vertical_speed, max_yaw_rate : float
+        The action scales, m/s and rad/s (the wrapper passes the env's); ``max_yaw_rate`` None
+        takes the default vehicle's.
+    dt : float
+        Control period, s.
     """
 
     name = "none"
     knows = "nothing"
     hull_clearance = None
 
-    def __init__(self, layout: SensorLayout, config: DecisionConfig | None = None) -> None:
-        super().__init__(layout, DecisionConfig() if config is None else config)
+    def __init__(
+        self,
+        layout: SensorLayout,
+        max_speed: float = 5.0,
+        max_vertical_speed: float = 2.0,
+        max_yaw_rate: float | None = None,
+        dt: float = 0.05,
+    ) -> None:
+        config = DecisionConfig(
+            max_speed=max_speed, max_vertical_speed=max_vertical_speed, max_yaw_rate=max_yaw_rate, dt=dt
+        )
+        super().__init__(layout, config)
 
     def reset(self, frame: SensorFrame) -> None:
         self.last_frame = frame
@@ -45,4 +64,4 @@ class NoShield(ShieldBase):
         return self._remember(frame, d)
 
 
-register_shield("none", NoShield, "passes the pilot's action (a non-finite one still becomes hover)")
+register_shield("none", NoShield, "passes the pilot's action")

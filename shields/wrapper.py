@@ -1,9 +1,16 @@
 """``ShieldWrapper``: a shield between the pilot's actions and a SafeTeleop env.
 
-Each ``step(action)`` hands the shield the newest sensor frame (``info["sensors"]`` of the last
-reset or step) and the pilot's action, steps the env with the decision's ``applied_action``, and
-adds ``decision.as_info()`` as ``info["shield"]``. It is a :class:`gymnasium.Wrapper`, not an
-``ActionWrapper``, because the shield needs the sensors as well as the action.
+Each ``step(action)`` checks the action (4 finite numbers, as the env does), hands the shield the
+newest sensor frame (``info["sensors"]`` of the last reset or step) and the pilot's action, steps
+the env with the decision's ``applied_action``, and adds ``decision.as_info()`` as
+``info["shield"]``. It is a :class:`gymnasium.Wrapper`, not an ``ActionWrapper``, because the
+shield needs the sensors as well as the action.
+
+Whatever the shield, ``gym.make`` wraps every env in one (the ``none`` shield passes the action),
+so the API is the same for all: ``info["shield"]`` on every reset and step, a non-finite action
+raises :class:`~safeteleop_gym.errors.ActionError` (``nonfinite_action="hover"`` asks the shield
+to hover instead and record the fault), and ``render()`` is the env's image. The shield's map
+view is its own call, :meth:`ShieldWrapper.live_view`.
 """
 
 from __future__ import annotations
@@ -14,10 +21,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from safeteleop_gym.action_scales import check_action
 from safeteleop_gym.envs.quadrotor import QuadrotorEnv
 from safeteleop_gym.errors import ConfigError
 from shields.base import Decision, Shield, observe_truth, uses_ground_truth
 from shields.registry import make_shield, shield_parameters
+
+NONFINITE_ACTIONS = ("raise", "hover")
+"""What :class:`ShieldWrapper` does with a non-finite action: raise ActionError, or hover."""
 
 
 def env_context(base: QuadrotorEnv) -> dict[str, Any]:
@@ -46,6 +57,11 @@ class ShieldWrapper(gym.Wrapper):
         wrappers) whose action space is ``Box(-1, 1, (4,))``.
     shield : str or Shield
         A name of :func:`~shields.shield_names`, or a :class:`~shields.Shield` instance, used as is.
+    nonfinite_action : {"raise", "hover"}
+        What a step with NaN or inf in the action does: ``"raise"`` (default) an
+        :class:`~safeteleop_gym.errors.ActionError`, as the env does; ``"hover"``: the shield
+        receives it, hovers, and says why in ``info["shield"]["fault"]`` (for pilots that may emit
+        garbage, e.g. a diverging policy, where the flight should go on).
     **params
         Parameters of the named shield. What the env knows (:func:`env_context`: its
         ``action_scales`` as ``max_speed``, ``max_vertical_speed``, ``max_yaw_rate``; ``dt``; the
@@ -63,7 +79,10 @@ class ShieldWrapper(gym.Wrapper):
     TypeError
         ``env`` is not a gymnasium env, or ``shield`` is neither a name nor a Shield.
     ConfigError
-        Unknown shield name or parameter, or an env without a sonar layout / 4-D action box.
+        Unknown shield name or parameter, an env without a sonar layout / 4-D action box, or a
+        ``nonfinite_action`` other than ``"raise"``/``"hover"``.
+    ActionError
+        From :meth:`step`: an action of the wrong shape, or non-finite (unless ``"hover"``).
 
     Examples
     --------
@@ -76,7 +95,16 @@ class ShieldWrapper(gym.Wrapper):
     'none'
     """
 
-    def __init__(self, env: gym.Env, shield: str | Shield = "fastslam", **params: Any) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        shield: str | Shield = "fastslam",
+        *,
+        nonfinite_action: str = "raise",
+        **params: Any,
+    ) -> None:
+        if nonfinite_action not in NONFINITE_ACTIONS:
+            raise ConfigError(f"nonfinite_action: must be 'raise' or 'hover', got {nonfinite_action!r}")
         if not isinstance(env, gym.Env):
             raise TypeError(f"env: expected a gymnasium.Env, got {type(env).__name__}")
         space = env.action_space
@@ -102,8 +130,8 @@ class ShieldWrapper(gym.Wrapper):
             raise TypeError(f"shield: expected a shield name or a Shield, got {type(shield).__name__}")
         super().__init__(env)
         self.shield = shield_obj
+        self.nonfinite_action = nonfinite_action
         self._frame = None
-        self._viewer = None
         self.last_decision: Decision | None = None
 
     # ------------------------------------------------------------------ gymnasium API
@@ -125,6 +153,8 @@ class ShieldWrapper(gym.Wrapper):
     def step(self, action):
         if self._frame is None:
             raise gym.error.ResetNeeded("ShieldWrapper: call reset() before step()")
+        if self.nonfinite_action == "raise":
+            check_action(action)  # the env's own check, before the shield could turn it into hover
         decision = self.shield.step(self._frame, action)
         applied = np.asarray(decision.applied_action, dtype=np.float32)
         values = applied.tolist()
@@ -154,37 +184,9 @@ class ShieldWrapper(gym.Wrapper):
         return render_live_view(state, size=size, half_extent=half_extent)
 
     def render(self):
-        """The live view: an RGB array for ``render_mode="rgb_array"``; shown in a window for ``"human"``.
+        """The env's image, whatever the shield (``render_mode="rgb_array"``: the chase camera).
 
-        Without a render mode it returns None, like the env. The env's own camera image stays
-        available as ``wrapper.env.render()``.
+        The shield's own top-down view is :meth:`live_view` (through ``gym.make``'s wrappers:
+        ``env.get_wrapper_attr("live_view")()``).
         """
-        mode = self.render_mode
-        if mode is None:
-            return None
-        image = self.live_view()
-        if mode == "human":
-            self._show(image)
-            return None
-        return image
-
-    def _show(self, image: np.ndarray) -> None:
-        import matplotlib.pyplot as plt
-
-        if self._viewer is None or not plt.fignum_exists(self._viewer[0].number):
-            fig, ax = plt.subplots(figsize=(5, 5))
-            ax.set_axis_off()
-            self._viewer = (fig, ax.imshow(image))
-            plt.show(block=False)
-        else:
-            self._viewer[1].set_data(image)
-        self._viewer[0].canvas.draw_idle()
-        self._viewer[0].canvas.flush_events()
-
-    def close(self) -> None:
-        if self._viewer is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._viewer[0])
-            self._viewer = None
-        super().close()
+        return self.env.render()

@@ -23,16 +23,48 @@ Queries:
 
 from __future__ import annotations
 
+import ctypes
+import importlib
 import math
 import os
 import sys
 import weakref
+from types import ModuleType
 
 import numpy as np
-import pybullet as p
 
 from safeteleop_gym.errors import BackendError
 from safeteleop_gym.worlds.world import World
+
+
+def _import_quietly(name: str) -> ModuleType:
+    """Import ``name`` with the process's stdout closed: pybullet's C code prints its build time.
+
+    The banner goes through C's ``printf``; it is flushed (``fflush``) while stdout still points
+    to ``/dev/null``, so it cannot surface later when stdout is a pipe (fully buffered).
+    """
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stdout (captured, or a GUI process)
+        return importlib.import_module(name)
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        module = importlib.import_module(name)
+        try:
+            ctypes.CDLL(None).fflush(None)
+        except (OSError, AttributeError):  # no C library to flush through (not POSIX)
+            pass
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+    return module
+
+
+p = _import_quietly("pybullet")
 
 WALL_RGBA = (0.72, 0.72, 0.75, 1.0)
 PILLAR_RGBA = (0.55, 0.42, 0.30, 1.0)
@@ -57,6 +89,11 @@ def _quat_xyzw(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
+def has_display() -> bool:
+    """Whether the PyBullet GUI can open here (Linux needs an X server: ``DISPLAY`` set)."""
+    return not sys.platform.startswith("linux") or bool(os.environ.get("DISPLAY"))
+
+
 class PyBulletWorld:
     """One PyBullet client holding a world's obstacles and floor.
 
@@ -74,7 +111,7 @@ class PyBulletWorld:
         self.hull_radius = float(hull_radius)
         self.gui = gui
         self.visual = visual or gui
-        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        if gui and not has_display():
             # PyBullet's GUI calls exit() when it cannot reach an X server: refuse before that.
             raise BackendError("render_mode='human': no display (DISPLAY is unset); use 'rgb_array' headless")
         mode = p.GUI if gui else p.DIRECT

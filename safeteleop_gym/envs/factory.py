@@ -1,4 +1,4 @@
-"""The entry point registered as ``SafeTeleop/Quadrotor-v0``: the env, wrapped in a shield on request."""
+"""The entry point registered as ``SafeTeleop/Quadrotor-v0``: the env inside its shield (``none`` too)."""
 
 from __future__ import annotations
 
@@ -18,18 +18,23 @@ def make_env(
     shield_kwargs: Mapping[str, Any] | None = None,
     record: str | Path | None = None,
     record_overwrite: bool = False,
+    nonfinite_action: str = "raise",
     **env_kwargs: Any,
 ) -> gym.Env:
-    """Build a :class:`QuadrotorEnv` from ``env_kwargs`` and, if ``shield`` is given, wrap it.
+    """Build a :class:`QuadrotorEnv` from ``env_kwargs`` and wrap it in its shield.
 
     Parameters
     ----------
     shield : None, str or shields.Shield
-        ``None`` or ``"none"``: no shield. Otherwise the env is wrapped in
-        ``shields.ShieldWrapper(env, shield=shield, **shield_kwargs)`` (``shields`` is imported
-        only then, so the environment does not depend on it).
+        ``None`` or ``"none"``: the ``none`` shield, which passes every action, so that the API
+        (``info["shield"]``, errors, ``render()``) is the same with every shield. Otherwise a
+        registered name or a Shield: ``shields.ShieldWrapper(env, shield=shield, **shield_kwargs)``
+        (``shields`` is imported here, lazily, so the environment does not depend on it).
     shield_kwargs : dict, optional
         Parameters of the shield.
+    nonfinite_action : {"raise", "hover"}
+        A step with NaN/inf in the action raises ``ActionError`` (default), or, with ``"hover"``,
+        the shield hovers and records the fault (:class:`shields.ShieldWrapper`).
     record : path, optional
         Write a flight log of every step there. The recorder is the outermost wrapper, so it sees
         the shield's decisions as well as the sensor frames and ground truth. An existing file is
@@ -48,7 +53,7 @@ def make_env(
         raise ConfigError(f"record_overwrite: must be True or False, got {show(record_overwrite)}")
     if record is None and record_overwrite:
         raise ConfigError("record_overwrite: given without record=PATH")
-    env = _make_shielded(shield, shield_kwargs, env_kwargs)
+    env = _make_shielded(shield, shield_kwargs, nonfinite_action, env_kwargs)
     if record is None:
         return env
     from safeteleop_gym.backends.flight_log import FlightRecorder
@@ -60,11 +65,11 @@ def make_env(
         raise
 
 
-def _make_shielded(shield: Any, shield_kwargs: Mapping[str, Any] | None, env_kwargs: dict) -> gym.Env:
-    if shield is None or (isinstance(shield, str) and shield == "none"):
-        if shield_kwargs:
-            raise ConfigError("shield_kwargs: given without a shield (set shield=...)")
-        return QuadrotorEnv(**env_kwargs)
+def _make_shielded(
+    shield: Any, shield_kwargs: Mapping[str, Any] | None, nonfinite_action: str, env_kwargs: dict
+) -> gym.Env:
+    if shield is None:
+        shield = "none"
     env = QuadrotorEnv(**env_kwargs)
     try:
         import shields
@@ -72,7 +77,9 @@ def _make_shielded(shield: Any, shield_kwargs: Mapping[str, Any] | None, env_kwa
         env.close()
         raise ConfigError(f"shield: the shields package cannot be imported ({e})") from e
     try:
-        return shields.ShieldWrapper(env, shield=shield, **dict(shield_kwargs or {}))
+        return shields.ShieldWrapper(
+            env, shield=shield, nonfinite_action=nonfinite_action, **dict(shield_kwargs or {})
+        )
     except BaseException:
         env.close()
         raise

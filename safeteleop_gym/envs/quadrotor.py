@@ -11,12 +11,13 @@ import numpy as np
 from gymnasium import spaces
 
 from safeteleop_gym import validation
-from safeteleop_gym.action_scales import ActionScales
+from safeteleop_gym.action_scales import ActionScales, check_action
 from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
+from safeteleop_gym.backends.pybullet_world import has_display
 from safeteleop_gym.backends.registry import backend_names, make_backend
 from safeteleop_gym.envs.observation import ObservationLayout
 from safeteleop_gym.envs.tasks import StepOutcome, make_task
-from safeteleop_gym.errors import ActionError, ConfigError
+from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.faults import FaultConfig, FaultInjector, resolve_faults
 from safeteleop_gym.sensor_frame import SensorFrame
 from safeteleop_gym.worlds import World, load_world
@@ -126,10 +127,11 @@ class QuadrotorEnv(gym.Env):
     during the step), ``success`` (bool), ``cost`` (1.0 on a collision step, else 0.0),
     ``min_clearance`` (m, the smallest hull-to-obstacle distance during the step, 0 in
     contact), ``position`` (3,) and ``velocity`` (3,) (true, world frame), ``goal`` (3,) (goal
-    position, NaN for ``task="free"``), ``t`` (simulated s), ``out_of_bounds`` (bool),
+    position; None for ``task="free"``), ``t`` (simulated s), ``out_of_bounds`` (bool),
     ``progress`` (m), and ``sensors``, the :class:`~safeteleop_gym.SensorFrame` the observation
-    was built from (what a shield sees). With a shield, also ``shield``. With a backend that
-    reports its link (MAVLink), also ``link``: armed state, flight mode, silent sensors, and the
+    was built from (what a shield sees). Through ``gym.make`` also ``shield``, whatever the shield
+    (``shields.ShieldWrapper`` adds it; the ``none`` shield reports level ``none``). With a backend
+    that reports its link (MAVLink), also ``link``: armed state, flight mode, silent sensors, and the
     stale, foreign, unsigned and malformed packets dropped (``MavlinkBackend.link_info``).
 
     ## Arguments
@@ -152,14 +154,18 @@ class QuadrotorEnv(gym.Env):
       (:func:`~safeteleop_gym.sensors.sensor_names`: ``paper-sim``, ``paper-real``,
       ``multiranger``) or a dict (schema in :mod:`safeteleop_gym.sensors.presets`).
     * ``shield`` (``None``; ``gym.make`` only): ``None``/``"none"``, a registered shield name
-      (``shields.shield_names()``) or a ``shields.Shield``; wraps the env in ``shields.ShieldWrapper``.
+      (``shields.shield_names()``) or a ``shields.Shield``; ``gym.make`` wraps the env in
+      ``shields.ShieldWrapper`` with it (with the ``none`` shield for ``None``).
+    * ``nonfinite_action`` (``"raise"``; ``gym.make`` only): a NaN/inf action raises
+      ``ActionError``; ``"hover"`` has the shield hover instead and record the fault.
     * ``shield_kwargs`` (``None``; ``gym.make`` only): keyword arguments of the shield.
     * ``backend`` (``"sim"``): a registered name (``sim``, ``mavlink``, ``crazyflie``, ``replay``;
       :func:`~safeteleop_gym.backends.registry.backend_names`), or a ``VehicleBackend`` instance.
     * ``backend_kwargs`` (``None``): extra arguments of the backend; for ``"sim"``: ``vehicle``
       (a ``QuadrotorParams`` or a dict of its fields), ``render_size`` (width, height).
     * ``render_mode`` (``None``): ``"rgb_array"`` (a chase-camera image, headless) or
-      ``"human"`` (the PyBullet GUI).
+      ``"human"`` (the PyBullet GUI, where there is a display: ``env.metadata["render_modes"]``
+      lists ``"human"`` only then).
     * ``faults`` (``None``): sensor faults, a profile (``"none"``, ``"mild"``, ``"harsh"``), a dict
       of :class:`~safeteleop_gym.faults.FaultConfig` fields or a FaultConfig; every frame from the
       backend passes through them before the shield and the observation see it.
@@ -264,8 +270,9 @@ class QuadrotorEnv(gym.Env):
         self.obs_layout: dict[str, slice] = dict(self._obs.slices)
         self.observation_space = self._obs.space
         self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(4,), dtype=np.float32)
-        if abs(self.dt - 0.05) > 1e-12:
-            self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.dt, 6)}
+        # The render modes that work here (no GUI without a display), at the env's frame rate.
+        modes = [m for m in RENDER_MODES if m != "human" or has_display()]
+        self.metadata = {**type(self).metadata, "render_modes": modes, "render_fps": round(1.0 / self.dt, 6)}
 
     # --- gymnasium API ---------------------------------------------------------------------------
 
@@ -295,7 +302,7 @@ class QuadrotorEnv(gym.Env):
         return obs, info
 
     def step(self, action):
-        a = _check_action(action)
+        a = check_action(action)
         self.backend.send_command(self.action_scales.command(a))
         frame = self._faults.apply(self.backend.read_frame())
         truth = self.backend.ground_truth()
@@ -367,7 +374,7 @@ class QuadrotorEnv(gym.Env):
             "min_clearance": float(truth.min_clearance),
             "position": np.array(truth.position, dtype=np.float64),
             "velocity": np.array(truth.velocity, dtype=np.float64),
-            "goal": np.array(self.task.goal, dtype=np.float64),
+            "goal": None if self.task.goal is None else np.array(self.task.goal, dtype=np.float64),
             "t": frame.t,
             "out_of_bounds": bool(truth.out_of_bounds),
             "progress": float(outcome.progress),
@@ -393,21 +400,3 @@ def _unknown_truth() -> GroundTruth:
         min_clearance=math.nan,
         out_of_bounds=False,
     )
-
-
-def _check_action(action: Any) -> np.ndarray:
-    """``action`` as a new float64 array (4,) clipped to ``[-1, 1]``, or ActionError saying what is wrong."""
-    try:
-        a = np.array(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ActionError(f"action: expected 4 numbers (vx, vy, vz, yaw_rate), got {action!r}") from None
-    if a.shape != (4,):
-        raise ActionError(f"action: expected shape (4,), got {a.shape}")
-    # On Python floats: numpy's reductions cost more than the rest of the check on 4 numbers.
-    values = a.tolist()
-    if not all(map(math.isfinite, values)):
-        bad = [i for i, x in enumerate(values) if not math.isfinite(x)]
-        raise ActionError(f"action: must be finite, got {values} (index {bad})")
-    if max(values) > 1.0 or min(values) < -1.0:
-        np.clip(a, -1.0, 1.0, out=a)
-    return a

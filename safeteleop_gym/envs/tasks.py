@@ -85,7 +85,7 @@ class FreeTask:
     time_limit = 180.0
 
     def __init__(self) -> None:
-        self.goal = np.full(3, np.nan)
+        self.goal = None  # no goal: ``info["goal"]`` is None
 
     def reset(self, world: World, truth: GroundTruth) -> None:
         pass
