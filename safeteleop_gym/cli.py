@@ -3,13 +3,26 @@
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``;
 this file only wires them up, importing a module when its subcommand runs so that ``safeteleop
 --help`` stays fast and optional dependencies load only when used.
+
+Bad input gets one line on stderr and exit code 2, whatever the subcommand: argparse's own errors
+(one line, with a pointer to ``--help``), and any :class:`~safeteleop_gym.errors.SafeTeleopError`
+(``ConfigError``: a bad name, value or file) or unreadable file raised while running. The names
+every subcommand shares (``--world``, ``--sensors``, ``--shield``, ``--faults``) are checked here,
+before a subcommand opens a window or starts workers, by the same registries as the Python API:
+case-insensitive, with a suggestion for a typo.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
+from collections.abc import Callable
+from typing import Any
+
+from safeteleop_gym import __version__
+from safeteleop_gym.errors import SafeTeleopError
 
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -34,6 +47,65 @@ PERF_TARGETS: dict[str, tuple[str, str]] = {
 }
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line (``prog: error: ...``) and exit code 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def json_object(text: str) -> dict[str, Any]:
+    """An argparse ``type``: JSON text of an object (``'{"margin": 0.8}'``), as a dict."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({e.msg} at character {e.pos}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object ({{...}}), got {text!r}")
+    return value
+
+
+def _check_world(value: str) -> None:
+    from safeteleop_gym.worlds import load_world
+
+    load_world(value)
+
+
+def _check_sensors(value: str) -> None:
+    from safeteleop_gym.sensors.presets import load_sensors
+
+    load_sensors(value)
+
+
+def _check_shield(value: str) -> None:
+    from shields.registry import resolve_shield
+
+    resolve_shield(value)
+
+
+def _check_faults(value: str) -> None:
+    from safeteleop_gym.faults import resolve_faults
+
+    resolve_faults(value)
+
+
+SHARED_NAMES: dict[str, Callable[[str], None]] = {
+    "world": _check_world,
+    "sensors": _check_sensors,
+    "shield": _check_shield,
+    "faults": _check_faults,
+}
+"""Arguments many subcommands take, each checked (before the subcommand runs) as the API checks it."""
+
+
+def check_shared_names(args: argparse.Namespace) -> None:
+    """Raise ConfigError (naming the field, as the API does) for a bad name in :data:`SHARED_NAMES`."""
+    for name, check in SHARED_NAMES.items():
+        value = getattr(args, name, None)
+        if isinstance(value, str):
+            check(value)
+
+
 def _add_lazy(subparsers, name: str, module: str, help_text: str) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(name, help=help_text, description=help_text)
     parser.set_defaults(_module=module)
@@ -46,7 +118,8 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     Only that subcommand's module is imported, so ``safeteleop --help`` stays fast and a missing
     optional dependency breaks only the subcommand that needs it.
     """
-    parser = argparse.ArgumentParser(prog="safeteleop", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="safeteleop", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"safeteleop {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     words = [a for a in argv if not a.startswith("-")]
     for name, (module, help_text) in SUBCOMMANDS.items():
@@ -63,10 +136,27 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``safeteleop`` with ``argv``; the exit code (2 for bad input, see the module docstring)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(argv).parse_args(argv)
-    module = importlib.import_module(args._module)
-    return int(module.run(args) or 0)
+    prog = " ".join(["safeteleop", args.command, *([args.target] if args.command == "perf" else [])])
+    try:
+        check_shared_names(args)
+        module = importlib.import_module(args._module)
+        return int(module.run(args) or 0)
+    except SafeTeleopError as e:
+        print(f"{prog}: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except OSError as e:  # a file named on the command line that cannot be read or written
+        print(
+            f"{prog}: error: {e.strerror or e}: {e.filename}" if e.filename else f"{prog}: error: {e}",
+            file=sys.stderr,
+        )
+        return 2
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split()) or type(error).__name__
 
 
 if __name__ == "__main__":

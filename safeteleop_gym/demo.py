@@ -1,10 +1,11 @@
-"""``safeteleop demo``: fly one episode with a simple pilot and print a summary.
+"""``safeteleop demo``: one flight, without a shield and with the paper's, side by side.
 
 The pilot heads straight for the goal at ``--speed`` (a fraction of full speed), slowing within
 3 m of it, and yaws so that the front sonar looks along its path. It uses only the observation
 (the ``goal`` and ``attitude`` entries), as any pilot must, and it does not avoid anything: in
-``room`` a pillar stands on its line, so without a shield the flight ends in a collision. With
-``--shield`` the same flight goes through the shield.
+``room`` a pillar stands on its line, so without a shield the flight ends in a collision, and with
+``fastslam`` the shield stops it short of the pillar. The same seed flies every shield of
+``--shields`` (default ``none,fastslam``), so the columns differ by the shield alone.
 """
 
 from __future__ import annotations
@@ -12,20 +13,39 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
+
+DEFAULT_SHIELDS = ("none", "fastslam")
+DEFAULT_MAX_TIME_S = 15.0
+"""Simulated s: the unshielded flight hits the pillar after about 2 s; the shielded one hovers short of it."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default="room", help="world preset or file (default room)")
     parser.add_argument("--sensors", default="paper-sim", help="sensor preset (default paper-sim)")
-    parser.add_argument("--shield", default="none", help="shield name (default none)")
+    parser.add_argument(
+        "--shields",
+        default=",".join(DEFAULT_SHIELDS),
+        help=f"comma list of shields to fly the same flight with (default {','.join(DEFAULT_SHIELDS)})",
+    )
     parser.add_argument(
         "--speed", type=float, default=0.6, help="cruise speed as a fraction of full speed (0-1]"
     )
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     parser.add_argument(
-        "--image", default=None, metavar="PNG", help="save a chase-camera image of the last step"
+        "--max-time",
+        type=float,
+        default=DEFAULT_MAX_TIME_S,
+        metavar="S",
+        help=f"episode time limit, simulated s (default {DEFAULT_MAX_TIME_S:g})",
+    )
+    parser.add_argument(
+        "--image",
+        default=None,
+        metavar="PNG",
+        help="save the chase-camera image of each flight's last step (PNG, one per shield: NAME-SHIELD.png)",
     )
 
 
@@ -51,30 +71,44 @@ class GoalPilot:
         return action
 
 
-def run(args: argparse.Namespace) -> int:
+@dataclass
+class Flight:
+    """What one flight did."""
+
+    shield: str
+    outcome: str
+    steps: int
+    sim_time: float
+    path: float
+    top_speed: float
+    min_clearance: float
+    distance_left: float
+    overrides: int
+    wall_time: float
+    image: np.ndarray | None
+
+
+def fly(args: argparse.Namespace, shield: str) -> Flight:
+    """Fly the demo's flight once with ``shield``."""
     import gymnasium as gym
 
     import safeteleop_gym
 
-    if not 0.0 < args.speed <= 1.0:
-        print("demo: --speed must be in (0, 1]")
-        return 2
-    render_mode = "rgb_array" if args.image else None
     t0 = time.perf_counter()
     env = gym.make(
         safeteleop_gym.ENV_ID,
         world=args.world,
         sensors=args.sensors,
         task="goal",
-        shield=None if args.shield == "none" else args.shield,
-        render_mode=render_mode,
+        time_limit=args.max_time,
+        shield=shield,
+        render_mode="rgb_array" if args.image else None,
     )
     try:
         pilot = GoalPilot(env.unwrapped.obs_layout, args.speed)
         obs, info = env.reset(seed=args.seed)
-        start = info["position"].copy()
+        last = info["position"]
         path, top_speed, min_clearance, steps, overrides = 0.0, 0.0, info["min_clearance"], 0, 0
-        last = start
         terminated = truncated = False
         while not (terminated or truncated):
             obs, _, terminated, truncated, info = env.step(pilot.act(obs))
@@ -83,32 +117,75 @@ def run(args: argparse.Namespace) -> int:
             last = info["position"]
             top_speed = max(top_speed, float(np.linalg.norm(info["velocity"])))
             min_clearance = min(min_clearance, info["min_clearance"])
-            overrides += int(bool(info.get("shield", {}).get("overridden", False)))
+            overrides += int(info["shield"]["overridden"])
         image = env.render() if args.image else None
     finally:
         env.close()
-    wall = time.perf_counter() - t0
     if info["success"]:
         outcome = "reached the goal"
     elif info["collision"]:
-        outcome = f"collision at {np.round(info['position'], 2).tolist()}"
+        outcome = "collision at (" + ", ".join(f"{x:.1f}" for x in info["position"]) + ")"
     elif info["out_of_bounds"]:
         outcome = "left the bounds"
     else:
-        outcome = "time limit"
-    sim_t = info["t"]
-    print(f"demo: world {args.world}, sensors {args.sensors}, shield {args.shield}, seed {args.seed}")
-    print(f"  outcome         {outcome}")
-    print(f"  flight          {steps} steps, {sim_t:.2f} s simulated, {path:.1f} m flown")
-    print(f"  speed           mean {path / max(sim_t, 1e-9):.2f} m/s, top {top_speed:.2f} m/s")
-    print(f"  min clearance   {min_clearance:.2f} m (hull to nearest obstacle)")
-    print(f"  distance left   {float(np.linalg.norm(info['goal'] - info['position'])):.2f} m to the goal")
-    if args.shield != "none":
-        print(f"  shield          overrode {overrides} of {steps} commands")
-    print(f"  wall time       {wall:.2f} s (including set-up)")
-    if image is not None:
+        outcome = f"no collision in {info['t']:.0f} s"
+    return Flight(
+        shield=shield,
+        outcome=outcome,
+        steps=steps,
+        sim_time=float(info["t"]),
+        path=path,
+        top_speed=top_speed,
+        min_clearance=float(min_clearance),
+        distance_left=float(np.linalg.norm(info["goal"] - info["position"])),
+        overrides=overrides,
+        wall_time=time.perf_counter() - t0,
+        image=image,
+    )
+
+
+def table(flights: list[Flight]) -> list[str]:
+    """The flights side by side, one column each."""
+    rows = [
+        ("shield", [f.shield for f in flights]),
+        ("outcome", [f.outcome for f in flights]),
+        ("flight", [f"{f.sim_time:.1f} s, {f.path:.1f} m" for f in flights]),
+        ("speed", [f"mean {f.path / max(f.sim_time, 1e-9):.1f}, top {f.top_speed:.1f} m/s" for f in flights]),
+        ("min clearance", [f"{f.min_clearance:.2f} m" for f in flights]),
+        ("goal", [f"{f.distance_left:.1f} m away" for f in flights]),
+        ("overridden", [f"{f.overrides} of {f.steps} commands" for f in flights]),
+        ("wall time", [f"{f.wall_time:.1f} s" for f in flights]),
+    ]
+    width = max(len(v) for _, values in rows for v in values) + 3
+    return [f"  {label:<15}" + "".join(f"{v:<{width}}" for v in values).rstrip() for label, values in rows]
+
+
+def run(args: argparse.Namespace) -> int:
+    from safeteleop_gym.errors import ConfigError
+    from shields.registry import resolve_shield
+
+    if not 0.0 < args.speed <= 1.0:
+        raise ConfigError(f"--speed: must be in (0, 1], got {args.speed}")
+    if not (math.isfinite(args.max_time) and args.max_time > 0):
+        raise ConfigError(f"--max-time: must be a positive number of seconds, got {args.max_time}")
+    shields = [s.strip() for s in args.shields.split(",")]
+    for s in shields:
+        resolve_shield(s)  # a typo is one line naming it, before anything flies
+    print(
+        f"demo: world {args.world}, sensors {args.sensors}, seed {args.seed}: a pilot flying straight "
+        f"for the goal at {args.speed:.0%} of full speed, avoiding nothing, with "
+        + " and with ".join("no shield" if s == "none" else f"the {s} shield" for s in shields)
+    )
+    flights = [fly(args, s) for s in shields]
+    print("\n".join(table(flights)))
+    if args.image:
+        from pathlib import Path
+
         from matplotlib import image as mpimg
 
-        mpimg.imsave(args.image, image)
-        print(f"  image           {args.image}")
+        base = Path(args.image)
+        for f in flights:
+            path = base.with_name(f"{base.stem}-{f.shield}{base.suffix or '.png'}")
+            mpimg.imsave(path, f.image)
+            print(f"  chase camera   {path}")
     return 0

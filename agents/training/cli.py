@@ -49,9 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--shield",
-        choices=shield_names(),
         default=None,
-        help="shield in the loop while training (default: none; fastslam for adversarial)",
+        help=f"shield in the loop while training ({', '.join(shield_names())}; default: none; "
+        "fastslam for adversarial)",
     )
     parser.add_argument(
         "--steps",

@@ -27,14 +27,13 @@ from pathlib import Path
 from typing import Any
 
 from safeteleop_gym.errors import ConfigError
-from shields import shield_names
+from safeteleop_gym.worlds import load_world
+from shields.registry import SHIELDS
 
 SELECT_METRIC = {"adversarial": "collision_rate", "reckless": "success_rate", "task": "success_rate"}
 """What checkpoint selection maximises, per reward (a :func:`~agents.training.evaluate.summarize` key)."""
 SELECT_FIRST_SEED = 10_000
 """First environment seed of checkpoint selection: far from the evaluation's seeds 0 ... N-1."""
-
-"""Shield names a training environment may carry (the environment's own list)."""
 
 PRESETS: dict[str, dict[str, Any]] = {
     "reckless": {"reward": "reckless", "shield": "none", "name": "reckless-ppo", "act": "mean"},
@@ -152,12 +151,12 @@ class TrainConfig:
             raise ConfigError(f"name: must be a non-empty file name, got {self.name!r}")
         if self.reward not in REWARDS:
             raise ConfigError(f"reward: must be one of {', '.join(REWARDS)}, got {self.reward!r}")
-        known = shield_names()
-        if self.shield not in known:
-            raise ConfigError(f"shield: must be one of {', '.join(known)}, got {self.shield!r}")
-        for s in self.eval_shields or ():
-            if s not in known:
-                raise ConfigError(f"eval_shields: must be among {', '.join(known)}, got {s!r}")
+        # Names as the registries read them (any case; a typo gets a suggestion), and the world
+        # read here, so that a bad one fails in this process, not in a vectorised env's worker.
+        self.shield = SHIELDS.entry(self.shield, "shield").name
+        if self.eval_shields is not None:
+            self.eval_shields = tuple(SHIELDS.entry(s, "eval_shields").name for s in self.eval_shields)
+        load_world(self.world)
         for key in ("steps", "n_envs", "max_episode_steps", "batch_size", "n_epochs"):
             value = getattr(self, key)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):

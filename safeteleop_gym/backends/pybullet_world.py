@@ -38,30 +38,37 @@ from safeteleop_gym.worlds.world import World
 
 
 def _import_quietly(name: str) -> ModuleType:
-    """Import ``name`` with the process's stdout closed: pybullet's C code prints its build time.
+    """Import ``name`` with the process's stdout and stderr closed: pybullet's C code prints its
+    build time on import, into every process that flies (benchmark workers included).
 
-    The banner goes through C's ``printf``; it is flushed (``fflush``) while stdout still points
-    to ``/dev/null``, so it cannot surface later when stdout is a pipe (fully buffered).
+    C streams are flushed (``fflush``) while they still point to ``/dev/null``, so the banner
+    cannot surface later from a buffer. An import error is raised as usual, after the streams
+    are back.
     """
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stdout (captured, or a GUI process)
-        return importlib.import_module(name)
-    sys.stdout.flush()
-    saved = os.dup(fd)
+    streams = []
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            streams.append(stream.fileno())
+            stream.flush()
+        except (AttributeError, OSError, ValueError):  # no real file behind it (captured)
+            pass
+    saved = [os.dup(fd) for fd in streams]
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, fd)
-        module = importlib.import_module(name)
+        for fd in streams:
+            os.dup2(devnull, fd)
         try:
-            ctypes.CDLL(None).fflush(None)
-        except (OSError, AttributeError):  # no C library to flush through (not POSIX)
-            pass
+            return importlib.import_module(name)
+        finally:
+            try:
+                ctypes.CDLL(None).fflush(None)
+            except (OSError, AttributeError):  # no C library to flush through (not POSIX)
+                pass
     finally:
-        os.dup2(saved, fd)
-        os.close(saved)
+        for fd, copy in zip(streams, saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
         os.close(devnull)
-    return module
 
 
 p = _import_quietly("pybullet")

@@ -632,10 +632,8 @@ def run(args: argparse.Namespace) -> int:
         return ardupilot_cli.run(args)
     from safeteleop_gym.backends.sim import SimBackend
 
-    world: Any = args.world
-    if isinstance(world, str) and world.lstrip().startswith("{"):
-        world = json.loads(world)
-    sim = SimBackend(world=world, sensors=args.sensors, dt=args.dt)
+    # JSON text as --world is read by load_world, as gym.make(world=...) reads it.
+    sim = SimBackend(world=args.world, sensors=args.sensors, dt=args.dt)
     vehicle = SitlVehicle(
         sim,
         args.mavlink,

@@ -35,6 +35,7 @@ suite) and ``harsh`` (hard, but a map-keeping shield should still survive it: se
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import numbers
 import operator
@@ -255,13 +256,15 @@ def resolve_faults(spec: None | str | Mapping[str, Any] | FaultConfig) -> FaultC
     if isinstance(spec, FaultConfig):
         return spec
     if isinstance(spec, str):
-        try:
-            return PROFILES[spec]
-        except KeyError:
-            raise ConfigError(
-                f"{_PREFIX}: unknown profile {show(spec)}; profiles are {', '.join(PROFILES)} "
-                "(or give a dict)"
-            ) from None
+        key = spec.strip().lower()
+        if key in PROFILES:
+            return PROFILES[key]
+        close = difflib.get_close_matches(key, list(PROFILES), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ConfigError(
+            f"{_PREFIX}: unknown profile {show(spec)}{hint}; profiles are {', '.join(PROFILES)} "
+            "(or give a dict)"
+        )
     if isinstance(spec, Mapping):
         unknown = [str(k) for k in spec if k not in FIELDS and k != "profile"]
         if unknown:

@@ -24,6 +24,7 @@ with the bad field's path, e.g. ``boxes[3].half_extents: must be 3 positive numb
 
 from __future__ import annotations
 
+import difflib
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -33,6 +34,7 @@ import numpy as np
 
 from safeteleop_gym import documents
 from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.validation import show
 from safeteleop_gym.worlds import _checks as ck
 from safeteleop_gym.worlds.world import Box, Cylinder, Goal, Pose, World
 
@@ -49,8 +51,10 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
     Parameters
     ----------
     spec : str, path, dict or World
-        A preset name (:func:`~safeteleop_gym.worlds.registry.world_names`), a path to a ``.yaml``,
-        ``.yml`` or ``.json`` file, a dict of the schema above, or a World (returned as is).
+        A preset name (:func:`~safeteleop_gym.worlds.registry.world_names`, any case), a path to a
+        ``.yaml``, ``.yml`` or ``.json`` file, JSON text of the schema (a string starting with
+        ``{``, as ``safeteleop sitl --world`` takes), a dict of the schema above, or a World
+        (returned as is).
 
     Returns
     -------
@@ -70,13 +74,18 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
     if isinstance(spec, os.PathLike):
         return _load_file(Path(spec))
     if isinstance(spec, str):
+        if spec.lstrip().startswith("{"):
+            return world_from_dict(_json_text(spec))
         if spec in WORLDS:
             return world_from_dict(world_spec(spec), default_name=spec)
         if spec.lower().endswith(FILE_SUFFIXES) or os.sep in spec or "/" in spec or os.path.exists(spec):
             return _load_file(Path(spec))
+        names = WORLDS.names()
+        close = difflib.get_close_matches(spec.strip().lower(), names, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ConfigError(
-            f"world: unknown preset {spec!r}; presets are {', '.join(WORLDS.names())} "
-            "(or give a path to a .yaml, .yml or .json file)"
+            f"world: unknown preset {show(spec)}{hint}; presets are {', '.join(names)} "
+            "(or give a path to a .yaml, .yml or .json file, or JSON text)"
         )
     if isinstance(spec, Mapping):
         return world_from_dict(spec)
@@ -84,6 +93,16 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
         "world: expected a preset name, a path to a .yaml/.yml/.json file, a dict or a World, "
         f"got {type(spec).__name__}"
     )
+
+
+def _json_text(text: str) -> Mapping[str, Any]:
+    """A world given as JSON text (``'{"bounds": ...}'``), as on the command line, within the file limits."""
+    if len(text) > documents.MAX_FILE_BYTES:
+        raise ConfigError(f"world: JSON text longer than {documents.MAX_FILE_BYTES} characters")
+    data = documents.parse(text, "json", "world: JSON text")
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"world: JSON text must hold an object with fields {', '.join(TOP_FIELDS)}")
+    return data
 
 
 def _load_file(path: Path) -> World:
