@@ -19,7 +19,10 @@ Two choices beyond the paper (``docs/shield.md`` has the measurements behind the
 
 from __future__ import annotations
 
+import difflib
+import inspect
 import math
+from dataclasses import fields
 
 import numpy as np
 
@@ -31,6 +34,7 @@ from shields.base import Decision, ShieldBase
 from shields.decision.block import DecisionBlock, hover_decision
 from shields.decision.config import DecisionConfig
 from shields.fastslam import FastSLAM
+from shields.fastslam.config import FastSLAMParams
 from shields.fastslam.floor_echo import FloorEchoFilter
 from shields.registry import register_shield
 
@@ -92,10 +96,24 @@ class FastSLAMShield(ShieldBase):
         self.last_grid = None
 
     def _make_slam(self, seed) -> FastSLAM:
-        try:
-            return FastSLAM(self.layout, seed=seed, **self._slam_args)
-        except TypeError as e:  # an unknown keyword
-            raise ConfigError(f"fastslam: {e}") from None
+        accepted = self.parameters()
+        unknown = sorted(set(self._slam_args) - set(accepted))
+        if unknown:  # named here with every parameter the shield takes, not only the filter's
+            close = difflib.get_close_matches(unknown[0], accepted, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(
+                f"{unknown[0]}: not a parameter of the {self.name!r} shield{hint}; "
+                f"accepted: {', '.join(accepted)}"
+            )
+        return FastSLAM(self.layout, seed=seed, **self._slam_args)
+
+    @classmethod
+    def parameters(cls) -> list[str]:
+        """Every keyword the shield takes: the decision block's, its own and FastSLAM's."""
+        own = [p for p in inspect.signature(cls).parameters if p not in ("layout", "config", "slam_params")]
+        slam = [p for p in inspect.signature(FastSLAM).parameters if p not in ("layout", "seed", "params")]
+        every = [*DecisionConfig.names(), *own, *slam, *(f.name for f in fields(FastSLAMParams))]
+        return list(dict.fromkeys(every))
 
     def seed(self, seed: int | None) -> None:
         """Reseed the filter for the next :meth:`reset` (the wrapper passes the env's reset seed).

@@ -13,6 +13,7 @@ of a learned pilot, so an edited world file or a new model is flown again.
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import json
 import math
@@ -178,12 +179,19 @@ def known_names(axis: str) -> tuple[str, ...]:
     raise ValueError(f"axis: expected pilots, shields, worlds or faults, got {axis!r}")
 
 
+def _did_you_mean(name: str, known: Sequence[str]) -> str:
+    close = difflib.get_close_matches(name.strip().lower(), list(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def _check_names(field: str, names: Sequence[str], known: Sequence[str]) -> None:
     for n in names:
         if not n:
             raise ConfigError(f"{field}: empty name in the list")
         if n not in known:
-            raise ConfigError(f"{field}: unknown name {n!r}; choose from {', '.join(known)}")
+            raise ConfigError(
+                f"{field}: unknown name {n!r}{_did_you_mean(n, known)}; choose from {', '.join(known)}"
+            )
 
 
 def headline_shields() -> list[str]:
@@ -222,7 +230,10 @@ def _check_worlds(worlds: Sequence[str]) -> None:
         if w in presets:
             continue
         if not Path(w).is_file():
-            raise ConfigError(f"worlds: {w!r} is neither a preset ({', '.join(presets)}) nor a world file")
+            raise ConfigError(
+                f"worlds: {w!r} is neither a preset{_did_you_mean(w, presets)} ({', '.join(presets)}) "
+                "nor a world file"
+            )
         try:
             from safeteleop_gym.worlds import load_world
         except ImportError:

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
+from matplotlib.text import Text  # noqa: E402
 
 from safeteleop_gym.worlds import load_world  # noqa: E402
 
@@ -219,6 +220,53 @@ def fig12(result, path) -> Path:
     return _save(fig, path)
 
 
+LABEL_Y_M = 2.3
+"""Height of the bottom of Fig. 13's labels, m."""
+
+
+def spread_labels(
+    centers, widths, gap: float = 0.0, bounds: tuple[float, float] | None = None
+) -> list[float]:
+    """Centres for labels of ``widths`` in one row, as near ``centers`` as they can be without
+    overlapping (``gap`` between neighbours) and, given ``bounds``, inside them; the order is kept,
+    so leader lines from each label to its point do not cross.
+
+    Overlapping labels are merged into clusters placed at the mean of their wishes (least squares),
+    until no two clusters overlap.
+    """
+    order = sorted(range(len(centers)), key=lambda i: centers[i])
+    clusters: list[list[int]] = []  # each a run of label indices, left to right
+
+    def layout(cluster: list[int]) -> tuple[float, list[float]]:
+        offsets, x = [], 0.0
+        for k, i in enumerate(cluster):
+            if k:
+                x += 0.5 * (widths[cluster[k - 1]] + widths[i]) + gap
+            offsets.append(x)
+        start = sum(centers[i] - o for i, o in zip(cluster, offsets, strict=True)) / len(cluster)
+        if bounds is not None:
+            lo = bounds[0] + 0.5 * widths[cluster[0]]
+            hi = bounds[1] - 0.5 * widths[cluster[-1]] - offsets[-1]
+            start = min(max(start, lo), max(lo, hi))
+        return start, offsets
+
+    def edges(cluster: list[int]) -> tuple[float, float]:
+        start, offsets = layout(cluster)
+        return start - 0.5 * widths[cluster[0]], start + offsets[-1] + 0.5 * widths[cluster[-1]]
+
+    for i in order:
+        clusters.append([i])
+        while len(clusters) > 1 and edges(clusters[-2])[1] + gap > edges(clusters[-1])[0]:
+            last = clusters.pop()
+            clusters[-1].extend(last)
+    out = [0.0] * len(centers)
+    for cluster in clusters:
+        start, offsets = layout(cluster)
+        for i, o in zip(cluster, offsets, strict=True):
+            out[i] = start + o
+    return out
+
+
 def fig13(result, path) -> Path:
     """Fig. 13 (Table I's set-up): the five poses seen from the side, with the front sonar's cone.
 
@@ -233,7 +281,8 @@ def fig13(result, path) -> Path:
     ax.axvspan(table1.WALL_X, table1.WALL_X + 0.3, color="0.3")
     ax.axhspan(1.0, 2.0, color="tab:blue", alpha=0.06, lw=0, label="flight layer (1 m cells)")
     half = np.radians(15.0)
-    for k, (row, est) in enumerate(zip(result.rows, result.estimates, strict=True)):
+    labels = []
+    for row, est in zip(result.rows, result.estimates, strict=True):
         x, z = row["x_m"], table1.HEIGHT
         pitch = np.radians(row["pitch_deg"])
         color = "tab:red" if row["decision"] == "Override" else "tab:green"
@@ -256,30 +305,42 @@ def fig13(result, path) -> Path:
             lw=3,
         )
         d = row["d_reactive"]
-        label = f"{row['position']}: {row['class']} {row['d_mapping']:.2f} m, {row['decision']}"
+        label = f"{row['position']}: {row['class']} {row['d_mapping']:.2f} m\n{row['decision']}"
         label += f"\nreactive {d:.1f} m" if d is not None else "\nreactive -"
-        y_text = 2.15 + 0.55 * (k % 2)
-        ax.annotate(
-            label,
-            (x, z + 0.1),
-            xytext=(x, y_text),
-            ha="center",
-            va="bottom",
-            fontsize=7,
-            color=color,
-            arrowprops={"arrowstyle": "-", "color": color, "lw": 0.5},
+        labels.append(
+            ax.annotate(
+                label,
+                (x, z + 0.1),
+                xytext=(x, LABEL_Y_M),
+                ha="center",
+                va="bottom",
+                fontsize=7,
+                color=color,
+                arrowprops={"arrowstyle": "-", "color": color, "lw": 0.5},
+            )
         )
         ax.plot(est[0], 0.35, "x", color="tab:blue", ms=4)
     ax.plot([], [], "x", color="tab:blue", label="best particle's x")
     ax.set(
         xlim=(0.0, 6.0),
-        ylim=(-0.3, 3.4),
+        ylim=(-0.3, LABEL_Y_M + 0.9),
         aspect="equal",
         xlabel="x (m)",
         ylabel="z (m)",
         title="Table I: the five poses, front sonar cones (green User, red Override)",
     )
     ax.legend(fontsize=7, loc="lower left")
+    # One row of labels above the poses, spread so that none overlaps another (poses 2 and 4 did).
+    fig.tight_layout()
+    fig.canvas.draw()  # lays out the axes box and the annotations the labels are measured in
+    renderer = fig.canvas.get_renderer()
+    to_data = ax.transData.inverted()
+    extents = [to_data.transform(Text.get_window_extent(t, renderer).get_points())[:, 0] for t in labels]
+    xs = spread_labels(
+        [t.xyann[0] for t in labels], [float(b - a) for a, b in extents], gap=0.15, bounds=(0.0, 6.0)
+    )
+    for text, x in zip(labels, xs, strict=True):
+        text.set_position((x, LABEL_Y_M))
     return _save(fig, path)
 
 

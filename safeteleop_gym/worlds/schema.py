@@ -77,7 +77,7 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
         if spec.lstrip().startswith("{"):
             return world_from_dict(_json_text(spec))
         if spec in WORLDS:
-            return world_from_dict(world_spec(spec), default_name=spec)
+            return world_from_dict(world_spec(spec), default_name=WORLDS.entry(spec).name)
         if spec.lower().endswith(FILE_SUFFIXES) or os.sep in spec or "/" in spec or os.path.exists(spec):
             return _load_file(Path(spec))
         names = WORLDS.names()

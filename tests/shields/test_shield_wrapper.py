@@ -22,9 +22,14 @@ LAYOUT = load_sensors("paper-sim")[0]
 CONTRACT = CONTRACT_KEYS
 
 
-def make_env(shield, **kwargs):
+def make_env(shield, nonfinite_action="raise", **kwargs):
     return gym.make(
-        safeteleop_gym.ENV_ID, world="paper-wall", task="free", shield=shield, shield_kwargs=kwargs or None
+        safeteleop_gym.ENV_ID,
+        world="paper-wall",
+        task="free",
+        shield=shield,
+        shield_kwargs=kwargs or None,
+        nonfinite_action=nonfinite_action,
     )
 
 
@@ -113,8 +118,8 @@ def test_gym_make_wraps_by_name_and_passes_the_env_scales():
         env.close()
 
 
-def test_non_finite_pilot_action_reaches_the_vehicle_as_hover():
-    env = make_env("fastslam", seed=0)
+def test_non_finite_pilot_action_reaches_the_vehicle_as_hover_when_asked():
+    env = make_env("fastslam", nonfinite_action="hover", seed=0)
     try:
         env.reset(seed=0)
         for _ in range(20):
@@ -234,7 +239,7 @@ def test_same_seed_same_decisions():
     assert not np.array_equal(first, run(shield_seed=4))
 
 
-def test_render_returns_the_live_view():
+def test_render_is_the_env_camera_and_the_live_view_its_own_call():
     env = gym.make(
         safeteleop_gym.ENV_ID,
         world="paper-wall",
@@ -247,8 +252,9 @@ def test_render_returns_the_live_view():
         env.reset(seed=0)
         for _ in range(10):
             env.step([1.0, 0.0, 0.0, 0.0])
-        image = env.render()
-        assert image.shape == (480, 480, 3) and image.dtype == np.uint8
+        np.testing.assert_array_equal(env.render(), env.unwrapped.render())
+        view = env.get_wrapper_attr("live_view")()
+        assert view.shape == (480, 480, 3) and view.dtype == np.uint8
         assert wrapper_of(env).live_view(size=200).shape == (200, 200, 3)
     finally:
         env.close()

@@ -16,6 +16,7 @@ from safeteleop_gym.errors import ActionError, ConfigError
 
 ENV_ID = "SafeTeleop/Quadrotor-v0"
 INFO_KEYS = {
+    "shield",  # the none shield's: gym.make gives every env one
     "collision",
     "success",
     "cost",
@@ -308,7 +309,7 @@ def test_out_of_range_actions_are_clipped(make):
         ({"dt": -0.05}, r"^dt: must be a positive number"),
         ({"max_speed": float("nan")}, r"^max_speed: must be a positive number"),
         ({"render_mode": "video"}, r"^render_mode"),
-        ({"shield_kwargs": {"k": 1}}, r"^shield_kwargs: given without a shield"),
+        ({"shield_kwargs": {"k": 1}}, r"^k: not a parameter of the 'none' shield"),
         (
             {"world": {"bounds": {"min": [0, 0, 0], "max": [5, 5, 5]}, "start": {"position": [1, 1, 1]}}},
             r"^task: 'goal' needs a world with a goal",
@@ -322,7 +323,7 @@ def test_bad_arguments_raise_config_errors(kwargs, message):
 
 def test_faults_none_and_shield_none_are_accepted(make):
     env = make(world="room", faults="none", shield="none")
-    assert env.unwrapped is not None and not hasattr(env, "shield")
+    assert env.get_wrapper_attr("shield").name == "none"
 
 
 def test_max_speed_scales_actions(make):

@@ -99,3 +99,41 @@ def test_true_pose_map_matches_ground_truth():
     centres = r.map_origin + (known + 0.5)
     reach = np.min(np.linalg.norm(centres[:, None, :] - r.positions[None, :, :2], axis=2), axis=1)
     assert reach.max() < 3.2 + 1.5
+
+
+def test_spread_labels_keeps_order_bounds_and_room():
+    from safeteleop_gym.reproduce.figures import spread_labels
+
+    # Fig. 13's case: poses 2 and 4 (and 3 between them) wanted overlapping places.
+    centers, widths = [0.75, 1.65, 2.1, 2.7, 3.85], [1.0, 1.0, 1.1, 1.0, 1.1]
+    xs = spread_labels(centers, widths, gap=0.1, bounds=(0.0, 6.0))
+    assert xs == sorted(xs)
+    for k in range(4):
+        assert xs[k + 1] - xs[k] >= 0.5 * (widths[k] + widths[k + 1]) + 0.1 - 1e-9
+    assert xs[0] - 0.5 * widths[0] >= 0.0 and xs[-1] + 0.5 * widths[-1] <= 6.0
+    # Apart already: left where they are.
+    assert spread_labels([0.0, 5.0], [1.0, 1.0], gap=0.1) == [0.0, 5.0]
+    # One overlapping pair moves symmetrically about its wishes.
+    assert spread_labels([1.0, 1.2], [1.0, 1.0]) == pytest.approx([0.6, 1.6])
+
+
+def test_fig13_labels_do_not_overlap(monkeypatch, tmp_path):
+    from matplotlib.text import Text
+
+    from safeteleop_gym.reproduce import figures
+
+    kept = {}
+
+    def keep(fig, path):
+        fig.tight_layout()
+        kept["fig"] = fig
+
+    monkeypatch.setattr(figures, "_save", keep)
+    figures.fig13(table1.run(seed=0), tmp_path / "fig13.png")
+    fig = kept["fig"]
+    renderer = fig.canvas.get_renderer()
+    boxes = [Text.get_window_extent(t, renderer) for t in fig.axes[0].texts]  # the text, not the leader
+    assert len(boxes) == 5
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1 :]:
+            assert not a.overlaps(b), (a, b)
