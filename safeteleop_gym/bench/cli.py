@@ -85,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + f"{100 * HEADLINE['ci_high_at_zero']:g} % at 0 collisions). Trust: --episode-fn and a "
         "learned pilot's .zip run code (an SB3 model is unpickled); give only ones you trust."
     )
-    parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(known_names("pilots")) + ")")
+    parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(benchmarkable_pilots()) + ")")
     parser.add_argument("--shields", help="comma list of shields (" + ",".join(known_names("shields")) + ")")
     parser.add_argument(
         "--worlds",
@@ -184,6 +184,11 @@ def _did_you_mean(name: str, known: Sequence[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def benchmarkable_pilots() -> tuple[str, ...]:
+    """The registered pilots a benchmark can fly (not ``keyboard``: it needs a person)."""
+    return tuple(p for p in known_names("pilots") if p not in NOT_BENCHMARKABLE)
+
+
 def _check_names(field: str, names: Sequence[str], known: Sequence[str]) -> None:
     for n in names:
         if not n:
@@ -270,14 +275,20 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     shields = _split(args.shields, headline_shields())
     worlds = _split(args.worlds, HEADLINE["worlds"])
     faults = _split(args.faults, HEADLINE["faults"])
-    _check_names("pilots", pilots, known_names("pilots"))
     for p in pilots:
         if p in NOT_BENCHMARKABLE:
             raise ConfigError(f"pilots: {p!r} cannot be benchmarked: {NOT_BENCHMARKABLE[p]}")
+    _check_names("pilots", pilots, benchmarkable_pilots())
     _check_names("shields", shields, known_names("shields"))
     _check_worlds(worlds)
     _check_names("faults", faults, known_names("faults"))
-    _check_counts(args)
+    if args.out is not None and not args.out.strip():
+        raise ConfigError("out: an empty directory name; give a directory (default runs/bench)")
+    if args.episode_timeout is not None and (args.workers == 0 or args.ray is not None):
+        raise ConfigError(
+            "episode-timeout: only local worker processes can abandon an episode "
+            f"({'--ray' if args.ray is not None else '--workers 0'} cannot); use --workers 1 or more"
+        )
     if args.episode_fn is None:  # a real run: learned pilots need their shipped models
         for p in [p for p in pilots if p in LEARNED]:
             reason = _pilot_available(p)

@@ -15,7 +15,7 @@ from safeteleop_gym.action_scales import ActionScales, check_action
 from safeteleop_gym.backends.base import GroundTruth, VehicleBackend
 from safeteleop_gym.backends.pybullet_world import has_display
 from safeteleop_gym.backends.registry import backend_names, make_backend
-from safeteleop_gym.envs.observation import ObservationLayout
+from safeteleop_gym.envs.observation import GOAL_LIMIT, ObservationLayout
 from safeteleop_gym.envs.tasks import StepOutcome, make_task
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.faults import FaultConfig, FaultInjector, resolve_faults
@@ -82,7 +82,9 @@ class QuadrotorEnv(gym.Env):
     * ``attitude``: IMU roll, pitch, yaw (positive pitch: nose down, as when accelerating forward).
     * ``velocity``: velocity estimate in the world frame (optical flow, ``multiranger``); 0
       where the sensors give none (``paper-sim``, ``paper-real``).
-    * ``goal``: goal position minus vehicle position, world frame; zeros for ``task="free"``.
+    * ``goal``: goal position minus vehicle position, world frame, each component clipped to
+      +-100 m (a goal farther along an axis reads 100 m there; the env warns once when its world
+      allows that); zeros for ``task="free"``.
     * ``last_action``: the previous action after clipping; zeros after reset.
 
     The sonars of ``paper-sim`` are, in order: front, left, back, right (30 deg cones, 5 m),
@@ -250,6 +252,7 @@ class QuadrotorEnv(gym.Env):
             raise
         self._last_action = np.zeros(4)
         self._closed = False
+        self._goal_warned = False
 
     def _connect(self, template: World) -> None:
         """Check the backend against the env's arguments and derive the spaces from it."""
@@ -290,6 +293,7 @@ class QuadrotorEnv(gym.Env):
         frame = self._faults.reset(frame, self.np_random)
         truth = self.backend.ground_truth()
         self.task.reset(self.world, truth if truth is not None else _unknown_truth())
+        self._warn_if_goal_clipped()
         self._last_action = np.zeros(4)
         outcome = StepOutcome(reward=0.0, terminated=False, success=False, progress=0.0)
         obs, info = self._observe(frame, truth, outcome)
@@ -344,6 +348,21 @@ class QuadrotorEnv(gym.Env):
     def world_seed(self) -> int | None:
         """The seed the current episode's procedural world was drawn from (None: a fixed world)."""
         return self.backend.world_seed
+
+    def _warn_if_goal_clipped(self) -> None:
+        """Say once if this world's goal can lie beyond the observation's ``goal`` bound (+-100 m)."""
+        goal = self.task.goal
+        if goal is None or self._goal_warned:
+            return
+        world = self.world
+        reach = np.maximum(np.abs(goal - world.bounds_min), np.abs(world.bounds_max - goal))
+        if np.any(reach > GOAL_LIMIT):
+            self._goal_warned = True
+            gym.logger.warn(
+                f"world {world.name!r}: the goal can be up to {reach.max():.0f} m away along an axis, but "
+                f"the observation's goal entry is clipped to +-{GOAL_LIMIT:g} m per axis; farther away, "
+                "a pilot sees only the direction (info['goal'] - info['position'] is exact)"
+            )
 
     def _check_link(self) -> bool:
         """Whether the backend lost its link; then a hold is commanded and the episode truncated.
