@@ -9,6 +9,10 @@ A learned pilot's target is called as ``target(model_path, **kw)`` and returns a
 :class:`~agents.base.Pilot`; until its model file exists (or ``model_path=`` names one),
 :func:`make_pilot` raises :class:`ModelNotShipped`. :func:`resolve_pilot` is the one place a
 name becomes a factory.
+
+Besides registered names, :func:`make_pilot` takes ``"package.module:Name"`` (a pilot class or
+factory of the user's own, imported then) and the path of a Stable-Baselines3 ``.zip`` (a model
+``safeteleop train`` wrote, loaded by :func:`agents.learned.load_pilot`).
 """
 
 from __future__ import annotations
@@ -93,6 +97,21 @@ def _spec(key: str) -> PilotSpec:
     return PilotSpec(e.name, e.target, e.summary, e.meta.get("model_file"))
 
 
+def is_model_path(name: str) -> bool:
+    """Whether ``name`` names a saved SB3 model (a path ending in ``.zip``) rather than a pilot."""
+    return isinstance(name, str) and name.strip().lower().endswith(".zip")
+
+
+def _model_pilot(path: Path, kw: dict[str, Any]) -> Pilot:
+    from agents.learned import load_pilot
+
+    if not path.is_file():
+        raise ConfigError(f"pilot: no model file {path} (a .zip written by `safeteleop train`)")
+    spec = PilotSpec(path.name, load_pilot, "a saved model")
+    _check_kwargs(spec, load_pilot, kw, skip=1)
+    return load_pilot(path, **kw)
+
+
 def pilot_spec(name: str) -> PilotSpec:
     """The :class:`PilotSpec` of ``name`` (case and ``_``/``-`` insensitive).
 
@@ -135,6 +154,8 @@ def _check_kwargs(spec: PilotSpec, factory: Callable[..., Any], kw: dict[str, An
 def make_pilot(name: str, **kw: Any) -> Pilot:
     """Build the pilot called ``name`` with keyword arguments ``kw``.
 
+    ``name`` is a registered name, ``"package.module:Name"`` of a pilot class or factory, or the
+    path of an SB3 ``.zip`` (loaded with :func:`agents.learned.load_pilot`, which takes ``kw``).
     Every built-in pilot takes ``seed`` (int or None); see each class for the rest
     (:mod:`agents.pilots`). Learned pilots also take ``model_path`` to load a model other than
     the shipped one.
@@ -155,6 +176,8 @@ def make_pilot(name: str, **kw: Any) -> Pilot:
     >>> pilot.act(np.zeros(26, np.float32), {})
     array([0. , 0.5, 0. , 0. ], dtype=float32)
     """
+    if is_model_path(name):
+        return _model_pilot(Path(name.strip()).expanduser(), kw)
     spec = pilot_spec(name)
     if not spec.learned:
         factory = resolve_pilot(spec.name)

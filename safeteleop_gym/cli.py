@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -98,8 +99,14 @@ SHARED_NAMES: dict[str, Callable[[str], None]] = {
 """Arguments many subcommands take, each checked (before the subcommand runs) as the API checks it."""
 
 
+LIST_COMMANDS = ("bench",)
+"""Subcommands whose flags of these names are comma lists, checked item by item by the subcommand."""
+
+
 def check_shared_names(args: argparse.Namespace) -> None:
     """Raise ConfigError (naming the field, as the API does) for a bad name in :data:`SHARED_NAMES`."""
+    if getattr(args, "command", None) in LIST_COMMANDS:
+        return
     for name, check in SHARED_NAMES.items():
         value = getattr(args, name, None)
         if isinstance(value, str):
@@ -138,6 +145,10 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run ``safeteleop`` with ``argv``; the exit code (2 for bad input, see the module docstring)."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    # A user's 'package.module:Name' (bench --shields/--pilots, --shield) is found from the
+    # current directory, as with `python -m`; appended, so it cannot shadow an installed package.
+    if os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())
     args = build_parser(argv).parse_args(argv)
     prog = " ".join(["safeteleop", args.command, *([args.target] if args.command == "perf" else [])])
     try:

@@ -9,7 +9,10 @@ Built-in parts register themselves in the module that defines them
 (``register_shield("px4", PX4Shield)`` at the bottom of ``shields/px4.py``). A registry knows the
 packages that hold built-in parts and imports each of their public modules the first time it is
 asked for a name, so adding a part is writing its module; nothing else lists it. Code outside the
-project registers its own parts the same way, before asking for them by name.
+project registers its own parts the same way, before asking for them by name, or names them by
+``"package.module:Name"`` wherever a registered name is taken (``make_shield``, ``make_pilot``,
+``gym.make(shield=...)``, ``safeteleop bench --shields/--pilots``): a name with a ``:`` that is not
+registered is imported as a target.
 
 :meth:`Registry.resolve` is the one place a name becomes a factory; error messages, ``--help``
 texts and the benchmark's checks all read :meth:`Registry.names`.
@@ -41,6 +44,43 @@ def load_target(target: str) -> Any:
     obj: Any = importlib.import_module(module_name)
     for part in attribute.split("."):
         obj = getattr(obj, part)
+    return obj
+
+
+def is_target(name: str) -> bool:
+    """Whether ``name`` has the form ``"package.module:Name"`` (one ``:``, text on both sides)."""
+    return isinstance(name, str) and name.count(":") == 1 and all(p.strip() for p in name.split(":"))
+
+
+def import_target(target: str, path: str) -> Callable[..., Any]:
+    """:func:`load_target` for a user's ``"package.module:Name"``, with one-line errors.
+
+    Raises
+    ------
+    ConfigError
+        ``target`` is malformed, its module cannot be found, it lacks the attribute, or the
+        attribute is not callable (the message starts with ``path``). Errors raised *inside* the
+        user's module while it imports propagate unchanged: they are the user's to read.
+    """
+    target = target.strip()
+    if not is_target(target):
+        raise ConfigError(f"{path}: {target!r}: expected 'package.module:Name'")
+    module_name, _, attribute = target.partition(":")
+    try:
+        obj = load_target(target)
+    except ModuleNotFoundError as e:
+        if e.name is None or not module_name.startswith(e.name):
+            raise
+        raise ConfigError(
+            f"{path}: {target!r}: no module named {e.name!r} (install it, or run from the directory "
+            "that holds it, or add that directory to PYTHONPATH)"
+        ) from None
+    except AttributeError:
+        raise ConfigError(
+            f"{path}: {target!r}: module {module_name!r} has no attribute {attribute!r}"
+        ) from None
+    if not callable(obj):
+        raise ConfigError(f"{path}: {target!r} is a {type(obj).__name__}, not a class or function")
     return obj
 
 
@@ -174,6 +214,9 @@ class Registry:
     def entry(self, name: str, field_path: str | None = None) -> Entry:
         """The :class:`Entry` of ``name``.
 
+        A name that is not registered but reads ``"package.module:Name"`` is imported
+        (:func:`import_target`) and returned as an unregistered entry of that name.
+
         Raises
         ------
         ConfigError
@@ -185,11 +228,16 @@ class Registry:
         if not isinstance(name, str):
             raise ConfigError(f"{path}: a {self.kind} name must be a string, got {type(name).__name__}")
         key = _key(name)
+        if key not in self._entries and is_target(name):
+            factory = import_target(name, path)
+            doc = (factory.__doc__ or "").strip()
+            return Entry(name.strip(), factory, doc.splitlines()[0] if doc else "")
         if key not in self._entries:
             close = difflib.get_close_matches(key, list(self._entries), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(
-                f"{path}: unknown {self.kind} {name!r}{hint}; known: {', '.join(self._entries)}"
+                f"{path}: unknown {self.kind} {name!r}{hint}; known: {', '.join(self._entries)} "
+                "(or 'package.module:Name')"
             )
         return self._entries[key]
 

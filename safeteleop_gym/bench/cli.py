@@ -8,6 +8,13 @@ as episodes finish), ``summary.csv``, ``summary.md``, ``collision_rate.png``,
 line per invocation: how many episodes, how long). A rerun into the same ``--out`` flies only the
 episodes that are missing; episodes are keyed by the content of the world they fly and the model
 of a learned pilot, so an edited world file or a new model is flown again.
+
+Your own parts: ``--shields`` and ``--pilots`` take, besides registered names,
+``package.module:Name`` (a shield factory ``(layout, **params) -> Shield``, a pilot class or
+factory; found from the current directory too), and ``--pilots`` the path of a ``.zip`` written by
+``safeteleop train``. ``--shield-kwargs``/``--pilot-kwargs`` give parameters as JSON: one object
+for every shield (pilot) of the run, or one object per name (``{"fastslam": {"margin": 1.5}}``).
+Parameters are part of an episode's key, so a rerun with other parameters flies again.
 """
 
 from __future__ import annotations
@@ -33,10 +40,12 @@ from safeteleop_gym.bench.store import EpisodeStore, trusted_rows
 from safeteleop_gym.bench.summary import (
     episodes_for_bound,
     family_table,
+    pilot_table,
     summarize,
     write_csv,
     write_markdown,
 )
+from safeteleop_gym.cli import json_object
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 from safeteleop_gym.validation import show
 from safeteleop_gym.worlds.families import FAMILIES
@@ -85,8 +94,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + f"{100 * HEADLINE['ci_high_at_zero']:g} % at 0 collisions). Trust: --episode-fn and a "
         "learned pilot's .zip run code (an SB3 model is unpickled); give only ones you trust."
     )
-    parser.add_argument("--pilots", help="comma list of pilots (" + ",".join(benchmarkable_pilots()) + ")")
-    parser.add_argument("--shields", help="comma list of shields (" + ",".join(known_names("shields")) + ")")
+    parser.add_argument(
+        "--pilots",
+        help="comma list of pilots ("
+        + ",".join(benchmarkable_pilots())
+        + ", package.module:Name, or a .zip from `safeteleop train`)",
+    )
+    parser.add_argument(
+        "--shields",
+        help="comma list of shields (" + ",".join(known_names("shields")) + ", or package.module:Name)",
+    )
+    parser.add_argument(
+        "--shield-kwargs",
+        type=json_object,
+        metavar="JSON",
+        help='shield parameters: {"margin": 1.5} for every shield, or {"fastslam": {"margin": 1.5}} by name',
+    )
+    parser.add_argument(
+        "--pilot-kwargs",
+        type=json_object,
+        metavar="JSON",
+        help='pilot parameters: {"speed": 0.5} for every pilot, or {"straight": {"speed": 0.5}} by name',
+    )
     parser.add_argument(
         "--worlds",
         help="comma list of world presets or world files (" + ",".join(known_names("worlds")) + ")",
@@ -199,6 +228,84 @@ def _check_names(field: str, names: Sequence[str], known: Sequence[str]) -> None
             )
 
 
+def _canonical(names: Sequence[str], known: Sequence[str]) -> list[str]:
+    """Registered names as registered (``Straight`` -> ``straight``); other names unchanged."""
+    keys = {k.lower().replace("_", "-"): k for k in known}
+    return [keys.get(n.lower().replace("_", "-"), n) for n in names]
+
+
+def _check_shields(shields: Sequence[str]) -> None:
+    from safeteleop_gym.registry import import_target, is_target
+
+    known = known_names("shields")
+    for s in shields:
+        if is_target(s) and s not in known:
+            import_target(s, "shields")
+        else:
+            _check_names("shields", [s], known)
+
+
+def _check_pilots(pilots: Sequence[str]) -> None:
+    from agents.registry import is_model_path
+    from safeteleop_gym.registry import import_target, is_target
+
+    for p in pilots:
+        if p in NOT_BENCHMARKABLE:
+            raise ConfigError(f"pilots: {p!r} cannot be benchmarked: {NOT_BENCHMARKABLE[p]}")
+        if is_model_path(p):
+            if not Path(p).expanduser().is_file():
+                raise ConfigError(f"pilots: no model file {p!r} (a .zip written by `safeteleop train`)")
+        elif is_target(p) and p not in known_names("pilots"):
+            import_target(p, "pilots")
+        else:
+            _check_names("pilots", [p], benchmarkable_pilots())
+
+
+def per_name_kwargs(field: str, given: dict | None, names: Sequence[str]) -> dict[str, str]:
+    """``--shield-kwargs``/``--pilot-kwargs`` as canonical JSON text per name of the axis.
+
+    ``given`` is one object for every name (but ``none``), or an object of objects keyed by names
+    of the axis. Canonical (sorted keys, no spaces) so that the same parameters key the same
+    episodes however they were typed; ``""`` for no parameters.
+    """
+    if not given:
+        return dict.fromkeys(names, "")
+    by_name = all(k in names and isinstance(v, dict) for k, v in given.items())
+    out = {}
+    for n in names:
+        kw = given.get(n, {}) if by_name else ({} if n == "none" else given)
+        text = json.dumps(kw, sort_keys=True, separators=(",", ":")) if kw else ""
+        if "|" in text:
+            raise ConfigError(f"{field}: parameters may not contain '|' (it separates key fields)")
+        out[n] = text
+    if not any(out.values()):
+        raise ConfigError(f"{field}: no name of the run takes these parameters ({', '.join(names)})")
+    return out
+
+
+def _check_kwargs(pilots: Sequence[str], shields: Sequence[str], pilot_kw: dict, shield_kw: dict) -> None:
+    """Build each pilot and look up each shield's parameters with its JSON, before any episode."""
+    from agents import make_pilot
+    from shields.registry import shield_parameters
+
+    for p in pilots:
+        if pilot_kw[p]:
+            try:
+                make_pilot(p, **json.loads(pilot_kw[p]))
+            except TypeError as e:
+                raise ConfigError(f"pilot-kwargs: {p}: {e}") from None
+    for s in shields:
+        if shield_kw[s]:
+            accepted = shield_parameters(s)
+            for k in json.loads(shield_kw[s]):
+                if accepted and k not in accepted:
+                    hint = _did_you_mean(k, accepted)
+                    raise ConfigError(
+                        f"shield-kwargs: {k!r} is not a parameter of shield {s!r}{hint}; "
+                        f"it takes {', '.join(accepted)}"
+                    )
+
+
 def headline_shields() -> list[str]:
     """The headline's shields that are registered here (the improved one may not be, yet)."""
     known = known_names("shields")
@@ -249,6 +356,29 @@ def _check_worlds(worlds: Sequence[str]) -> None:
             raise ConfigError(f"worlds: {w}: {e}") from e
 
 
+def _model_notes(pilots: Sequence[str]) -> list[str]:
+    """For a pilot given as a ``.zip``: its model card and training command, when beside it."""
+    from agents.registry import is_model_path
+
+    notes = []
+    for p in pilots:
+        if not is_model_path(p):
+            continue
+        model = Path(p).expanduser()
+        card, record = model.with_suffix(".md"), model.with_suffix(".json")
+        text = f"pilot {p}: model SHA-256 {identity.file_sha256(model)[:12]}"
+        if card.is_file():
+            text += f", model card {card}"
+        try:
+            command = json.loads(record.read_text(encoding="utf-8")).get("command")
+        except (OSError, ValueError, AttributeError):
+            command = None
+        if command:
+            text += f", trained by `{command}`"
+        notes.append(text)
+    return notes
+
+
 def _pilot_available(name: str) -> str | None:
     """None if the pilot can be built here, else the reason it cannot."""
     try:
@@ -275,11 +405,12 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     shields = _split(args.shields, headline_shields())
     worlds = _split(args.worlds, HEADLINE["worlds"])
     faults = _split(args.faults, HEADLINE["faults"])
-    for p in pilots:
-        if p in NOT_BENCHMARKABLE:
-            raise ConfigError(f"pilots: {p!r} cannot be benchmarked: {NOT_BENCHMARKABLE[p]}")
-    _check_names("pilots", pilots, benchmarkable_pilots())
-    _check_names("shields", shields, known_names("shields"))
+    pilots = _canonical(pilots, known_names("pilots"))
+    shields = _canonical(shields, known_names("shields"))
+    worlds = _canonical(worlds, known_names("worlds"))
+    faults = _canonical(faults, known_names("faults"))
+    _check_pilots(pilots)
+    _check_shields(shields)
     _check_worlds(worlds)
     _check_names("faults", faults, known_names("faults"))
     if args.out is not None and not args.out.strip():
@@ -298,6 +429,14 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
                 raise ConfigError(f"pilots: {p!r} is not available here ({reason})")
             pilots.remove(p)
             notes.append(f"pilot {p} skipped ({reason})")
+    pilot_kw = per_name_kwargs("pilot-kwargs", args.pilot_kwargs, pilots)
+    shield_kw = per_name_kwargs("shield-kwargs", args.shield_kwargs, shields)
+    if shield_kw.get("none"):
+        raise ConfigError("shield-kwargs: the none shield takes no parameters")
+    _check_kwargs(pilots, shields, pilot_kw, shield_kw)
+    notes += _model_notes(pilots)
+    notes += [f"pilot {p} with {kw}" for p, kw in pilot_kw.items() if kw]
+    notes += [f"shield {s} with {kw}" for s, kw in shield_kw.items() if kw]
     episodes = args.episodes
     if episodes is None:
         episodes = headline_episodes(len(pilots) * len(worlds)) if headline else DEFAULT_EPISODES
@@ -321,6 +460,8 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
         split=split,
         world_key=_world_keys(split),
         pilot_sha256=identity.pilot_sha256,
+        pilot_kwargs=pilot_kw,
+        shield_kwargs=shield_kw,
     )
     out = Path(args.out or ("runs/headline" if headline else "runs/bench"))
     order = {"pilot": pilots, "shield": shields, "world": worlds, "faults": faults}
@@ -572,6 +713,8 @@ def run(args: argparse.Namespace) -> int:
     if rows:
         print("\nCollision rate in % [Wilson 95 %] by world, every pilot pooled:\n")
         print("\n".join(family_table(rows, order)))
+        print("\nCollision rate in % [Wilson 95 %] by pilot, every world pooled:\n")
+        print("\n".join(pilot_table(rows, order)))
     n_err = sum(bool(r.get("error")) for r in rows)
     if n_err:
         first = next(r for r in rows if r.get("error"))

@@ -14,6 +14,7 @@ Row fields (one JSON object per episode in ``episodes.jsonl``):
 ``world_key``          content hash of the concrete world flown (null: identified by name)
 ``world_seed``         the seed the procedural world was drawn from; null for a fixed world
 ``pilot_sha256``       SHA-256 of a learned pilot's model file; null for a scripted pilot
+``pilot_kwargs``       the pilot's parameters, canonical JSON (``""``: none); ``shield_kwargs`` the shield's
 ``code_version``       the code that flew it (added by ``safeteleop bench``; see ``bench.identity``)
 ``max_time_s``, ``dt`` episode time limit and control period, s
 ``collision``          bool: the hull touched an obstacle at least once (``info["collision"]``)
@@ -40,6 +41,7 @@ Row fields (one JSON object per episode in ``episodes.jsonl``):
 from __future__ import annotations
 
 import atexit
+import json
 import math
 import time
 import traceback
@@ -213,6 +215,7 @@ def env_kwargs(spec: EpisodeSpec) -> dict[str, Any]:
         "task": "goal",
         "shield": None if spec.shield == "none" else spec.shield,
         "time_limit": spec.max_time_s,
+        **({"shield_kwargs": json.loads(spec.shield_kwargs)} if spec.shield_kwargs else {}),
         "split": spec.split,
     }
     if spec.faults != "none":
@@ -231,17 +234,17 @@ def make_env(spec: EpisodeSpec):
     return gym.make(ENV_ID, **env_kwargs(spec))
 
 
-def make_pilot(name: str):
-    """A fresh pilot by name."""
+def make_pilot(name: str, kwargs: str = ""):
+    """A fresh pilot by name, with its parameters as JSON text (:attr:`EpisodeSpec.pilot_kwargs`)."""
     import agents
 
-    return agents.make_pilot(name)
+    return agents.make_pilot(name, **(json.loads(kwargs) if kwargs else {}))
 
 
 def _env_for(spec: EpisodeSpec, reuse: bool):
     if not reuse:
         return make_env(spec)
-    key = (spec.world, spec.shield, spec.faults, spec.max_steps, spec.dt, spec.split)
+    key = (spec.world, spec.shield, spec.shield_kwargs, spec.faults, spec.max_steps, spec.dt, spec.split)
     if key in _envs:
         _envs.move_to_end(key)
         return _envs[key]
@@ -251,12 +254,13 @@ def _env_for(spec: EpisodeSpec, reuse: bool):
     return env
 
 
-def _pilot_for(name: str, reuse: bool):
+def _pilot_for(spec: EpisodeSpec, reuse: bool):
     if not reuse:
-        return make_pilot(name)
-    if name not in _pilots:
-        _pilots[name] = make_pilot(name)
-    return _pilots[name]
+        return make_pilot(spec.pilot, spec.pilot_kwargs)
+    key = spec.pilot + spec.pilot_kwargs
+    if key not in _pilots:
+        _pilots[key] = make_pilot(spec.pilot, spec.pilot_kwargs)
+    return _pilots[key]
 
 
 def _close(env) -> None:
@@ -300,6 +304,8 @@ def _spec_fields(spec: EpisodeSpec) -> dict[str, Any]:
         "world_key": spec.world_key,
         "world_seed": None,
         "pilot_sha256": spec.pilot_sha256,
+        "pilot_kwargs": spec.pilot_kwargs,
+        "shield_kwargs": spec.shield_kwargs,
         "max_time_s": spec.max_time_s,
         "dt": spec.dt,
     }
@@ -386,12 +392,12 @@ def run_episode(
         reuse = False
     try:
         env = env_factory(spec) if env_factory is not None else _env_for(spec, reuse)
-        pilot = pilot_factory(spec.pilot) if pilot_factory is not None else _pilot_for(spec.pilot, reuse)
+        pilot = pilot_factory(spec.pilot) if pilot_factory is not None else _pilot_for(spec, reuse)
         metrics = fly(env, pilot, spec)
     except Exception as e:  # noqa: BLE001  (every failure becomes a row; the sweep goes on)
         if env is not None:
             _drop_cached(env)
-        _pilots.pop(spec.pilot, None)
+        _pilots.pop(spec.pilot + spec.pilot_kwargs, None)
         row = error_row(spec, e, _traceback_summary(e), time.perf_counter() - t0)
         row["cpu_time_s"] = time.process_time() - cpu0
         return row
@@ -418,7 +424,7 @@ def trace_episode(spec: EpisodeSpec) -> tuple[dict[str, Any], dict[str, Any]]:
     env = make_env(spec)
     try:
         trace: dict[str, Any] = {}
-        row = fly(env, make_pilot(spec.pilot), spec, trace)
+        row = fly(env, make_pilot(spec.pilot, spec.pilot_kwargs), spec, trace)
         trace["positions"] = np.array(trace["positions"], dtype=np.float64).reshape(-1, 3)
         trace["world"] = env.unwrapped.world
         grid = shield_map(env)

@@ -41,11 +41,12 @@ def file_sha256(path: str | Path) -> str:
 
 
 def pilot_sha256(name: str) -> str | None:
-    """SHA-256 of a learned pilot's shipped model (the ``.zip``); None for a scripted pilot."""
+    """SHA-256 of a learned pilot's model (the shipped ``.zip``, or the ``.zip`` given as the
+    pilot); None for a scripted pilot."""
     try:
-        from agents.registry import pilot_spec
+        from agents.registry import is_model_path, pilot_spec
 
-        path = pilot_spec(name).model_path()
+        path = Path(name).expanduser() if is_model_path(name) else pilot_spec(name).model_path()
     except Exception:  # noqa: BLE001  (an unknown or custom pilot has no model file to hash)
         return None
     return file_sha256(path) if path is not None and path.is_file() else None

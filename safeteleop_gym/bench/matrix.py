@@ -14,7 +14,7 @@ of the ``test`` split flies world seed ``1 000 000 + i`` of a procedural world.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 
 from safeteleop_gym.action_scales import DEFAULT_DT
@@ -44,6 +44,9 @@ class EpisodeSpec:
         Content hash of the concrete world the episode flies; None: identify it by its name.
     pilot_sha256 : str or None
         SHA-256 of a learned pilot's model file; None for a scripted pilot.
+    pilot_kwargs, shield_kwargs : str
+        The pilot's and the shield's parameters as canonical JSON (sorted keys, no spaces; ``""``:
+        none), as ``safeteleop bench --pilot-kwargs/--shield-kwargs`` gives them.
     """
 
     pilot: str
@@ -56,6 +59,8 @@ class EpisodeSpec:
     split: str = "test"
     world_key: str | None = None
     pilot_sha256: str | None = None
+    pilot_kwargs: str = ""
+    shield_kwargs: str = ""
 
     def __post_init__(self) -> None:
         for name in ("pilot", "shield", "world", "faults"):
@@ -70,6 +75,10 @@ class EpisodeSpec:
             raise ConfigError(f"dt: expected a positive control period in s, got {self.dt!r}")
         if self.split not in SPLITS:
             raise ConfigError(f"split: expected one of {', '.join(SPLITS)}, got {self.split!r}")
+        for name in ("pilot_kwargs", "shield_kwargs"):
+            text = getattr(self, name)
+            if not isinstance(text, str) or "|" in text or (text and not text.startswith("{")):
+                raise ConfigError(f"{name}: expected JSON text of an object without '|', got {text!r}")
 
     @property
     def cell(self) -> tuple[str, str, str, str]:
@@ -81,11 +90,12 @@ class EpisodeSpec:
         """Stable identity of the episode: ``pilot|shield|world|faults|seed``.
 
         ``pilot`` is ``name@<first 12 hex of the model's SHA-256>`` for a learned pilot, ``world``
-        the world's content hash when known (:attr:`world_key`).
+        the world's content hash when known (:attr:`world_key`); parameters follow their name as
+        JSON (``fastslam{"margin":1.5}``).
         """
         return episode_key(
-            pilot_id(self.pilot, self.pilot_sha256),
-            self.shield,
+            pilot_id(self.pilot + self.pilot_kwargs, self.pilot_sha256),
+            self.shield + self.shield_kwargs,
             self.world_key or self.world,
             self.faults,
             self.seed,
@@ -115,8 +125,8 @@ def row_key(row: dict) -> str:
     if "key" in row:
         return str(row["key"])
     return episode_key(
-        pilot_id(row["pilot"], row.get("pilot_sha256")),
-        row["shield"],
+        pilot_id(row["pilot"] + (row.get("pilot_kwargs") or ""), row.get("pilot_sha256")),
+        row["shield"] + (row.get("shield_kwargs") or ""),
         row.get("world_key") or row["world"],
         row.get("faults", "none"),
         row["seed"],
@@ -149,6 +159,8 @@ def build_matrix(
     split: str = "test",
     world_key: Callable[[str, int], str | None] | None = None,
     pilot_sha256: Callable[[str], str | None] | None = None,
+    pilot_kwargs: Mapping[str, str] | None = None,
+    shield_kwargs: Mapping[str, str] | None = None,
 ) -> list[EpisodeSpec]:
     """Every episode of a matrix, grouped by environment configuration.
 
@@ -175,6 +187,9 @@ def build_matrix(
         (:func:`safeteleop_gym.bench.identity.world_key`); without it episodes are keyed by name.
     pilot_sha256 : callable, optional
         ``pilot_sha256(pilot)``: its model's hash (:func:`safeteleop_gym.bench.identity.pilot_sha256`).
+    pilot_kwargs, shield_kwargs : mappings, optional
+        Name -> parameters as canonical JSON (:attr:`EpisodeSpec.pilot_kwargs`); a name not in
+        the mapping has none.
     """
     if int(episodes) != episodes or episodes < 1:
         raise ConfigError(f"episodes: expected a positive integer, got {episodes!r}")
@@ -201,6 +216,8 @@ def build_matrix(
             split=split,
             world_key=worlds_keys[w, seed],
             pilot_sha256=hashes[p],
+            pilot_kwargs=(pilot_kwargs or {}).get(p, ""),
+            shield_kwargs=(shield_kwargs or {}).get(s, ""),
         )
         for w, f, s, p in itertools.product(*axes)
         for seed in seeds

@@ -232,6 +232,24 @@ def family_table(rows: Sequence[Mapping], order: Mapping[str, Sequence[str]] | N
     return _table([*head, f"all (n={n_all})"], lines, right_from=len(head) - len(worlds))
 
 
+def pilot_table(rows: Sequence[Mapping], order: Mapping[str, Sequence[str]] | None = None) -> list[str]:
+    """Markdown lines: collision rate in % [Wilson 95 %] per pilot (rows) and shield (columns),
+    every world pooled; ``n`` episodes per entry in the pilot column."""
+    cells = summarize(rows, order, by=("pilot", "shield", "faults"))
+    shields = list(dict.fromkeys(c["shield"] for c in cells))
+    many_faults = len({c["faults"] for c in cells}) > 1
+    by_pilot: dict[tuple[str, str], dict[str, Mapping]] = {}
+    for c in cells:
+        by_pilot.setdefault((c["pilot"], c["faults"]), {})[c["shield"]] = c
+    lines = []
+    for (pilot, faults), here in by_pilot.items():
+        n = max(c["n"] for c in here.values())
+        label = [f"{pilot} (n={n})", *([faults] if many_faults else [])]
+        lines.append([*label, *(_rate(here[s]) if s in here else "" for s in shields)])
+    head = ["pilot", *(["faults"] if many_faults else [])]
+    return _table([*head, *shields], lines, right_from=len(head))
+
+
 def pooled_table(rows: Sequence[Mapping], order: Mapping[str, Sequence[str]] | None = None) -> list[str]:
     """Markdown lines: per shield over every world and pilot, the collision and success rates with
     their intervals, mean speed, time to goal and how often the shield intervened."""

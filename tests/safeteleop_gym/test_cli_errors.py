@@ -16,6 +16,9 @@ TYPOS = [
     (["bench", "--pilots", "strait", "--no-progress"], "did you mean 'straight'"),
     (["bench", "--shields", "fastslm", "--no-progress"], "did you mean 'fastslam'"),
     (["bench", "--episodes", "many"], "argument --episodes: invalid int value: 'many'"),
+    (["bench", "--faults", "none,harshh", "--no-progress"], "did you mean 'harsh'"),
+    (["bench", "--shields", "my_shieldd:Slow", "--no-progress"], "no module named 'my_shieldd'"),
+    (["bench", "--shield-kwargs", "{margin: 1}"], "argument --shield-kwargs: not valid JSON"),
     (["train", "reckless", "--world", "roomm"], "did you mean 'room'"),
     (["train", "reckless", "--shield", "fastslm"], "did you mean 'fastslam'"),
     (["reproduce", "--only", "fig99"], "unknown experiment 'fig99'"),
@@ -72,6 +75,18 @@ def test_the_console_command_says_the_same_in_one_line():
         "safeteleop demo: error: world: unknown preset 'Roomm' (did you mean 'room'?); presets are "
         + done.stderr.split("presets are ", 1)[1].strip()
     ]
+
+
+def test_bench_lists_are_checked_item_by_item():
+    """bench's --faults is a comma list: the names shared with other subcommands are not checked whole."""
+    from safeteleop_gym.bench.cli import plan
+
+    argv = ["bench", "--pilots", "straight", "--shields", "none", "--worlds", "paper-wall"]
+    argv += ["--faults", "none,Harsh", "--episodes", "1"]
+    args = cli.build_parser(argv).parse_args(argv)
+    cli.check_shared_names(args)
+    specs, *_ = plan(args)
+    assert {s.faults for s in specs} == {"none", "harsh"}
 
 
 def test_world_names_are_as_forgiving_as_pilot_names():
