@@ -2,9 +2,14 @@
 
 The environment runs with task ``free`` (no goal) and, by default, the paper's ``fastslam``
 shield. A pygame window shows, side by side, the simulator's camera view (PyBullet) and the
-shield's live map view, with a status line (shield level, time to collision, speed). The keys are
-those of :mod:`agents.pilots.keyboard`; Escape or closing the window ends the session. An episode that
+shield's live map view (:func:`shields.live_view.render_live_view`, its banner saying what the
+shield did: :func:`shields.live_view.banner`), a status line (time, speed, the same banner) and
+the key help. The keys are those of :mod:`agents.pilots.keyboard`, in the body frame by default
+(``--frame world`` for world axes); Escape or closing the window ends the session. An episode that
 ends (a collision, leaving the volume, the time limit) starts again from the start pose.
+
+Each control period is timed (:class:`LoopTimes`: the env step, the live view, the camera, the
+drawing); ``safeteleop perf teleop`` flies this loop and reports them with the real-time factor.
 
 Headless (``SDL_VIDEODRIVER=dummy``) the same loop runs without a screen, which is how it is tested::
 
@@ -21,14 +26,22 @@ from typing import Any
 
 import numpy as np
 
-from agents.pilots.keyboard import KeyboardPilot, import_pygame
+from agents.pilots.keyboard import KeyboardPilot, import_pygame, key_help
 from safeteleop_gym.errors import ConfigError
 
 PANEL_HEIGHT = 400
 """Height of each view in the window, pixels."""
-STATUS_HEIGHT = 44
+LIVE_VIEW_PX = 320
+"""Side of the live map view as drawn (pygame scales it to the panel): a third of the pixels of
+the panel's size for a tenth of the panel's detail lost, within the 10 ms budget per frame."""
+STATUS_HEIGHT = 72
 MAX_SKIPPED_DRAWS = 5
 """When the loop runs behind real time, redraw at least every this many control periods."""
+MAX_LAG_S = 0.25
+"""A loop later than this behind real time gives up catching up (a stall, not a slow frame)."""
+CAMERA_SIZE = (240, 180)
+"""The simulator camera's image, pixels (TinyRenderer's cost grows with the pixels; pygame scales
+it to the panel)."""
 LEVEL_COLOURS = {
     "none": (90, 200, 90),
     "slow": (230, 200, 60),
@@ -57,6 +70,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
     parser.add_argument(
         "--speed", type=float, default=1.0, help="fraction of full speed a held key commands (default: 1)"
+    )
+    parser.add_argument(
+        "--frame",
+        choices=KeyboardPilot.FRAMES,
+        default="body",
+        help="keys command the body frame (forward/left, default) or the world frame (+x/+y)",
     )
     parser.add_argument(
         "--max-steps",
@@ -95,11 +114,12 @@ def _shield_wrapper(env) -> Any | None:
 
 
 def _shield_view(shield: Any | None) -> np.ndarray | None:
-    """The shield's live map view: ``ShieldWrapper.live_view()`` (any render mode), else ``render()``."""
+    """The shield's live map view without its banner text (the window writes it with pygame)."""
     if shield is None:
         return None
-    live = getattr(shield, "live_view", None)
-    return _as_image(live() if callable(live) else shield.render())
+    from shields.live_view import LiveViewState, render_live_view
+
+    return render_live_view(LiveViewState.from_shield(shield.shield), size=LIVE_VIEW_PX, text=False)
 
 
 def _as_image(frame: Any) -> np.ndarray | None:
@@ -113,15 +133,16 @@ def _as_image(frame: Any) -> np.ndarray | None:
 
 
 class _Views:
-    """The pygame window: camera and map panels over a status line."""
+    """The pygame window: camera and map panels over a status line and the key help."""
 
-    def __init__(self, pygame) -> None:
+    def __init__(self, pygame, frame: str = "body") -> None:
         self.pg = pygame
         pygame.display.init()
         pygame.font.init()
         self.surface = pygame.display.set_mode((2 * PANEL_HEIGHT * 4 // 3, PANEL_HEIGHT + STATUS_HEIGHT))
-        pygame.display.set_caption("teleop: arrows/WASD x,y  R/F z  Q/E yaw  space hover  Esc quit")
+        pygame.display.set_caption("safeteleop teleop")
         self.font = pygame.font.Font(None, 22)
+        self.help = [self.font.render(line, True, (160, 160, 175)) for line in key_help(frame)]
 
     def _panel(self, img: np.ndarray | None, label: str) -> Any:
         pg = self.pg
@@ -133,11 +154,16 @@ class _Views:
             return panel
         h, w = img.shape[:2]
         surf = pg.surfarray.make_surface(np.ascontiguousarray(img.transpose(1, 0, 2)))
-        return pg.transform.smoothscale(surf, (max(1, w * PANEL_HEIGHT // h), PANEL_HEIGHT))
+        return pg.transform.scale(surf, (max(1, w * PANEL_HEIGHT // h), PANEL_HEIGHT))
 
-    def draw(self, camera: np.ndarray | None, shield_map: np.ndarray | None, status: str, level: str) -> None:
+    def draw(
+        self, camera: np.ndarray | None, shield_map: np.ndarray | None, status: str, banner: str, level: str
+    ) -> None:
         pg = self.pg
         left, right = self._panel(camera, "camera"), self._panel(shield_map, "shield map")
+        if shield_map is not None:  # the live view's banner strip, with its text
+            dark = level in ("slow", "stop")
+            right.blit(self.font.render(banner, True, (0, 0, 0) if dark else (255, 255, 255)), (8, 8))
         width = left.get_width() + right.get_width()
         if self.surface.get_width() != width:
             self.surface = pg.display.set_mode((width, PANEL_HEIGHT + STATUS_HEIGHT))
@@ -146,21 +172,21 @@ class _Views:
         self.surface.blit(right, (left.get_width(), 0))
         colour = LEVEL_COLOURS.get(level, (200, 200, 200))
         pg.draw.rect(self.surface, colour, (0, PANEL_HEIGHT, 10, STATUS_HEIGHT))
-        self.surface.blit(self.font.render(status, True, (230, 230, 230)), (18, PANEL_HEIGHT + 14))
+        self.surface.blit(self.font.render(status, True, (230, 230, 230)), (18, PANEL_HEIGHT + 8))
+        for i, line in enumerate(self.help):
+            self.surface.blit(line, (18, PANEL_HEIGHT + 30 + 19 * i))
         pg.display.flip()
 
 
-def _status(t: float, info: dict, speed: float) -> tuple[str, str]:
-    shield = info.get("shield") or {}
-    level = str(shield.get("level", "none"))
-    ttc = shield.get("ttc", float("inf"))
-    ttc_text = "inf" if not np.isfinite(ttc) else f"{ttc:4.1f} s"
-    text = f"t {t:6.1f} s   speed {speed:4.1f} m/s   shield {level:<7}  ttc {ttc_text}"
-    if shield.get("overridden"):
-        text += "   OVERRIDE"
+def _status(t: float, info: dict, speed: float, shield_name: str) -> tuple[str, str, str]:
+    """The status line, the banner (:func:`shields.live_view.banner`) and the colour level."""
+    from shields.live_view import banner
+
+    text, level = banner(shield_name, info.get("shield"))
+    status = f"t {t:6.1f} s   speed {speed:4.1f} m/s   {text}"
     if info.get("collision"):
-        text += "   COLLISION"
-    return text, level
+        status += "   COLLISION"
+    return status, text, level
 
 
 def _speed(info: dict, obs: np.ndarray) -> float:
@@ -178,15 +204,124 @@ def make_env(args: argparse.Namespace, render_mode: str | None):
     import safeteleop_gym  # noqa: F401  (registers the environment)
 
     kw: dict[str, Any] = {"world": args.world, "task": "free", "backend": args.backend}
+    if args.backend == "sim" and render_mode == "rgb_array":
+        kw["backend_kwargs"] = {"render_size": CAMERA_SIZE}
     if args.shield and args.shield.lower() != "none":
         kw["shield"] = args.shield
     if args.backend_kwargs is not None:
-        kw["backend_kwargs"] = args.backend_kwargs
+        kw["backend_kwargs"] = {**kw.get("backend_kwargs", {}), **args.backend_kwargs}
     if args.sensors is not None:
         kw["sensors"] = args.sensors
     if render_mode is not None:
         kw["render_mode"] = render_mode
     return gym.make("SafeTeleop/Quadrotor-v0", **kw)
+
+
+class LoopTimes:
+    """Wall-clock and CPU time of the parts of each control period, s (one list entry per use)."""
+
+    PARTS = ("step", "live_view", "camera", "draw", "period")
+
+    def __init__(self) -> None:
+        self.wall: dict[str, list[float]] = {p: [] for p in self.PARTS}
+        self.cpu: dict[str, list[float]] = {p: [] for p in self.PARTS}
+        self.sim_time = 0.0
+        self.wall_time = 0.0
+        self.cpu_time = 0.0
+
+    def add(self, part: str, wall: float, cpu: float) -> None:
+        self.wall[part].append(wall)
+        self.cpu[part].append(cpu)
+
+    def realtime_factor(self) -> float:
+        """Simulated over wall-clock time (1.0: real time)."""
+        return self.sim_time / self.wall_time if self.wall_time > 0 else float("nan")
+
+
+class _Timer:
+    def __init__(self, times: LoopTimes, part: str) -> None:
+        self.times, self.part = times, part
+
+    def __enter__(self):
+        self.t, self.c = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.times.add(self.part, time.perf_counter() - self.t, time.process_time() - self.c)
+
+
+def fly(env, pilot, views: _Views, args: argparse.Namespace, events=None) -> tuple[dict, LoopTimes]:
+    """The teleop loop: until the pilot asks to quit or ``args.max_steps``; returns counts and times.
+
+    ``events()`` gives each period's pygame events (default ``pygame.event.get``).
+    """
+    shield = _shield_wrapper(env)
+    shield_name = str(getattr(getattr(shield, "shield", None), "name", args.shield))
+    dt = float(env.unwrapped.dt)
+    camera_mode = env.unwrapped.render_mode
+    events = events or views.pg.event.get
+    times = LoopTimes()
+    counts = {"steps": 0, "episodes": 1, "collisions": 0, "overrides": 0, "start": None, "end": None}
+    last_draw = 0
+    camera = None
+    obs, info = env.reset(seed=args.seed)
+    pilot.reset()
+    counts["start"] = info.get("position")
+    t0, c0 = time.perf_counter(), time.process_time()
+    next_tick = t0
+    while not pilot.quit_requested and (args.max_steps is None or counts["steps"] < args.max_steps):
+        period = _Timer(times, "period").__enter__()
+        pilot.handle_events(events())
+        action = pilot.act(obs, info)
+        with _Timer(times, "step"):
+            obs, _, terminated, truncated, info = env.step(action)
+        steps = counts["steps"] = counts["steps"] + 1
+        times.sim_time += dt
+        counts["collisions"] += bool(info.get("collision"))
+        counts["overrides"] += bool((info.get("shield") or {}).get("overridden"))
+
+        # When the loop runs late, draw only every few periods so the vehicle keeps its control
+        # rate (the commands matter more than the pictures).
+        late = args.realtime and time.perf_counter() > next_tick + dt
+        if not late or steps - last_draw >= MAX_SKIPPED_DRAWS:
+            if camera_mode == "rgb_array" and (steps - 1) % args.camera_every == 0:
+                with _Timer(times, "camera"):
+                    camera = _as_image(env.unwrapped.render())
+            with _Timer(times, "live_view"):
+                view = _shield_view(shield)
+            status, text, level = _status(
+                float(info.get("t", times.sim_time)), info, _speed(info, obs), shield_name
+            )
+            with _Timer(times, "draw"):
+                views.draw(camera, view, status, text, level)
+            last_draw = steps
+
+        if terminated or truncated:
+            reason = (
+                "collision"
+                if info.get("collision")
+                else "out of bounds"
+                if info.get("out_of_bounds")
+                else "time limit"
+                if truncated
+                else "ended"
+            )
+            print(f"teleop: episode {counts['episodes']} ended ({reason}) at step {steps}; restarting")
+            obs, info = env.reset()
+            pilot.reset()
+            counts["episodes"] += 1
+        period.__exit__()
+        if args.realtime:
+            next_tick += dt
+            delay = next_tick - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -MAX_LAG_S:
+                next_tick = time.perf_counter()  # a stall: do not rush to catch up
+    times.wall_time = time.perf_counter() - t0
+    times.cpu_time = time.process_time() - c0
+    counts["end"] = info.get("position")
+    return counts, times
 
 
 def run(args: argparse.Namespace) -> int:
@@ -196,81 +331,30 @@ def run(args: argparse.Namespace) -> int:
     if args.camera_every < 1:
         raise ConfigError(f"--camera-every: must be a positive integer, got {args.camera_every}")
     pygame = import_pygame()
-    views = _Views(pygame)
-    pilot = KeyboardPilot(speed=args.speed, window=False, pump_events=False)
+    views = _Views(pygame, args.frame)
+    pilot = KeyboardPilot(speed=args.speed, window=False, pump_events=False, frame=args.frame)
     camera_mode = None if args.no_camera or args.backend != "sim" else "rgb_array"
     if args.pybullet_gui:
         camera_mode = "human"
     env = make_env(args, camera_mode)
-    shield = _shield_wrapper(env)
-    dt = float(env.unwrapped.dt)
-
-    steps = episodes = collisions = overrides = last_draw = 0
-    sim_time = 0.0
-    camera = None
     try:
-        obs, info = env.reset(seed=args.seed)
-        pilot.reset()
-        episodes = 1
-        start = info.get("position")
-        next_tick = time.perf_counter()
-        while not pilot.quit_requested and (args.max_steps is None or steps < args.max_steps):
-            pilot.handle_events(pygame.event.get())
-            action = pilot.act(obs, info)
-            obs, _, terminated, truncated, info = env.step(action)
-            steps += 1
-            sim_time += dt
-            collisions += bool(info.get("collision"))
-            overrides += bool((info.get("shield") or {}).get("overridden"))
-
-            # Drawing costs tens of ms; when the loop runs late, draw only every few periods so the
-            # vehicle keeps its control rate (the commands matter more than the pictures).
-            late = args.realtime and time.perf_counter() > next_tick + dt
-            if not late or steps - last_draw >= MAX_SKIPPED_DRAWS:
-                if camera_mode == "rgb_array" and (steps - 1) % args.camera_every == 0:
-                    camera = _as_image(env.unwrapped.render())
-                text, level = _status(float(info.get("t", sim_time)), info, _speed(info, obs))
-                views.draw(camera, _shield_view(shield), text, level)
-                last_draw = steps
-
-            if terminated or truncated:
-                reason = (
-                    "collision"
-                    if info.get("collision")
-                    else (
-                        "out of bounds"
-                        if info.get("out_of_bounds")
-                        else "time limit"
-                        if truncated
-                        else "ended"
-                    )
-                )
-                print(f"teleop: episode {episodes} ended ({reason}) at step {steps}; restarting")
-                obs, info = env.reset()
-                pilot.reset()
-                episodes += 1
-            if args.realtime:
-                next_tick += dt
-                delay = next_tick - time.perf_counter()
-                if delay > 0:
-                    time.sleep(delay)
-                else:
-                    next_tick = time.perf_counter()  # fell behind: do not try to catch up
-        end = info.get("position")
+        counts, times = fly(env, pilot, views, args)
     finally:
         env.close()
         pilot.close()
         pygame.display.quit()
 
+    steps, start, end = counts["steps"], counts["start"], counts["end"]
     moved = ""
-    if start is not None and end is not None and episodes == 1:
+    if start is not None and end is not None and counts["episodes"] == 1:
         delta = np.asarray(end, dtype=np.float64) - np.asarray(start, dtype=np.float64)
         if np.all(np.isfinite(delta)):
             moved = f", displacement ({delta[0]:+.2f}, {delta[1]:+.2f}, {delta[2]:+.2f}) m"
-    rate = overrides / steps if steps else 0.0
+    rate = counts["overrides"] / steps if steps else 0.0
     print(
-        f"teleop: {steps} steps, {sim_time:.2f} s, {episodes} episode(s), {collisions} collision step(s), "
-        f"shield {args.shield} overrode {100 * rate:.0f} % of commands{moved}"
+        f"teleop: {steps} steps, {times.sim_time:.2f} s, {counts['episodes']} episode(s), "
+        f"{counts['collisions']} collision step(s), shield {args.shield} overrode {100 * rate:.0f} % of "
+        f"commands{moved}; real-time factor {times.realtime_factor():.2f}"
     )
     return 0
 

@@ -45,6 +45,7 @@ PERF_TARGETS: dict[str, tuple[str, str]] = {
         "safeteleop_gym.perf.reliability",
         "every class of bad input: no raw error, no hang, no leak",
     ),
+    "teleop": ("safeteleop_gym.perf.teleop", "the teleop loop: live view, camera, real-time factor"),
 }
 
 

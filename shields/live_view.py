@@ -23,6 +23,7 @@ control period. Returns an ``(size, size, 3)`` uint8 RGB array.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,65 +44,78 @@ INVALID_RGB = (220, 40, 40)
 VEHICLE_RGB = (40, 80, 210)
 BANNER_PX = 26
 
-_GLYPHS = {
-    "A": (" ### ", "#   #", "#   #", "#####", "#   #", "#   #", "#   #"),
-    "B": ("#### ", "#   #", "#   #", "#### ", "#   #", "#   #", "#### "),
-    "C": (" ### ", "#   #", "#    ", "#    ", "#    ", "#   #", " ### "),
-    "D": ("#### ", "#   #", "#   #", "#   #", "#   #", "#   #", "#### "),
-    "E": ("#####", "#    ", "#    ", "#### ", "#    ", "#    ", "#####"),
-    "F": ("#####", "#    ", "#    ", "#### ", "#    ", "#    ", "#    "),
-    "G": (" ### ", "#   #", "#    ", "# ###", "#   #", "#   #", " ####"),
-    "H": ("#   #", "#   #", "#   #", "#####", "#   #", "#   #", "#   #"),
-    "I": (" ### ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", " ### "),
-    "J": ("  ###", "   # ", "   # ", "   # ", "   # ", "#  # ", " ##  "),
-    "K": ("#   #", "#  # ", "# #  ", "##   ", "# #  ", "#  # ", "#   #"),
-    "L": ("#    ", "#    ", "#    ", "#    ", "#    ", "#    ", "#####"),
-    "M": ("#   #", "## ##", "# # #", "# # #", "#   #", "#   #", "#   #"),
-    "N": ("#   #", "#   #", "##  #", "# # #", "#  ##", "#   #", "#   #"),
-    "O": (" ### ", "#   #", "#   #", "#   #", "#   #", "#   #", " ### "),
-    "P": ("#### ", "#   #", "#   #", "#### ", "#    ", "#    ", "#    "),
-    "Q": (" ### ", "#   #", "#   #", "#   #", "# # #", "#  # ", " ## #"),
-    "R": ("#### ", "#   #", "#   #", "#### ", "# #  ", "#  # ", "#   #"),
-    "S": (" ####", "#    ", "#    ", " ### ", "    #", "    #", "#### "),
-    "T": ("#####", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  "),
-    "U": ("#   #", "#   #", "#   #", "#   #", "#   #", "#   #", " ### "),
-    "V": ("#   #", "#   #", "#   #", "#   #", "#   #", " # # ", "  #  "),
-    "W": ("#   #", "#   #", "#   #", "# # #", "# # #", "# # #", " # # "),
-    "X": ("#   #", "#   #", " # # ", "  #  ", " # # ", "#   #", "#   #"),
-    "Y": ("#   #", "#   #", " # # ", "  #  ", "  #  ", "  #  ", "  #  "),
-    "Z": ("#####", "    #", "   # ", "  #  ", " #   ", "#    ", "#####"),
-    "0": (" ### ", "#   #", "#  ##", "# # #", "##  #", "#   #", " ### "),
-    "1": ("  #  ", " ##  ", "  #  ", "  #  ", "  #  ", "  #  ", " ### "),
-    "2": (" ### ", "#   #", "    #", "   # ", "  #  ", " #   ", "#####"),
-    "3": ("#####", "   # ", "  #  ", "   # ", "    #", "#   #", " ### "),
-    "4": ("   # ", "  ## ", " # # ", "#  # ", "#####", "   # ", "   # "),
-    "5": ("#####", "#    ", "#### ", "    #", "    #", "#   #", " ### "),
-    "6": ("  ## ", " #   ", "#    ", "#### ", "#   #", "#   #", " ### "),
-    "7": ("#####", "    #", "   # ", "  #  ", " #   ", " #   ", " #   "),
-    "8": (" ### ", "#   #", "#   #", " ### ", "#   #", "#   #", " ### "),
-    "9": (" ### ", "#   #", "#   #", " ####", "    #", "   # ", " ##  "),
-    ".": ("     ", "     ", "     ", "     ", "     ", " ##  ", " ##  "),
-    ":": ("     ", " ##  ", " ##  ", "     ", " ##  ", " ##  ", "     "),
-    "-": ("     ", "     ", "     ", "#####", "     ", "     ", "     "),
-    "/": ("     ", "    #", "   # ", "  #  ", " #   ", "#    ", "     "),
-    "=": ("     ", "     ", "#####", "     ", "#####", "     ", "     "),
-    " ": ("     ",) * 7,
-}
-_GLYPH_BITS = {c: np.array([[ch == "#" for ch in row] for row in rows]) for c, rows in _GLYPHS.items()}
+BANNER_TEXT_PT = 10.0
+"""Banner text size, points at 96 dpi (matplotlib's FreeType rasterizer, DejaVu Sans Bold)."""
+NO_MOTION = 1e-3
+"""A command below this (normalised units, every axis) is a hover: no direction, no TTC to show."""
 
 
-def draw_text(image: np.ndarray, text: str, row: int, col: int, rgb=(255, 255, 255), scale: int = 2) -> int:
-    """Write ``text`` (upper-cased; unknown characters as blanks) into ``image``; returns the end column."""
+def banner(name: str, decision: Any) -> tuple[str, str]:
+    """The banner's text and colour level for a shield's last decision, as teleop shows it too.
+
+    ``decision`` is a :class:`~shields.base.Decision` or its ``info["shield"]`` dict. The text says
+    what the shield *did*: the level (``STOP``) with its distance and TTC only when it overrode the
+    pilot; ``pass`` with the distance and TTC of the commanded motion when it let the command
+    through; ``hover`` when the pilot commands no motion, which has no direction to measure a
+    distance along and no time to collision, whatever level the block computed for it.
+    """
+    if decision is None:
+        return name, "none"
+    get = decision.get if isinstance(decision, Mapping) else lambda key: getattr(decision, key, None)
+    pilot = np.asarray(get("pilot_action"), dtype=np.float64)
+    moving = (
+        pilot.shape == (4,)
+        and bool(np.all(np.isfinite(pilot)))
+        and bool(np.any(np.abs(pilot[:3]) > NO_MOTION))
+    )
+    dist, ttc = float(get("distance")), float(get("ttc"))
+    numbers = (f"  obstacle {dist:.1f} m" if math.isfinite(dist) else "") + (
+        f"  TTC {ttc:.1f} s" if math.isfinite(ttc) else ""
+    )
+    if get("overridden"):
+        level = str(get("level"))
+        text = f"{name}  {level.upper()}{numbers}"
+    elif moving:
+        text, level = f"{name}  pass{numbers}", "none"
+    else:
+        text, level = f"{name}  hover", "none"
+    if get("active_perception"):
+        text += "  turning to look (AP)"
+    if get("fault"):
+        text += f"  FAULT: {get('fault')}"
+    return text, level
+
+
+_FONT: list = []
+
+
+def draw_text(
+    image: np.ndarray, text: str, row: int, col: int, rgb=(255, 255, 255), points: float = BANNER_TEXT_PT
+) -> int:
+    """Write ``text`` into ``image`` at (row, col), anti-aliased; returns the end column.
+
+    The glyphs come from matplotlib's FreeType rasterizer (``matplotlib.ft2font``, the one its Agg
+    backend uses) with its bundled DejaVu Sans Bold: no figure, no GUI.
+    """
+    if not _FONT:
+        from matplotlib import font_manager
+        from matplotlib.ft2font import FT2Font
+
+        _FONT.append(
+            FT2Font(font_manager.findfont(font_manager.FontProperties(family="DejaVu Sans", weight="bold")))
+        )
+    font = _FONT[0]
+    font.set_size(points, 96)
+    font.set_text(text)
+    font.draw_glyphs_to_bitmap(antialiased=True)
+    glyphs = np.asarray(font.get_image())
     h, w = image.shape[:2]
-    for ch in text.upper():
-        bits = _GLYPH_BITS.get(ch, _GLYPH_BITS[" "])
-        big = np.kron(bits, np.ones((scale, scale), dtype=bool))
-        r1, c1 = min(h, row + big.shape[0]), min(w, col + big.shape[1])
-        if r1 > row and c1 > col:
-            region = image[row:r1, col:c1]
-            region[big[: r1 - row, : c1 - col]] = rgb
-        col += 6 * scale
-    return col
+    r1, c1 = min(h, row + glyphs.shape[0]), min(w, col + glyphs.shape[1])
+    if r1 > row and c1 > col:
+        alpha = glyphs[: r1 - row, : c1 - col, None].astype(np.uint16)
+        region = image[row:r1, col:c1]
+        region[:] = (region * (255 - alpha) + np.asarray(rgb, dtype=np.uint16) * alpha) // 255
+    return col + glyphs.shape[1]
 
 
 @dataclass
@@ -184,24 +198,91 @@ _GEOMETRY_CACHE: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 def _geometry(size: int, half_extent: float):
-    """Pixel-centre offsets ``dx``, ``dy`` from the vehicle (m), their radius and bearing."""
+    """Pixel-centre coordinates ``s`` (m, one axis), and offsets ``dx``, ``dy`` and radius from the
+    vehicle (m, whole image; float32, computed once per image size)."""
     key = (size, half_extent)
     if key not in _GEOMETRY_CACHE:
         if len(_GEOMETRY_CACHE) > 4:
             _GEOMETRY_CACHE.clear()
-        s = (np.arange(size) + 0.5) / size * 2.0 * half_extent - half_extent
+        s = ((np.arange(size) + 0.5) / size * 2.0 * half_extent - half_extent).astype(np.float32)
         dx = np.broadcast_to(s[None, :], (size, size))
         dy = np.broadcast_to(-s[:, None], (size, size))
-        _GEOMETRY_CACHE[key] = (dx, dy, np.hypot(dx, dy), np.arctan2(dy, dx))
+        _GEOMETRY_CACHE[key] = (s, dx, dy, np.hypot(dx, dy))
     return _GEOMETRY_CACHE[key]
 
 
-def _blend(image: np.ndarray, mask: np.ndarray, rgb, alpha: float) -> None:
-    if np.any(mask):
-        image[mask] = (1.0 - alpha) * image[mask] + alpha * np.asarray(rgb, dtype=np.float64)
+class _Canvas:
+    """The image and its metric frame; every shape is drawn inside its own bounding box only."""
+
+    def __init__(self, image: np.ndarray, half_extent: float) -> None:
+        self.image = image
+        self.size = image.shape[0]
+        self.half = half_extent
+        self.ppm = self.size / (2.0 * half_extent)
+        _, self.dx, self.dy, self.radius = _geometry(self.size, half_extent)
+
+    def window(self, xs, ys) -> tuple[slice, slice] | None:
+        """Rows and columns of the pixels within the bounding box of points ``xs``, ``ys`` (m)."""
+        c0 = max(0, int((min(xs) + self.half) * self.ppm))
+        c1 = min(self.size, int((max(xs) + self.half) * self.ppm) + 2)
+        r0 = max(0, int((self.half - max(ys)) * self.ppm))
+        r1 = min(self.size, int((self.half - min(ys)) * self.ppm) + 2)
+        return (slice(r0, r1), slice(c0, c1)) if r1 > r0 and c1 > c0 else None
+
+    def blend(self, win: tuple[slice, slice], mask: np.ndarray, rgb, alpha: float) -> None:
+        """Mix ``rgb`` into the window's pixels under ``mask`` with weight ``alpha``."""
+        if not mask.any():
+            return
+        region = self.image[win]
+        if alpha >= 1.0:
+            region[mask] = rgb
+            return
+        a = int(round(alpha * 256))
+        mixed = region[mask].astype(np.uint16) * (256 - a) + np.asarray(rgb, dtype=np.uint16) * a
+        region[mask] = (mixed >> 8).astype(np.uint8)
 
 
-def render_live_view(state: LiveViewState, size: int = 480, half_extent: float = 8.0) -> np.ndarray:
+def _map_slice(state: LiveViewState, size: int, half_extent: float) -> np.ndarray:
+    """The map at the vehicle's altitude as (size, size, 3) uint8 (a plain field without a map)."""
+    image = np.empty((size, size, 3), dtype=np.uint8)
+    image[:] = NO_MAP_RGB
+    pos = state.position if state.position is not None else np.full(3, np.nan)
+    grid = state.grid
+    if grid is None or not np.all(np.isfinite(pos)):
+        return image
+    s = _geometry(size, half_extent)[0].astype(np.float64)
+    res = grid.resolution
+    nx, ny, nz = grid.shape
+    k = int(math.floor((pos[2] - grid.origin[2]) / res))
+    if not 0 <= k < nz:
+        image[:] = _PALETTE[int(np.sign(state.outside)) + 1]
+        return image
+    # Pixels map to cells monotonically (columns: +x, rows: -y), so the slice is drawn per cell
+    # run: the few cells in view are looked up once and each repeated over its pixels.
+    i = np.floor((pos[0] + s - grid.origin[0]) / res).astype(np.int64)
+    j = np.floor((pos[1] - s - grid.origin[1]) / res).astype(np.int64)
+    ci, col_runs = np.unique(i, return_counts=True)
+    cj, row_runs = _runs(j)
+    cls = np.full((cj.size, ci.size), state.outside, dtype=np.int8)
+    ok_i, ok_j = (ci >= 0) & (ci < nx), (cj >= 0) & (cj < ny)
+    cls[np.ix_(ok_j, ok_i)] = np.asarray(grid.data[ci[ok_i][None, :], cj[ok_j][:, None], k], dtype=np.int8)
+    cells = _PALETTE[np.sign(cls).astype(np.int64) + 1]
+    return np.repeat(np.repeat(cells, row_runs, axis=0), col_runs, axis=1)
+
+
+def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The values of a monotonic sequence's runs, in order, and each run's length."""
+    starts = np.flatnonzero(np.r_[True, values[1:] != values[:-1]])
+    return values[starts], np.diff(np.r_[starts, values.size])
+
+
+_PALETTE = np.array([FREE_RGB, UNKNOWN_RGB, OCCUPIED_RGB], dtype=np.uint8)
+"""Colour by class sign: free (< 0), unknown (0), occupied (> 0)."""
+
+
+def render_live_view(
+    state: LiveViewState, size: int = 480, half_extent: float = 8.0, text: bool = True
+) -> np.ndarray:
     """Draw ``state`` (see the module docstring) as an ``(size, size, 3)`` uint8 image.
 
     Parameters
@@ -211,32 +292,16 @@ def render_live_view(state: LiveViewState, size: int = 480, half_extent: float =
         Image side, pixels (>= 64).
     half_extent : float
         Half the side of the square shown, m (> 0).
+    text : bool
+        Write the banner's text (:func:`banner`); teleop passes False and writes it with pygame.
     """
     if not (isinstance(size, (int, np.integer)) and size >= 64):
         raise ValueError(f"size: must be an integer >= 64 pixels, got {size!r}")
     if not (math.isfinite(half_extent) and half_extent > 0):
         raise ValueError(f"half_extent: must be a positive number of metres, got {half_extent!r}")
-    size = int(size)
-    dx, dy, radius, bearing = _geometry(size, float(half_extent))
-    image = np.empty((size, size, 3), dtype=np.float64)
-    image[:] = NO_MAP_RGB
-
-    # Map slice at the vehicle's altitude.
-    pos = state.position if state.position is not None else np.full(3, np.nan)
-    grid = state.grid
-    if grid is not None and np.all(np.isfinite(pos)):
-        res = grid.resolution
-        i = np.floor((pos[0] + dx - grid.origin[0]) / res).astype(np.int64)
-        j = np.floor((pos[1] + dy - grid.origin[1]) / res).astype(np.int64)
-        k = int(math.floor((pos[2] - grid.origin[2]) / res))
-        nx, ny, nz = grid.shape
-        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny) & (0 <= k < nz)
-        cls = np.full((size, size), state.outside, dtype=np.int8)
-        if 0 <= k < nz:
-            cls[inside] = grid.data[i[inside], j[inside], k]
-        image[cls < 0] = FREE_RGB
-        image[cls == 0] = UNKNOWN_RGB
-        image[cls > 0] = OCCUPIED_RGB
+    size, half_extent = int(size), float(half_extent)
+    canvas = _Canvas(_map_slice(state, size, half_extent), half_extent)
+    dx, dy, radius = canvas.dx, canvas.dy, canvas.radius
 
     # Sonar cones (horizontal ones), in the world frame.
     frame = state.frame
@@ -255,8 +320,17 @@ def render_live_view(state: LiveViewState, size: int = 480, half_extent: float =
                 reach, rgb, alpha = float(state.layout.max_range[n]), NO_ECHO_RGB, 0.35
             else:
                 reach, rgb, alpha = 0.6, INVALID_RGB, 0.6
-            ang = np.abs((bearing - az + math.pi) % (2.0 * math.pi) - math.pi)
-            _blend(image, (ang <= half) & (radius <= reach), rgb, alpha)
+            if not math.isfinite(reach):
+                continue
+            angles = (az - half, az, az + half)
+            win = canvas.window(
+                [0.0, *(reach * math.cos(a) for a in angles)], [0.0, *(reach * math.sin(a) for a in angles)]
+            )
+            if win is None:
+                continue
+            r = radius[win]
+            along = dx[win] * math.cos(az) + dy[win] * math.sin(az)
+            canvas.blend(win, (along >= r * math.cos(half)) & (r <= reach), rgb, alpha)
 
     # PX4 bins.
     if state.bins is not None:
@@ -265,46 +339,52 @@ def render_live_view(state: LiveViewState, size: int = 480, half_extent: float =
             if math.isfinite(dist):
                 w = state.yaw + float(a)
                 bx, by = dist * math.cos(w), dist * math.sin(w)
-                _blend(image, np.hypot(dx - bx, dy - by) <= 0.12, OCCUPIED_RGB, 0.9)
+                win = canvas.window([bx - 0.12, bx + 0.12], [by - 0.12, by + 0.12])
+                if win is not None:
+                    canvas.blend(win, np.hypot(dx[win] - bx, dy[win] - by) <= 0.12, OCCUPIED_RGB, 0.9)
 
     # The checked volume along the pilot's command.
     decision = state.decision
-    level = getattr(decision, "level", "none") if decision is not None else "none"
+    shown, level = banner(state.name, decision)
     level_rgb = LEVEL_RGB.get(level, LEVEL_RGB["none"])
+    strip_rgb = LEVEL_RGB.get(getattr(decision, "level", "none"), LEVEL_RGB["none"])
     if decision is not None:
         pa = np.asarray(decision.pilot_action, dtype=np.float64)
-        if pa.shape == (4,) and np.all(np.isfinite(pa[:2])) and math.hypot(pa[0], pa[1]) > 1e-3:
+        if pa.shape == (4,) and np.all(np.isfinite(pa[:2])) and math.hypot(pa[0], pa[1]) > NO_MOTION:
             ux, uy = pa[0] / math.hypot(pa[0], pa[1]), pa[1] / math.hypot(pa[0], pa[1])
             dist = float(decision.distance)
             length = min(dist, state.visibility) if math.isfinite(dist) else state.visibility
-            along = dx * ux + dy * uy
-            across = np.abs(-dx * uy + dy * ux)
-            strip = (along >= 0) & (along <= length) & (across <= 0.5 * state.square_side)
-            _blend(image, strip, level_rgb, 0.45)
+            w = 0.5 * state.square_side
+            win = canvas.window(
+                [w * -uy, -w * -uy, length * ux + w * -uy, length * ux - w * -uy],
+                [w * ux, -w * ux, length * uy + w * ux, length * uy - w * ux],
+            )
+            if win is not None:
+                along = dx[win] * ux + dy[win] * uy
+                across = np.abs(-dx[win] * uy + dy[win] * ux)
+                canvas.blend(win, (along >= 0) & (along <= length) & (across <= w), strip_rgb, 0.45)
             if math.isfinite(dist) and dist <= state.visibility:
-                bar = (np.abs(along - dist) <= 0.06) & (across <= 0.5 * state.square_side + 0.3)
-                _blend(image, bar, (200, 0, 0), 0.9)
+                reach = w + 0.3
+                win = canvas.window(
+                    [dist * ux - reach, dist * ux + reach], [dist * uy - reach, dist * uy + reach]
+                )
+                if win is not None:
+                    along = dx[win] * ux + dy[win] * uy
+                    across = np.abs(-dx[win] * uy + dy[win] * ux)
+                    canvas.blend(win, (np.abs(along - dist) <= 0.06) & (across <= reach), (200, 0, 0), 0.9)
 
     # The vehicle.
-    _blend(image, radius <= state.hull_radius, VEHICLE_RGB, 1.0)
-    hx, hy = math.cos(state.yaw), math.sin(state.yaw)
-    along = dx * hx + dy * hy
-    tick = (along >= 0) & (along <= 2.0 * state.hull_radius) & (np.abs(-dx * hy + dy * hx) <= 0.05)
-    _blend(image, tick, (255, 255, 255), 1.0)
+    hull = state.hull_radius
+    win = canvas.window([-2 * hull, 2 * hull], [-2 * hull, 2 * hull])
+    if win is not None:
+        canvas.blend(win, radius[win] <= hull, VEHICLE_RGB, 1.0)
+        hx, hy = math.cos(state.yaw), math.sin(state.yaw)
+        along = dx[win] * hx + dy[win] * hy
+        tick = (along >= 0) & (along <= 2.0 * hull) & (np.abs(-dx[win] * hy + dy[win] * hx) <= 0.05)
+        canvas.blend(win, tick, (255, 255, 255), 1.0)
 
-    out = np.clip(image, 0, 255).astype(np.uint8)
-
-    # Banner.
+    out = canvas.image
     out[:BANNER_PX] = level_rgb
-    text = f"{state.name} {level}"
-    if decision is not None:
-        dist = float(decision.distance)
-        ttc = float(decision.ttc)
-        text += f"  D {dist:.1f}M" if math.isfinite(dist) else "  D INF"
-        text += f"  TTC {ttc:.1f}S" if math.isfinite(ttc) else ""
-        if decision.active_perception:
-            text += "  AP"
-        if decision.fault:
-            text += "  FAULT"
-    draw_text(out, text, 6, 6, rgb=(0, 0, 0) if level in ("slow", "stop") else (255, 255, 255))
+    if text:
+        draw_text(out, shown, 5, 6, rgb=(0, 0, 0) if level in ("slow", "stop") else (255, 255, 255))
     return out

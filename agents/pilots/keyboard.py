@@ -1,21 +1,25 @@
 """A human at the keyboard (or a gamepad) through pygame: the ``keyboard`` pilot.
 
-Keys (world frame, held = full speed; an action of 1 is the environment's ``max_speed``):
+Keys (held = full speed; an action of 1 is the environment's ``max_speed``). By default they act
+in the *body* frame, as on a radio transmitter and as the chase camera shows the vehicle: Up flies
+where the nose points, whatever the heading; ``frame="world"`` makes them world axes (+x, +y):
 
 =========================  ===============================
 key                        command
 =========================  ===============================
-Up / W, Down / S           +x / -x
-Left / A, Right / D        +y / -y (y is left of +x)
-R / Page Up, F / Page Down +z / -z
+Up / W, Down / S           forward / back (world: +x / -x)
+Left / A, Right / D        left / right (world: +y / -y)
+R / Page Up, F / Page Down +z / -z (up / down in both)
 Q, E                       yaw left (+) / yaw right (-)
 Space                      hover (releases every key)
 Escape, closing the window ``quit_requested`` becomes True
 =========================  ===============================
 
 Diagonals fly at full speed, not sqrt(2) times it. A gamepad, where one is present, adds to the
-keys (mode 2, as on a radio transmitter): right stick up/left is +x/+y, left stick up is +z, left
-stick left is yaw left; sticks inside ``deadzone`` read zero.
+keys (mode 2, as on a radio transmitter): right stick up/left is forward/left, left stick up is
++z, left stick left is yaw left; sticks inside ``deadzone`` read zero. The body frame's heading is
+the yaw of the newest sensor frame (``info["sensors"].attitude``, what the vehicle itself
+reports); without one the keys act in the world frame.
 
 The state is built from pygame *events* (``KEYDOWN``/``KEYUP``, ``JOYAXISMOTION``), not from
 ``pygame.key.get_pressed()``, so that posting synthetic events drives the pilot exactly like
@@ -72,6 +76,15 @@ def _key_table(pygame) -> dict[int, tuple[int, float]]:
     return table
 
 
+def key_help(frame: str = "body") -> tuple[str, str]:
+    """Two lines of key help, as the teleop window and the pilot's own window draw them."""
+    moves = "forward/back, left/right" if frame == "body" else "+x/-x, +y/-y (world)"
+    return (
+        f"arrows/WASD: {moves}   R/F or PgUp/PgDn: up/down",
+        "Q/E: yaw left/right   space: hover   Esc: quit",
+    )
+
+
 class KeyboardPilot(BasePilot):
     """The current keyboard/gamepad command as an action (see the module docstring for the keys).
 
@@ -93,11 +106,15 @@ class KeyboardPilot(BasePilot):
         SDL axis indices for x, y, z and yaw; see :data:`GAMEPAD_AXES`.
     deadzone : float in [0, 1)
         Stick deflections below this read zero; above it the stick is rescaled to start at zero.
+    frame : {"body", "world"}
+        Whether the keys and sticks command the body frame (forward, left; default) or the world
+        frame (+x, +y). Vertical speed and yaw rate are the same in both.
     seed : int or None
         Unused (a person is not seeded); accepted so every pilot takes one.
     """
 
     name = "keyboard"
+    FRAMES = ("body", "world")
 
     def __init__(
         self,
@@ -108,8 +125,12 @@ class KeyboardPilot(BasePilot):
         gamepad: bool = True,
         gamepad_axes: Sequence[int] = GAMEPAD_AXES,
         deadzone: float = 0.15,
+        frame: str = "body",
         seed: int | None = None,
     ) -> None:
+        if frame not in self.FRAMES:
+            raise ConfigError(f"keyboard.frame: must be 'body' or 'world', got {frame!r}")
+        self.frame = frame
         for key, value in (("speed", speed), ("yaw_speed", yaw_speed)):
             if not (isinstance(value, (int, float)) and 0.0 < value <= 1.0):
                 raise ConfigError(f"keyboard.{key}: must be a number in (0, 1], got {value!r}")
@@ -210,7 +231,11 @@ class KeyboardPilot(BasePilot):
     def _act(self, obs: np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
         if self._pump:
             self.handle_events(self._pg.event.get())
-        return self.command
+        command = self.command
+        yaw = _heading(info) if self.frame == "body" else None
+        if yaw is None:
+            return command
+        return to_world(command, yaw)
 
     def _reset_state(self) -> None:
         self._held.clear()
@@ -233,11 +258,7 @@ class KeyboardPilot(BasePilot):
         surface.fill((20, 20, 28))
         pg.font.init()
         font = pg.font.Font(None, 20)
-        lines = (
-            "arrows/WASD: x,y   R/F, PgUp/PgDn: z",
-            "Q/E: yaw   space: hover   Esc: quit",
-            "keep this window focused",
-        )
+        lines = (*key_help(self.frame), "keep this window focused")
         for i, line in enumerate(lines):
             surface.blit(font.render(line, True, (220, 220, 220)), (10, 12 + 28 * i))
         pg.display.flip()
@@ -249,6 +270,25 @@ class KeyboardPilot(BasePilot):
         if self._own_window:
             self._own_window = False
             self._pg.display.quit()
+
+
+def _heading(info: Mapping[str, Any]) -> float | None:
+    """The vehicle's yaw from the newest sensor frame (rad), or None where there is none."""
+    frame = info.get("sensors") if isinstance(info, Mapping) else None
+    yaw = float(frame.attitude[2]) if frame is not None else float("nan")
+    return yaw if np.isfinite(yaw) else None
+
+
+def to_world(command: np.ndarray, yaw: float) -> np.ndarray:
+    """A body-frame command (forward, left, up, yaw rate) in the world frame, for heading ``yaw``.
+
+    ``vx = f cos(yaw) - l sin(yaw)``, ``vy = f sin(yaw) + l cos(yaw)``: a rotation about z, so the
+    horizontal speed (and a diagonal's full-speed cap) is kept.
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.array(command, dtype=np.float64)
+    out[0], out[1] = c * command[0] - s * command[1], s * command[0] + c * command[1]
+    return np.clip(out, -1.0, 1.0).astype(np.float32)
 
 
 register_pilot("keyboard", KeyboardPilot, "keyboard or gamepad through pygame")

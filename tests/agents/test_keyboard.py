@@ -151,3 +151,24 @@ def test_caller_owned_event_loop():
     p.close()
     p.close()  # twice is harmless
     assert pygame.display.get_surface() is None
+
+
+def test_body_frame_turns_the_keys_with_the_heading():
+    from conftest import frame_on
+
+    from agents.pilots.keyboard import to_world
+    from safeteleop_gym.sensors.presets import load_sensors
+
+    layout = load_sensors("paper-sim")[0]
+    facing_left = {"sensors": frame_on(layout, attitude=(0.0, 0.0, np.pi / 2))}
+    body = KeyboardPilot(pump_events=False, window=False)
+    world = KeyboardPilot(pump_events=False, window=False, frame="world")
+    for p in (body, world):
+        p.handle_event(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_w, mod=0))
+    np.testing.assert_allclose(body.act(OBS, facing_left), [0, 1, 0, 0], atol=1e-6)  # forward = +y
+    np.testing.assert_allclose(world.act(OBS, facing_left), [1, 0, 0, 0])
+    np.testing.assert_allclose(body.act(OBS, {}), [1, 0, 0, 0])  # no heading known: world axes
+    diagonal = to_world(np.array([0.7071, 0.7071, 0.5, -1.0], np.float32), 0.3)
+    assert np.hypot(*diagonal[:2]) == pytest.approx(1.0, abs=1e-4) and tuple(diagonal[2:]) == (0.5, -1.0)
+    with pytest.raises(Exception, match="frame"):
+        KeyboardPilot(window=False, frame="camera")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
 import re
 import subprocess
@@ -60,3 +62,76 @@ def test_console_command_headless():
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "teleop: 20 steps" in done.stdout and "shield fastslam" in done.stdout
+
+
+def test_keys_fly_the_body_frame_by_default(capsys):
+    """Yaw a quarter turn left with Q, then W: the vehicle flies where its nose points (+y), not +x."""
+    pygame.display.init()
+    from agents import teleop as T
+    from agents.pilots.keyboard import KeyboardPilot
+
+    views = T._Views(pygame)
+    args = argparse.Namespace(
+        world="paper-wall",
+        shield="none",
+        backend="sim",
+        backend_kwargs=None,
+        sensors=None,
+        seed=0,
+        max_steps=60,
+        realtime=False,
+        camera_every=2,
+    )
+    plan = [("K_q",)] * 18 + [()] * 2 + [("K_w",)] * 40  # 0.9 s at 1.75 rad/s ~ 90 degrees
+
+    def script():
+        held, step = set(), [0]
+
+        def events():
+            want = {getattr(pygame, k) for k in plan[min(step[0], len(plan) - 1)]}
+            step[0] += 1
+            out = [pygame.event.Event(pygame.KEYUP, key=k, mod=0) for k in held - want]
+            out += [pygame.event.Event(pygame.KEYDOWN, key=k, mod=0) for k in want - held]
+            held.clear()
+            held.update(want)
+            return out
+
+        return events
+
+    for frame, along in (("body", 1), ("world", 0)):
+        pilot = KeyboardPilot(window=False, pump_events=False, frame=frame)
+        env = T.make_env(args, None)
+        try:
+            counts, _ = T.fly(env, pilot, views, args, events=script())
+        finally:
+            env.close()
+        moved = np.asarray(counts["end"]) - np.asarray(counts["start"])
+        assert abs(moved[along]) > 3 * abs(moved[1 - along]) and moved[along] > 0.5, (frame, moved)
+    pygame.display.quit()
+
+
+def test_the_window_shows_the_key_help_and_a_banner_that_agrees(monkeypatch):
+    from agents import teleop as T
+    from shields.base import Decision
+
+    pygame.display.init()
+    views = T._Views(pygame)
+    hover = Decision(
+        level="stop", overridden=False, pilot_action=np.zeros(4), distance=0.4, ttc=51.2
+    ).as_info()
+    status, text, level = T._status(3.0, {"shield": hover}, 0.0, "fastslam")
+    assert "STOP" not in status and "TTC" not in status and "hover" in text and level == "none"
+    views.draw(None, np.zeros((320, 320, 3), np.uint8), status, text, level)
+    surf = pygame.surfarray.array3d(views.surface)  # (width, height, 3)
+    help_rows = surf[:, T.PANEL_HEIGHT + 30 :, :]
+    assert (help_rows.max(axis=2) > 120).any()  # the key help is drawn in the window
+    pygame.display.quit()
+
+
+def test_perf_teleop_reports_every_part(tmp_path):
+    out = tmp_path / "teleop.json"
+    rc = main(["perf", "teleop", "--seconds", "0.5", "--no-realtime", "--shield", "none", "--json", str(out)])
+    r = json.loads(out.read_text())
+    assert rc in (0, 1) and r["sim_time_s"] == pytest.approx(0.5)
+    assert {p for p, f in r["parts"].items() if f["n"]} == {"step", "live_view", "camera", "draw", "period"}
+    assert r["parts"]["live_view"]["cpu_mean_ms"] > 0 and r["cpu_load"] > 0

@@ -33,6 +33,7 @@ TYPOS = [
     (["perf", "shield", "--world", "roomm"], "did you mean 'room'"),
     (["perf", "soak", "--faults", "harshh"], "did you mean 'harsh'"),
     (["perf", "soak", "--shield", "fastslm"], "did you mean 'fastslam'"),
+    (["perf", "teleop", "--world", "roomm"], "did you mean 'room'"),
     (["bnech"], "invalid choice: 'bnech'"),
     (["perf", "slma"], "invalid choice: 'slma'"),
 ]

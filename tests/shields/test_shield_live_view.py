@@ -20,6 +20,7 @@ from shields.live_view import (
     OCCUPIED_RGB,
     VEHICLE_RGB,
     LiveViewState,
+    banner,
     draw_text,
     render_live_view,
 )
@@ -34,7 +35,11 @@ def pixel(dx: float, dy: float) -> tuple[int, int]:
 
 
 def state(
-    level="none", front=(SonarStatus.INVALID, math.nan), action=(0.0, 0.0, 0.0, 0.0), distance=math.inf
+    level="none",
+    front=(SonarStatus.INVALID, math.nan),
+    action=(0.0, 0.0, 0.0, 0.0),
+    distance=math.inf,
+    overridden=None,
 ):
     status = [front[0]] + [SonarStatus.INVALID] * 5
     ranges = [front[1]] + [math.nan] * 5
@@ -42,7 +47,10 @@ def state(
     data = np.full((30, 30, 4), FREE, dtype=np.int8)
     data[20:22, 13:17, :] = OCCUPIED  # a block 5-7 m ahead (+x), y in [-2, 2)
     grid = OccupancyGrid(data, (-15.0, -15.0, 0.0), 1.0)
-    decision = Decision(level=level, pilot_action=np.array(action, float), distance=distance, cell="O")
+    overridden = level != "none" if overridden is None else overridden
+    decision = Decision(
+        level=level, overridden=overridden, pilot_action=np.array(action, float), distance=distance, cell="O"
+    )
     return LiveViewState(
         name="fastslam",
         layout=LAYOUT,
@@ -86,10 +94,26 @@ def test_echo_cone_and_checked_volume_are_drawn():
     assert np.array_equal(moving[pixel(0.0, 5.0)], plain[pixel(0.0, 5.0)])  # beyond it: untouched
 
 
+def test_banner_says_what_the_shield_did():
+    """No 'STOP ... TTC 51.2 s' while hovering: numbers only for a motion, a level only for an override."""
+    hover = Decision(level="stop", overridden=False, pilot_action=np.zeros(4), distance=0.4, ttc=51.2)
+    assert banner("fastslam", hover) == ("fastslam  hover", "none")
+    passing = Decision(level="none", pilot_action=np.array([0.2, 0, 0, 0]), distance=3.0, ttc=3.0)
+    assert banner("fastslam", passing) == ("fastslam  pass  obstacle 3.0 m  TTC 3.0 s", "none")
+    stop = Decision(
+        level="stop", overridden=True, pilot_action=np.array([1.0, 0, 0, 0]), distance=1.2, ttc=0.3
+    )
+    text, level = banner("fastslam", stop.as_info())  # info["shield"] reads the same
+    assert (text, level) == ("fastslam  STOP  obstacle 1.2 m  TTC 0.3 s", "stop")
+    faulty = Decision(level="stop", overridden=True, pilot_action=np.full(4, np.nan), fault="non-finite")
+    assert banner("px4", faulty)[0] == "px4  STOP  FAULT: non-finite"
+
+
 def test_draw_text_and_validation():
     img = np.zeros((20, 100, 3), dtype=np.uint8)
     end = draw_text(img, "SLOW 1.5", 2, 2, rgb=(255, 0, 0))
-    assert end == 2 + 8 * 12 and img[..., 0].any() and not img[..., 1].any()
+    assert 30 < end < 100 and img[..., 0].any() and not img[..., 1].any()  # anti-aliased glyphs, in red
+    assert len(np.unique(img[..., 0])) > 2
     with pytest.raises(ValueError, match="size"):
         render_live_view(state(), size=10)
     with pytest.raises(ValueError, match="half_extent"):
