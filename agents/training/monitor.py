@@ -1,9 +1,12 @@
 """Per-episode training statistics: a wrapper that sums an episode and a callback that collects them.
 
-:class:`EpisodeRecorder` is the outermost wrapper of each training environment. On the last step of
-an episode it puts the episode's summary in ``info["train_episode"]`` (see :data:`EPISODE_FIELDS`);
-:class:`CurveCallback` picks those up from the vectorised environments and keeps them, with the
-number of environment steps taken so far, as the rows of the learning curve.
+:class:`EpisodeRecorder` wraps each training environment, inside SB3's ``Monitor`` (which keeps
+the return, length and time SB3's logger reports). On the last step of an episode it puts the
+episode's summary in ``info["train_episode"]`` (see :data:`EPISODE_FIELDS`): what ``Monitor``
+cannot keep, since its ``info_keywords`` copy the last step's values and these are sums, minima and
+rates over the episode. :class:`CurveCallback` picks them up from the vectorised environments and
+keeps them, with the number of environment steps taken so far, as the rows of the learning curve.
+Checkpoints are SB3's own ``CheckpointCallback``.
 """
 
 from __future__ import annotations
@@ -11,7 +14,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -156,37 +158,3 @@ class CurveCallback(BaseCallback):
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-
-
-class CheckpointCallback(BaseCallback):
-    """Save the model every ``every`` environment steps as ``<folder>/step-<steps>.zip``.
-
-    ``every=None`` saves nothing. Each file carries the pilot's default action mode
-    (:data:`agents.learned.MODE_ATTRIBUTE`), so a checkpoint loads as the pilot it would ship as.
-    """
-
-    def __init__(self, folder, every: int | None, deterministic: bool) -> None:
-        super().__init__()
-        self.folder = Path(folder)
-        self.every = every
-        self.deterministic = bool(deterministic)
-        self.paths: list[Path] = []
-        self.steps: list[int] = []
-        self._next = every or 0
-
-    def _on_step(self) -> bool:
-        if self.every and self.num_timesteps >= self._next:
-            self._next += self.every
-            self.paths.append(self.save(self.model, self.folder / f"step-{self.num_timesteps:08d}.zip"))
-            self.steps.append(int(self.num_timesteps))
-        return True
-
-    def save(self, model, path) -> Path:
-        """Save ``model`` to ``path`` with the pilot's default action mode."""
-        from agents.learned import MODE_ATTRIBUTE
-
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        setattr(model, MODE_ATTRIBUTE, self.deterministic)
-        model.save(path, include=[MODE_ATTRIBUTE])
-        return path

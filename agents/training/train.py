@@ -223,9 +223,13 @@ class _EnvFactory:
         from agents.training.rewards import wrap_reward
 
         torch.set_num_threads(1)
+        from stable_baselines3.common.monitor import Monitor
+
         env = make_eval_env(self.world, self.shield, self.max_steps)
         env = wrap_reward(env, self.reward, shielded=self.shield != "none", **self.reward_kwargs)
-        return EpisodeRecorder(env)
+        # SB3's Monitor (return, length, time: what SB3's logger reports as rollout/ep_rew_mean)
+        # outside our recorder of what it cannot keep (collisions, clearance, speed, overrides).
+        return Monitor(EpisodeRecorder(env))
 
 
 def build_model(config: TrainConfig, env):
@@ -295,38 +299,42 @@ def train(config: TrainConfig) -> dict[str, Any]:
     and :func:`~agents.training.evaluate.describe_impacts`.
     """
     import torch
-    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
+    from agents.learned import MODE_ATTRIBUTE
     from agents.training.curves import curve_table, plot_curves, write_curve
-    from agents.training.monitor import CheckpointCallback, CurveCallback
+    from agents.training.monitor import CurveCallback
 
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
-    checkpoints = CheckpointCallback(
-        out / f"{config.name}-checkpoints", config.select_every, deterministic=config.act == "mean"
-    )
+    folder = out / f"{config.name}-checkpoints"
+    for stale in _checkpoints(folder):  # a previous run's must not join this run's selection
+        stale[1].unlink()
     env = _vec_env(config)
     try:
         model = build_model(config, env)
+        # Saved with every checkpoint and the model: how the pilot acts by default.
+        setattr(model, MODE_ATTRIBUTE, config.act == "mean")
         callback = CurveCallback(config.steps, progress_bar=config.progress_bar)
+        callbacks = [callback]
+        if config.select_every:  # SB3 counts calls, one per vectorised step of n_envs env steps
+            every = max(1, config.select_every // config.n_envs)
+            callbacks.append(CheckpointCallback(every, str(folder), name_prefix="step"))
         t0 = time.perf_counter()
-        model.learn(
-            total_timesteps=config.steps,
-            callback=CallbackList([callback, checkpoints]),
-            reset_num_timesteps=True,
-        )
+        model.learn(total_timesteps=config.steps, callback=CallbackList(callbacks), reset_num_timesteps=True)
         train_time = time.perf_counter() - t0
         steps_done = int(model.num_timesteps)
     finally:
         env.close()
 
     model_path = out / f"{config.name}.zip"
-    checkpoints.save(model, model_path)
+    model.save(model_path, include=[MODE_ATTRIBUTE])
     selection = None
     if config.select_every:
-        candidates = list(checkpoints.paths)
-        if not checkpoints.steps or checkpoints.steps[-1] != steps_done:
+        saved = _checkpoints(folder)
+        candidates = [path for _, path in saved]
+        if not saved or saved[-1][0] != steps_done:
             candidates.append(model_path)
         selection = select_checkpoint(config, candidates, model_path)
     curve_csv = write_curve(callback.rows, out / f"{config.name}-curve.csv")
@@ -361,6 +369,16 @@ def train(config: TrainConfig) -> dict[str, Any]:
     # Saved before evaluating, so an evaluation that fails can be redone without training again.
     record_path(config).write_text(json.dumps(_jsonable(record), indent=2) + "\n")
     return finish(record, config)
+
+
+def _checkpoints(folder: Path) -> list[tuple[int, Path]]:
+    """The checkpoints SB3's ``CheckpointCallback`` wrote in ``folder``, ``(steps, path)`` by steps."""
+    found = []
+    for path in folder.glob("step_*_steps.zip"):
+        steps = path.name[len("step_") : -len("_steps.zip")]
+        if steps.isdigit():
+            found.append((int(steps), path))
+    return sorted(found)
 
 
 def select_checkpoint(config: TrainConfig, candidates: list[Path], final: Path) -> dict[str, Any]:

@@ -162,6 +162,7 @@ def test_checkpoint_selection_ships_the_best_on_held_out_seeds(tmp_path):
         vec_env="dummy",
         select_every=128,
         select_episodes=2,
+        act="sample",
         eval_episodes=0,
         out=str(tmp_path),
         progress_bar=False,
@@ -177,6 +178,10 @@ def test_checkpoint_selection_ships_the_best_on_held_out_seeds(tmp_path):
     shipped = (tmp_path / "sel.zip").read_bytes()
     assert shipped == (tmp_path / "sel-checkpoints" / chosen["file"]).read_bytes()
     assert "## Checkpoint selection" in (tmp_path / "sel.md").read_text()
+    from agents.learned import default_mode, load_model
+
+    for path in (tmp_path / "sel-checkpoints").glob("*.zip"):  # SB3's CheckpointCallback wrote them
+        assert default_mode(load_model(path)) is False  # act='sample' travels with every checkpoint
 
 
 def test_training_is_seeded(tmp_path):
