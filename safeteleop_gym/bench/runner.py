@@ -229,6 +229,39 @@ def _last_line(text: str) -> str:
     return lines[-1] if lines else "unknown error"
 
 
+CONNECT_TIMEOUT_S = 10.0
+"""How long a cluster's address may take to accept a connection before ``--ray ADDRESS`` gives up
+(Ray's own client waits minutes for a head that is not there)."""
+
+
+def _check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Raise BackendError unless something accepts a TCP connection at ``host:port`` of ``address``.
+
+    ``"auto"`` (the cluster this machine's ``ray start`` recorded) is left to Ray.
+    """
+    import socket
+
+    if address == "auto":
+        return
+    host, _, port = address.split("://", 1)[-1].rstrip("/").rpartition(":")
+    if not host or not port.isdigit():
+        raise BackendError(
+            f"ray: {address!r} is not a cluster address; expected HOST:PORT, ray://HOST:PORT or auto"
+        )
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as e:
+        reason = (
+            f"no answer within {timeout:g} s"
+            if isinstance(e, TimeoutError)
+            else (e.strerror or str(e)).lower()
+        )
+        raise BackendError(
+            f"ray: cannot connect to the cluster at {address!r} ({reason}); "
+            "is `ray start --head` running there, and is the port right?"
+        ) from None
+
+
 def _ray_task(fn: EpisodeFn, spec: EpisodeSpec) -> dict:
     return call_safely(fn, spec)
 
@@ -278,6 +311,7 @@ class RayRunner:
             import shields
 
             code = {"py_modules": [safeteleop_gym, shields, agents]}
+            _check_reachable(self.address)
             try:
                 ray.init(address=self.address, runtime_env=code, **opts)
             except Exception as e:  # noqa: BLE001  (ConnectionError, RuntimeError, auth: one clear message)
