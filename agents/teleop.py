@@ -22,6 +22,7 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -248,6 +249,24 @@ class _Timer:
 
     def __exit__(self, *exc) -> None:
         self.times.add(self.part, time.perf_counter() - self.t, time.process_time() - self.c)
+
+
+def scripted_keys(pygame, keys_at: Callable[[int], Sequence[str]]) -> Callable[[], list]:
+    """``events()`` for :func:`fly` that holds the keys ``keys_at(step)`` names (``"K_w"``, ...) at
+    each control period: the presses and releases a person's hand would make, as pygame events."""
+    held: set[int] = set()
+    step = [0]
+
+    def events() -> list:
+        want = {getattr(pygame, k) for k in keys_at(step[0])}
+        step[0] += 1
+        out = [pygame.event.Event(pygame.KEYUP, key=k, mod=0) for k in held - want]
+        out += [pygame.event.Event(pygame.KEYDOWN, key=k, mod=0) for k in want - held]
+        held.clear()
+        held.update(want)
+        return out
+
+    return events
 
 
 def fly(env, pilot, views: _Views, args: argparse.Namespace, events=None) -> tuple[dict, LoopTimes]:

@@ -47,25 +47,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
 
 
-def _script_events(pygame, dt: float):
-    """``events()`` for :func:`agents.teleop.fly`: key presses and releases following :data:`SCRIPT`."""
-    held: set[int] = set()
-    step = [0]
+def _keys_at(dt: float):
+    """The keys :data:`SCRIPT` holds at each control period."""
 
-    def events() -> list:
-        t = step[0] * dt
-        step[0] += 1
-        want = set()
-        for start, keys in SCRIPT:
-            if t >= start:
-                want = {getattr(pygame, k) for k in keys}
-        out = [pygame.event.Event(pygame.KEYUP, key=k, mod=0) for k in held - want]
-        out += [pygame.event.Event(pygame.KEYDOWN, key=k, mod=0) for k in want - held]
-        held.clear()
-        held.update(want)
-        return out
+    def keys(step: int) -> tuple[str, ...]:
+        held: tuple[str, ...] = ()
+        for start, names in SCRIPT:
+            if step * dt >= start:
+                held = names
+        return held
 
-    return events
+    return keys
 
 
 def _figures(values: list[float]) -> dict:
@@ -99,7 +91,7 @@ def measure(args: argparse.Namespace) -> dict:
     try:
         dt = float(env.unwrapped.dt)
         loop_args.max_steps = max(1, round(args.seconds / dt))
-        _, times = teleop.fly(env, pilot, views, loop_args, events=_script_events(pygame, dt))
+        _, times = teleop.fly(env, pilot, views, loop_args, events=teleop.scripted_keys(pygame, _keys_at(dt)))
     finally:
         env.close()
         pilot.close()

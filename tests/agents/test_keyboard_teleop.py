@@ -84,25 +84,12 @@ def test_keys_fly_the_body_frame_by_default(capsys):
     )
     plan = [("K_q",)] * 18 + [()] * 2 + [("K_w",)] * 40  # 0.9 s at 1.75 rad/s ~ 90 degrees
 
-    def script():
-        held, step = set(), [0]
-
-        def events():
-            want = {getattr(pygame, k) for k in plan[min(step[0], len(plan) - 1)]}
-            step[0] += 1
-            out = [pygame.event.Event(pygame.KEYUP, key=k, mod=0) for k in held - want]
-            out += [pygame.event.Event(pygame.KEYDOWN, key=k, mod=0) for k in want - held]
-            held.clear()
-            held.update(want)
-            return out
-
-        return events
-
     for frame, along in (("body", 1), ("world", 0)):
         pilot = KeyboardPilot(window=False, pump_events=False, frame=frame)
         env = T.make_env(args, None)
         try:
-            counts, _ = T.fly(env, pilot, views, args, events=script())
+            keys = T.scripted_keys(pygame, lambda step: plan[min(step, len(plan) - 1)])
+            counts, _ = T.fly(env, pilot, views, args, events=keys)
         finally:
             env.close()
         moved = np.asarray(counts["end"]) - np.asarray(counts["start"])
