@@ -340,7 +340,8 @@ def test_rgb_array_render(make):
     from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
     env = make(world="room", render_mode="rgb_array", backend_kwargs={"render_size": (96, 72)})
-    assert env.metadata["render_modes"] == ["human", "rgb_array"] and env.metadata["render_fps"] == 20
+    # "human" (the PyBullet GUI) only where there is a display (see test_env_checkers.py).
+    assert env.metadata["render_modes"][-1] == "rgb_array" and env.metadata["render_fps"] == 20
     env.reset(seed=0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from safeteleop_gym.cli import main
-from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.reproduce import PAPER
 from safeteleop_gym.reproduce.cli import QUICK, RESULTS_FILE
 from safeteleop_gym.reproduce.table1 import CHECKS, matches
@@ -142,16 +141,17 @@ def test_table1_hand_placed_is_the_papers_at_the_first_seeds(reproduced):
     assert h["rows_match"]["reactive"]["k"] == h["seeds"]
 
 
-def test_only_and_bad_flags(tmp_path):
+def test_only_and_bad_flags(tmp_path, capsys):
     argv = ["reproduce", "--out", str(tmp_path), "--only", "table1", "--sweep-seeds", "1"]
     assert main([*argv, "--sweep-trials", "1", "--no-figures"]) == 0
     doc = json.loads((tmp_path / RESULTS_FILE).read_text())
     assert set(doc) == {"table1", "paper", "meta"} and doc["table1"]["trials"] == 1
     assert not list(tmp_path.glob("*.png"))
-    with pytest.raises(ConfigError, match="--only"):
-        main(["reproduce", "--out", str(tmp_path), "--only", "scenario9"])
-    with pytest.raises(ConfigError, match="--runs"):
-        main(["reproduce", "--out", str(tmp_path), "--runs", "0"])
+    # Bad input: one line on stderr and exit code 2 (safeteleop_gym.cli), not a traceback.
+    assert main(["reproduce", "--out", str(tmp_path), "--only", "scenario9"]) == 2
+    assert "error: --only: unknown experiment 'scenario9'" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(tmp_path), "--runs", "0"]) == 2
+    assert "error: --runs" in capsys.readouterr().err
 
 
 def test_json_has_no_nan(reproduced):
