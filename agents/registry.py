@@ -66,7 +66,7 @@ class PilotSpec:
         return None if self.model_file is None else MODELS_DIR / self.model_file
 
 
-PILOTS = Registry("pilot", packages=("agents.pilots",))
+PILOTS = Registry("pilot", packages=("agents.pilots",), targets=True)
 """Every registered pilot."""
 
 

@@ -130,10 +130,13 @@ class Registry:
     packages : iterable of str
         Packages whose public modules (names not starting with ``_``; subpackages excluded) are
         imported once, before the first lookup, so that the parts they define register themselves.
+    targets : bool
+        Whether an unregistered ``"package.module:Name"`` is imported as a part (shields, pilots).
     """
 
-    def __init__(self, kind: str, packages: Iterable[str] = ()) -> None:
+    def __init__(self, kind: str, packages: Iterable[str] = (), targets: bool = False) -> None:
         self.kind = kind
+        self.targets = targets
         self._packages = tuple(packages)
         self._entries: dict[str, Entry] = {}
         self._discovered = not self._packages
@@ -228,7 +231,7 @@ class Registry:
         if not isinstance(name, str):
             raise ConfigError(f"{path}: a {self.kind} name must be a string, got {type(name).__name__}")
         key = _key(name)
-        if key not in self._entries and is_target(name):
+        if key not in self._entries and self.targets and is_target(name):
             factory = import_target(name, path)
             doc = (factory.__doc__ or "").strip()
             return Entry(name.strip(), factory, doc.splitlines()[0] if doc else "")
@@ -236,8 +239,8 @@ class Registry:
             close = difflib.get_close_matches(key, list(self._entries), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(
-                f"{path}: unknown {self.kind} {name!r}{hint}; known: {', '.join(self._entries)} "
-                "(or 'package.module:Name')"
+                f"{path}: unknown {self.kind} {name!r}{hint}; known: {', '.join(self._entries)}"
+                + (" (or 'package.module:Name')" if self.targets else "")
             )
         return self._entries[key]
 

@@ -26,7 +26,7 @@ from safeteleop_gym.registry import Entry, Registry
 from safeteleop_gym.sensor_frame import SensorLayout
 from shields.decision.config import DecisionConfig
 
-SHIELDS = Registry("shield", packages=("shields",))
+SHIELDS = Registry("shield", packages=("shields",), targets=True)
 """Every registered shield (see the module docstring)."""
 
 

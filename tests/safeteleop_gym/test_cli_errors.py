@@ -22,6 +22,7 @@ TYPOS = [
     (["train", "reckless", "--world", "roomm"], "did you mean 'room'"),
     (["train", "reckless", "--shield", "fastslm"], "did you mean 'fastslam'"),
     (["reproduce", "--only", "fig99"], "unknown experiment 'fig99'"),
+    (["report", "--only", "headlin"], "did you mean 'headline'"),
     (["teleop", "--world", "roomm"], "did you mean 'room'"),
     (["teleop", "--shield", "orcale"], "did you mean 'oracle'"),
     (["sitl", "--world", "roomm"], "did you mean 'room'"),
@@ -34,6 +35,7 @@ TYPOS = [
     (["perf", "soak", "--faults", "harshh"], "did you mean 'harsh'"),
     (["perf", "soak", "--shield", "fastslm"], "did you mean 'fastslam'"),
     (["perf", "teleop", "--world", "roomm"], "did you mean 'room'"),
+    (["perf", "vec", "--shields", "fastslm", "--steps", "10"], "did you mean 'fastslam'"),
     (["bnech"], "invalid choice: 'bnech'"),
     (["perf", "slma"], "invalid choice: 'slma'"),
 ]
