@@ -7,7 +7,6 @@ import json
 import pytest
 
 from safeteleop_gym.cli import main
-from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.report import provenance
 from safeteleop_gym.report.part import PARTS, Part, get_part, part_names, register_part
 
@@ -99,8 +98,9 @@ def test_check_compares_docs_with_results(dummy, tmp_path, monkeypatch, capsys):
     assert (out / "README.md").read_text().startswith("<!-- report: test-dummy.line -->\nk is 3\n")
 
 
-def test_unknown_parts_are_named():
-    with pytest.raises(ConfigError, match="unknown report part 'nope'"):
-        main(["report", "--only", "nope", "--out", "/nonexistent"])
+def test_unknown_parts_are_named(capsys):
+    # Bad input: one line on stderr and exit code 2 (safeteleop_gym.cli), not a traceback.
+    assert main(["report", "--only", "nope", "--out", "/nonexistent"]) == 2
+    assert "unknown report part 'nope'" in capsys.readouterr().err
     assert get_part("table1").figures == ("table1_sweep.png",)
     assert part_names()[-1] == "headline"  # the long benchmark runs last
