@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import sys
 from collections.abc import Callable
 from typing import Any
 
 from safeteleop_gym import __version__
-from safeteleop_gym.errors import SafeTeleopError
+from safeteleop_gym.errors import ConfigError, SafeTeleopError
 
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -57,13 +56,21 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def json_object(text: str) -> dict[str, Any]:
-    """An argparse ``type``: JSON text of an object (``'{"margin": 0.8}'``), as a dict."""
+    """An argparse ``type``: JSON text of an object (``'{"margin": 0.8}'``), as a dict.
+
+    Read within the limits of every document the project reads (:mod:`safeteleop_gym.documents`).
+    """
+    from safeteleop_gym import documents
+    from safeteleop_gym.validation import show
+
+    if len(text) > documents.MAX_FILE_BYTES:
+        raise argparse.ArgumentTypeError(f"JSON text longer than {documents.MAX_FILE_BYTES} characters")
     try:
-        value = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise argparse.ArgumentTypeError(f"not valid JSON ({e.msg} at character {e.pos}): {text!r}") from None
+        value = documents.parse(text, "json", "JSON text")
+    except ConfigError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
     if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"expected a JSON object ({{...}}), got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a JSON object ({{...}}), got {show(text)}")
     return value
 
 

@@ -413,6 +413,7 @@ def plan(args: argparse.Namespace) -> tuple[list[EpisodeSpec], Path, list[str], 
     _check_shields(shields)
     _check_worlds(worlds)
     _check_names("faults", faults, known_names("faults"))
+    _check_counts(args)
     if args.out is not None and not args.out.strip():
         raise ConfigError("out: an empty directory name; give a directory (default runs/bench)")
     if args.episode_timeout is not None and (args.workers == 0 or args.ray is not None):

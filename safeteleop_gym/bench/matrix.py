@@ -16,6 +16,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from safeteleop_gym.action_scales import DEFAULT_DT
 from safeteleop_gym.errors import ConfigError
@@ -120,10 +121,8 @@ def pilot_id(pilot: str, sha256: str | None) -> str:
     return f"{pilot}@{sha256[:12]}" if sha256 else pilot
 
 
-def row_key(row: dict) -> str:
-    """The episode key of a stored row (its ``key`` field, or rebuilt from the cell fields)."""
-    if "key" in row:
-        return str(row["key"])
+def fields_key(row: Mapping[str, Any]) -> str:
+    """The episode key a stored row's cell fields give (parameters as their JSON text, if any)."""
     return episode_key(
         pilot_id(row["pilot"] + (row.get("pilot_kwargs") or ""), row.get("pilot_sha256")),
         row["shield"] + (row.get("shield_kwargs") or ""),
@@ -131,6 +130,11 @@ def row_key(row: dict) -> str:
         row.get("faults", "none"),
         row["seed"],
     )
+
+
+def row_key(row: Mapping[str, Any]) -> str:
+    """The episode key of a stored row (its ``key`` field, or rebuilt by :func:`fields_key`)."""
+    return str(row["key"]) if "key" in row else fields_key(row)
 
 
 def _unique(values: Iterable[str], field: str) -> tuple[str, ...]:

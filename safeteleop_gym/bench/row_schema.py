@@ -3,8 +3,8 @@
 A row is trusted only if it passes :func:`check_row`:
 
 * the cell fields ``key``, ``pilot``, ``shield``, ``world``, ``faults`` (strings) and ``seed`` (an
-  integer >= 0) are present, and ``key`` is the one those fields give (:func:`~.matrix.row_key`
-  rebuilt from them), so a row cannot count for another episode;
+  integer >= 0) are present, and ``key`` is the one those fields (with ``pilot_kwargs`` and
+  ``shield_kwargs``) give (:func:`~.matrix.fields_key`), so a row cannot count for another episode;
 * every other known field present has its type and range (``collision`` a boolean,
   ``intervention_rate`` in [0, 1], ``steps`` an integer >= 0, ...); metrics are null only in
   an error row (``error`` a string);
@@ -23,7 +23,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from safeteleop_gym.bench.matrix import episode_key, pilot_id
+from safeteleop_gym.bench.matrix import fields_key
 from safeteleop_gym.shield_info import THREAT_LEVELS
 from safeteleop_gym.validation import show
 
@@ -45,7 +45,10 @@ _NON_NEGATIVE = (
 _FLAGS = ("collision", "success")
 _COUNTS = ("steps",)
 _OPTIONAL_INTS = ("pilot_seed", "world_seed")
-_OPTIONAL_TEXT = ("split", "family", "world_key", "pilot_sha256", "outcome", "code_version", "traceback")
+_OPTIONAL_TEXT = (
+    "split", "family", "world_key", "pilot_sha256", "pilot_kwargs", "shield_kwargs", "outcome",
+    "code_version", "traceback",
+)  # fmt: skip
 
 
 def plain(value: Any) -> Any:
@@ -92,13 +95,7 @@ def check_row(row: Any, *, need_checksum: bool = True) -> None:
         value = row.get(name)
         if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
             raise ValueError(f"{name}: must be an integer or null, got {show(value)}")
-    expected = episode_key(
-        pilot_id(row["pilot"], row.get("pilot_sha256")),
-        row["shield"],
-        row.get("world_key") or row["world"],
-        row["faults"],
-        seed,
-    )
+    expected = fields_key(row)
     if row["key"] != expected:
         raise ValueError(f"key: {show(row['key'])} is not the key of its fields ({show(expected)})")
     error = row.get("error")

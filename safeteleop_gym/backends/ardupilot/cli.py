@@ -23,7 +23,6 @@ import signal
 import sys
 import threading
 import time
-from typing import Any
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,11 +67,8 @@ def run(args: argparse.Namespace) -> int:
     """Serve ArduCopter SITL in the world until interrupted; print the ground-truth summary."""
     from safeteleop_gym.backends.ardupilot.launcher import ArduCopterSitl
 
-    world: Any = args.world
-    if isinstance(world, str) and world.lstrip().startswith("{"):
-        world = json.loads(world)
     sitl = ArduCopterSitl(
-        world,
+        args.world,  # a preset, a file or JSON text: load_world reads each
         args.sensors,
         mavlink=args.mavlink,
         binary=args.arducopter,
