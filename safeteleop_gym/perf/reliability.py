@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
 import gc
 import gzip
 import io
@@ -51,6 +52,9 @@ import traceback
 from collections import Counter
 from pathlib import Path
 from typing import Any
+
+from safeteleop_gym.errors import ConfigError
+from safeteleop_gym.validation import show
 
 #: What a world looks like before an attack changes it.
 WORLD: dict[str, Any] = {
@@ -830,6 +834,16 @@ def _fly_and_drop(gym, np) -> None:
     # dropped here without close()
 
 
+def _check_classes(wanted: set[str] | None, have: list[str]) -> None:
+    """Every class asked for exists (a typo would run nothing and report a clean pass)."""
+    known = list(dict.fromkeys([*have, "leaks"]))
+    for name in sorted(wanted or ()):
+        if name not in known:
+            close = difflib.get_close_matches(name, known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"classes: unknown class {show(name)}{hint}; classes are {', '.join(known)}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``safeteleop perf reliability``; 0 when every case passes and RSS stays flat."""
     if not (args.limit > 0 and math.isfinite(args.limit)) or not 0 <= args.leak_loops <= 10_000:
@@ -838,7 +852,9 @@ def run(args: argparse.Namespace) -> int:
     wanted = None if args.classes is None else set(args.classes.split(","))
     t0 = time.time()
     with tempfile.TemporaryDirectory() as d:
-        todo = [c for c in cases(args.seed, Path(d)) if wanted is None or c[0] in wanted]
+        every = cases(args.seed, Path(d))
+        _check_classes(wanted, [c[0] for c in every])
+        todo = [c for c in every if wanted is None or c[0] in wanted]
         pool = _Pool()
         results = []
         try:

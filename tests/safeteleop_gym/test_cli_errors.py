@@ -18,7 +18,7 @@ TYPOS = [
     (["bench", "--episodes", "many"], "argument --episodes: invalid int value: 'many'"),
     (["bench", "--faults", "none,harshh", "--no-progress"], "did you mean 'harsh'"),
     (["bench", "--shields", "my_shieldd:Slow", "--no-progress"], "no module named 'my_shieldd'"),
-    (["bench", "--shield-kwargs", "{margin: 1}"], "argument --shield-kwargs: not valid JSON"),
+    (["bench", "--shield-kwargs", "{margin: 1}"], "argument --shield-kwargs: JSON text is not valid JSON"),
     (["train", "reckless", "--world", "roomm"], "did you mean 'room'"),
     (["train", "reckless", "--shield", "fastslm"], "did you mean 'fastslam'"),
     (["reproduce", "--only", "fig99"], "unknown experiment 'fig99'"),
@@ -36,6 +36,7 @@ TYPOS = [
     (["perf", "soak", "--shield", "fastslm"], "did you mean 'fastslam'"),
     (["perf", "teleop", "--world", "roomm"], "did you mean 'room'"),
     (["perf", "vec", "--shields", "fastslm", "--steps", "10"], "did you mean 'fastslam'"),
+    (["perf", "reliability", "--classes", "leak"], "did you mean 'leaks'"),
     (["bnech"], "invalid choice: 'bnech'"),
     (["perf", "slma"], "invalid choice: 'slma'"),
 ]

@@ -51,7 +51,7 @@ def test_bench_offers_no_pilot_it_refuses(capsys):
         (["--out", "  "], "^out: an empty directory name"),
         (["--workers", "0", "--episode-timeout", "5"], r"^episode-timeout: .*\(--workers 0 cannot\)"),
         (["--ray", "--episode-timeout", "5"], r"^episode-timeout: .*\(--ray cannot\)"),
-        (["--workers", "2", "--episode-timeout", "-1"], "^episode-timeout: expected a positive number"),
+        (["--workers", "2", "--episode-timeout", "-1"], "^episode-timeout: expected a number of wall-clock"),
     ],
 )
 def test_bench_flags_that_used_to_be_silently_ignored(argv, message):
@@ -109,7 +109,7 @@ def test_json_world_text_is_one_rule_for_gym_make_and_sitl():
         assert info["position"].tolist() == pytest.approx([0.0, 0.0, 1.0], abs=0.05)
     finally:
         env.close()
-    with pytest.raises(ConfigError, match=r"^world: not valid JSON text"):
+    with pytest.raises(ConfigError, match=r"^world: JSON text is not valid JSON"):
         load_world('{"bounds": ')
     args = cli.build_parser(["sitl", "--world", text]).parse_args(["sitl", "--world", text])
     cli.check_shared_names(args)  # what sitl reads is what load_world reads

@@ -125,10 +125,12 @@ def test_every_shield_keeps_the_same_hull_clearance_by_default(margin):
     from safeteleop_gym.worlds import load_world
 
     clearances = {}
+    assert shields.make_shield("none", LAYOUT).hull_clearance is None  # it keeps no margin
     for name in shields.shield_names():
+        if name == "none":
+            continue
         params = {"world": load_world("room")} if name == "oracle" else {}
         clearances[name] = shields.make_shield(name, LAYOUT, margin=margin, **params).hull_clearance
-    assert clearances.pop("none") is None
     assert clearances and all(c == pytest.approx(margin) for c in clearances.values()), clearances
     px4 = shields.make_shield("px4", LAYOUT, margin=margin)
     assert px4.sensor_offset == pytest.approx(0.2)
