@@ -39,8 +39,12 @@ def test_the_docs_quote_the_report():
         "table1-hand-placed",
         "threat-model",
         "shields",
+        "headline",
+        "px4-margin",
     ):
         assert part in QUOTED, f"no doc quotes the report part {part!r}"
+    readme = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
+    assert "<!-- report: headline.readme -->" in readme
 
 
 @pytest.mark.parametrize("part", sorted(FOUND))
