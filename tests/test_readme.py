@@ -37,13 +37,13 @@ def test_the_quick_start_benchmark_is_the_matrix_the_readme_describes():
 
     quick_start = README.split("## Quick start", 1)[1].split("\n## ", 1)[0]
     assert "bash scripts/setup.sh && .venv/bin/safeteleop bench " in quick_start
-    flights, per_shield = map(int, re.search(r"\((\d+)\s+flights, (\d+) per shield", quick_start).groups())
+    flights = int(re.search(r"headline\.episodes -->(\d+)<!-- /value --> flights", quick_start).group(1))
     args = cli.build_parser(["bench"]).parse_args(["bench"])
     specs, out, notes, order = plan(args)
     assert str(out) == "runs/headline" and "runs/headline/summary.md" in quick_start
     assert len(specs) == flights and {s.split for s in specs} == {"test"}
     shields = order["shield"]
-    assert all(sum(s.shield == sh for s in specs) == per_shield for sh in shields)
+    assert all(sum(s.shield == sh for s in specs) == flights // len(shields) for sh in shields)
     table = quick_start.split("| shield |", 1)[1]
     assert [row.split("|")[1].split()[0] for row in table.splitlines()[2:] if row.startswith("|")] == shields
     assert len(order["world"]) == 5 and len(order["pilot"]) == 6  # "five world families", "six pilots"

@@ -229,6 +229,7 @@ LABELS = {
     "reactive": "reactive (paper's baseline)",
     "px4": "px4 (Collision Prevention, equal hull margin)",
     "fastslam": "fastslam (the paper)",
+    "fastslam-guard": "fastslam-guard (obstacle memory, hull and vertical checks)",
     "oracle": "oracle (true map and pose)",
 }
 
