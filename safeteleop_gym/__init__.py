@@ -18,16 +18,23 @@ from safeteleop_gym.worlds import World, load_world
 from safeteleop_gym.worlds.families import FAMILIES
 
 ENV_ID = "SafeTeleop/Quadrotor-v0"
+# gymnasium.make_vec(id, num_envs=N) builds this one: workers stepping through shared memory.
+_VECTOR_ENTRY_POINT = "safeteleop_gym.envs.vector:QuadrotorVectorEnv"
 
 if ENV_ID not in gymnasium.registry:
     # No max_episode_steps: the env truncates itself after a time limit in simulated seconds,
     # because dt is an argument (a step count would mean a different duration for each dt).
-    gymnasium.register(id=ENV_ID, entry_point="safeteleop_gym.envs.factory:make_env")
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="safeteleop_gym.envs.factory:make_env",
+        vector_entry_point=_VECTOR_ENTRY_POINT,
+    )
 for _family in FAMILIES.values():
     if _family.env_id not in gymnasium.registry:
         gymnasium.register(
             id=_family.env_id,
             entry_point="safeteleop_gym.envs.factory:make_env",
+            vector_entry_point=_VECTOR_ENTRY_POINT,
             kwargs={"world": _family.preset, "split": "test"},
         )
 

@@ -27,7 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-MODES = ("single", "sync", "async", "subproc")
+MODES = ("single", "native", "sync", "async", "subproc")
 TARGET_ASYNC = 1.6
 TARGET_SYNC = 0.95
 
@@ -92,8 +92,9 @@ def measure(
 
     Parameters
     ----------
-    mode : {"single", "sync", "async", "subproc"}
-        One env; ``gymnasium.make_vec`` with that vectorization mode; SB3's ``SubprocVecEnv``.
+    mode : {"single", "native", "sync", "async", "subproc"}
+        One env; ``gymnasium.make_vec`` with its default (the package's ``QuadrotorVectorEnv``)
+        or with that vectorization mode; SB3's ``SubprocVecEnv``.
     workers : int
         Sub-envs of a vector env (ignored for ``single``).
     steps, warmup : int
@@ -139,7 +140,9 @@ def measure(
             env.step(actions.next())
 
     else:
-        env = gym.make_vec(safeteleop_gym.ENV_ID, num_envs=n, vectorization_mode=mode, **kwargs)
+        # "native": the id's vector entry point (QuadrotorVectorEnv), make_vec's default.
+        vectorization_mode = "vector_entry_point" if mode == "native" else mode
+        env = gym.make_vec(safeteleop_gym.ENV_ID, num_envs=n, vectorization_mode=vectorization_mode, **kwargs)
         env.reset(seed=seed)
 
         def step() -> None:
@@ -260,7 +263,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="comma-separated shields, 'none' for bare (default none,fastslam)",
     )
     parser.add_argument(
-        "--modes", default="single,sync,async,subproc", help=f"comma-separated of {', '.join(MODES)}"
+        "--modes", default="single,native,sync,async,subproc", help=f"comma-separated of {', '.join(MODES)}"
     )
     parser.add_argument("--steps", type=int, default=2000, help="timed (vector) steps per run (default 2000)")
     parser.add_argument("--warmup", type=int, default=200, help="untimed (vector) steps first (default 200)")

@@ -1,0 +1,207 @@
+"""``QuadrotorVectorEnv``: the vector env ``gymnasium.make_vec`` builds for the package's ids.
+
+It must give the episodes of N single envs for the same seeds (autoreset in Gymnasium's
+``next_step`` mode included), the info Gymnasium's own vector envs give, and keep Gymnasium's
+vector-env contract: batched spaces, seeds ``s + i``, ``reset_mask``, errors, ``close``.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import safeteleop_gym
+from safeteleop_gym.envs.vector import QuadrotorVectorEnv
+from safeteleop_gym.errors import ActionError, ConfigError
+
+ENV_ID = safeteleop_gym.ENV_ID
+# Short episodes: every sub-env truncates after 10 steps, and random commands in the room crash
+# now and then, so a few dozen steps cross several autoresets of both kinds.
+FAST = {"world": "room", "time_limit": 0.5}
+
+
+def _actions(n: int, steps: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-1, 1, (steps, n, 4)).astype(np.float32)
+
+
+def _single_episodes(n: int, seed: int, actions: np.ndarray, **kwargs):
+    """What N single envs do under Gymnasium's ``next_step`` autoreset: the reference."""
+    envs = [gym.make(ENV_ID, **kwargs) for _ in range(n)]
+    try:
+        out = [np.stack([env.reset(seed=seed + i)[0] for i, env in enumerate(envs)])]
+        ended = [False] * n
+        for step_actions in actions:
+            rows = []
+            for i, env in enumerate(envs):
+                if ended[i]:
+                    obs, _ = env.reset()
+                    rows.append((obs, 0.0, False, False))
+                else:
+                    obs, reward, terminated, truncated, _ = env.step(step_actions[i])
+                    rows.append((obs, reward, terminated, truncated))
+                ended[i] = rows[-1][2] or rows[-1][3]
+            out.append(tuple(np.array(column) for column in zip(*rows, strict=True)))
+        return out
+    finally:
+        for env in envs:
+            env.close()
+
+
+@pytest.mark.parametrize(("shield", "workers"), [(None, 2), ("fastslam", 2), (None, 1)])
+def test_same_episodes_as_single_envs_for_the_same_seeds(shield, workers):
+    n, steps = 3, 36
+    actions = _actions(n, steps)
+    reference = _single_episodes(n, 7, actions, shield=shield, **FAST)
+    envs = gym.make_vec(ENV_ID, num_envs=n, workers=workers, shield=shield, **FAST)
+    try:
+        assert isinstance(envs.unwrapped, QuadrotorVectorEnv)
+        obs, _ = envs.reset(seed=7)
+        np.testing.assert_array_equal(obs, reference[0])
+        ends = 0
+        for t, step_actions in enumerate(actions):
+            got = envs.step(step_actions)[:4]
+            for name, a, b in zip(
+                ("obs", "reward", "terminated", "truncated"), got, reference[t + 1], strict=True
+            ):
+                np.testing.assert_array_equal(a, b, err_msg=f"step {t}: {name}")
+            ends += int(got[2].sum() + got[3].sum())
+        assert ends >= n * 2  # autoresets were crossed
+    finally:
+        envs.close()
+
+
+def _assert_same_info(got: dict, want: dict, path: str = "info") -> None:
+    assert set(got) == set(want), f"{path}: keys {sorted(set(got) ^ set(want))}"
+    for key, value in want.items():
+        if isinstance(value, dict):
+            _assert_same_info(got[key], value, f"{path}[{key!r}]")
+        elif value.dtype == object:
+            for a, b in zip(got[key], value, strict=True):
+                if isinstance(b, safeteleop_gym.SensorFrame):
+                    np.testing.assert_array_equal(a.sonar_range, b.sonar_range)
+                    assert a.t == b.t and a.layout == b.layout
+                else:
+                    assert a == b, f"{path}[{key!r}]"
+        else:
+            assert got[key].dtype == value.dtype and got[key].shape == value.shape, f"{path}[{key!r}]"
+            np.testing.assert_array_equal(got[key], value, err_msg=f"{path}[{key!r}]")
+
+
+def _numeric_part(info: dict) -> dict:
+    """``info`` without its object leaves (and their masks): what ``info="numeric"`` carries."""
+    out = {}
+    for key, value in info.items():
+        if isinstance(value, dict):
+            out[key] = _numeric_part(value)
+        elif not key.startswith("_") and value.dtype != object:
+            out[key] = value
+            out[f"_{key}"] = info[f"_{key}"]
+    for key in [k for k in out if isinstance(out[k], dict)]:
+        out[f"_{key}"] = info[f"_{key}"]
+    return out
+
+
+@pytest.mark.parametrize("info", ["full", "numeric"])
+def test_info_is_merged_as_gymnasiums_vector_envs_merge_it(info):
+    n, steps = 2, 14
+    kwargs = {"shield": "fastslam", **FAST}
+    envs = gym.make_vec(ENV_ID, num_envs=n, info=info, **kwargs)
+    reference = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync", **kwargs)
+    keep = (lambda d: d) if info == "full" else _numeric_part
+    try:
+        _assert_same_info(envs.reset(seed=3)[1], keep(reference.reset(seed=3)[1]))
+        for step_actions in _actions(n, steps, seed=1):
+            _assert_same_info(envs.step(step_actions)[4], keep(reference.step(step_actions)[4]))
+        if info == "numeric":  # what crosses no pipe is not there
+            assert "sensors" not in envs.step(step_actions)[4]
+    finally:
+        envs.close()
+        reference.close()
+
+
+def test_spaces_seeds_and_reset_mask():
+    envs = QuadrotorVectorEnv(num_envs=3, workers=2, **FAST)
+    try:
+        single = gym.make(ENV_ID, **FAST)
+        assert envs.single_observation_space == single.observation_space
+        assert envs.single_action_space == single.action_space
+        assert envs.observation_space.shape == (3, *single.observation_space.shape)
+        assert envs.action_space.shape == (3, 4) and envs.action_space.dtype == np.float32
+        assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+        single.close()
+
+        obs, info = envs.reset(seed=[5, 6, 7])
+        assert obs in envs.observation_space and info["t"].shape == (3,)
+        same, _ = envs.reset(seed=5)  # an int seed s gives the sub-envs s, s + 1, s + 2
+        np.testing.assert_array_equal(obs, same)
+        for step_actions in _actions(3, 4):
+            obs, reward, terminated, truncated, info = envs.step(step_actions)
+        assert reward.dtype == np.float64 and terminated.dtype == truncated.dtype == np.bool_
+        assert np.all(info["t"] > 0)
+
+        mask = np.array([False, True, False])
+        after, info = envs.reset(seed=5, options={"reset_mask": mask})
+        np.testing.assert_array_equal(after[0], obs[0])  # not reset: as it was
+        np.testing.assert_array_equal(after[1], same[1])  # reset with seed 5 + 1
+        np.testing.assert_array_equal(info["_t"], mask)
+        assert info["t"][1] == 0.0
+        with pytest.raises(ValueError, match="reset_mask"):
+            envs.reset(options={"reset_mask": np.zeros(3, dtype=bool)})
+        with pytest.raises(ValueError, match="num_envs=3"):
+            envs.reset(seed=[1, 2])
+    finally:
+        envs.close()
+
+
+def test_bad_actions_and_arguments_say_what_is_wrong():
+    with pytest.raises(ConfigError, match="workers"):
+        QuadrotorVectorEnv(num_envs=2, workers=3)
+    with pytest.raises(ConfigError, match="num_envs"):
+        QuadrotorVectorEnv(num_envs=0)
+    with pytest.raises(ConfigError, match="info"):
+        QuadrotorVectorEnv(num_envs=1, info="sensors")
+    with pytest.raises(ConfigError, match="record"):
+        QuadrotorVectorEnv(num_envs=2, record="flight.jsonl")
+    with pytest.raises(ConfigError, match="world"):
+        QuadrotorVectorEnv(num_envs=2, world="no-such-world")
+
+    envs = QuadrotorVectorEnv(num_envs=2, **FAST)
+    try:
+        envs.reset(seed=0)
+        with pytest.raises(ActionError, match=r"shape \(2, 4\)"):
+            envs.step(np.zeros(4))
+        bad = np.zeros((2, 4))
+        bad[1, 2] = np.nan
+        with pytest.raises(ActionError, match=r"sub-envs \[1\]"):
+            envs.step(bad)
+        # An error raised in a worker arrives as itself; the env stays usable.
+        with pytest.raises(ConfigError, match="options"):
+            envs.reset(seed=0, options={"wind": 3})
+        obs, *_ = envs.step(np.zeros((2, 4)))
+        assert np.all(np.isfinite(obs))
+        assert envs.call("dt") == (0.05, 0.05)
+    finally:
+        envs.close()
+    envs.close()  # a second close is harmless
+    with pytest.raises(RuntimeError, match="closed"):
+        envs.step(np.zeros((2, 4)))
+
+
+def test_gymnasium_vector_wrappers_and_family_ids_work():
+    envs = gym.wrappers.vector.RecordEpisodeStatistics(
+        gym.make_vec("SafeTeleop/Forest-v0", num_envs=2, time_limit=0.25)
+    )
+    try:
+        assert isinstance(envs.unwrapped, QuadrotorVectorEnv)
+        envs.reset(seed=0)
+        for step_actions in _actions(2, 6):
+            *_, info = envs.step(step_actions)
+            if "episode" in info:
+                break
+        assert "episode" in info and info["_episode"].any()
+        worlds = envs.unwrapped.call("world_seed")
+        assert all(seed >= 1_000_000 for seed in worlds)  # the family id's test split
+    finally:
+        envs.close()
