@@ -420,6 +420,11 @@ class QuadrotorVectorEnv(VectorEnv):
             out[key] = full
         return out
 
+    @property
+    def local_envs(self) -> list[gym.Env]:
+        """The sub-envs the calling process steps itself (the first group)."""
+        return list(self._local.envs)
+
     def __del__(self) -> None:
         if not getattr(self, "closed", True):
             self.close()

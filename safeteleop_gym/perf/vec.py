@@ -1,8 +1,10 @@
 """``safeteleop perf vec``: env-steps per second of one env and of vectorised envs, by workers.
 
 The paths RL users and sweeps take: one ``SafeTeleop/Quadrotor-v0`` stepped in a loop (``single``),
-``gymnasium.make_vec(..., vectorization_mode="sync")`` and ``"async"`` with ``N`` workers, and
-Stable-Baselines3's ``SubprocVecEnv`` (``subproc``), each with and without a shield, in ``room``
+``gymnasium.make_vec`` with its default, the package's shared-memory ``QuadrotorVectorEnv``
+(``native``), and with ``vectorization_mode="sync"`` and ``"async"``, with ``N`` sub-envs;
+Stable-Baselines3's ``SubprocVecEnv`` (``subproc``) and ``SB3VecEnv`` over the native vector env
+(``sb3``), each with and without a shield, in ``room``
 under random commands held for ``--hold`` s like ``safeteleop perf env``. Every sub-env draws its
 own commands; episodes that end are reset (by the vector env's autoreset), inside the timing.
 
@@ -12,8 +14,8 @@ the load average is printed beside the table, and ``--repeats`` runs every confi
 turn (interleaved), reporting the median and the range. The ratios are to the single env of the
 same shield, from the same rounds.
 
-Targets (``docs/performance.md``): async with 2 workers on 2 cores at least 1.6x the single env,
-sync at least 0.95x, with and without the shield.
+Targets (``docs/performance.md``): 2 workers on 2 cores at least 1.6x the single env, one
+process (sync) at least 0.95x, with and without the shield.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-MODES = ("single", "native", "sync", "async", "subproc")
+MODES = ("single", "native", "sync", "async", "subproc", "sb3")
 TARGET_ASYNC = 1.6
 TARGET_SYNC = 0.95
 
@@ -92,9 +94,9 @@ def measure(
 
     Parameters
     ----------
-    mode : {"single", "native", "sync", "async", "subproc"}
+    mode : {"single", "native", "sync", "async", "subproc", "sb3"}
         One env; ``gymnasium.make_vec`` with its default (the package's ``QuadrotorVectorEnv``)
-        or with that vectorization mode; SB3's ``SubprocVecEnv``.
+        or with that vectorization mode; SB3's ``SubprocVecEnv``; ``SB3VecEnv`` over the native one.
     workers : int
         Sub-envs of a vector env (ignored for ``single``).
     steps, warmup : int
@@ -127,6 +129,16 @@ def measure(
             if terminated or truncated:
                 env.reset()
 
+    elif mode == "sb3":
+        from safeteleop_gym.envs.sb3_vec import SB3VecEnv
+
+        env = SB3VecEnv(gym.make_vec(safeteleop_gym.ENV_ID, num_envs=n, **kwargs))
+        env.seed(seed)
+        env.reset()
+
+        def step() -> None:
+            env.step(actions.next())
+
     elif mode == "subproc":
         from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -148,7 +160,8 @@ def measure(
         def step() -> None:
             env.step(actions.next())
 
-    workers_pids = [p.pid for p in getattr(env, "processes", [])]
+    processes = env.venv.unwrapped.processes if mode == "sb3" else getattr(env, "processes", [])
+    workers_pids = [p.pid for p in processes]
     try:
         wall, cpu, workers_cpu = _time_loop(step, steps, warmup, workers_pids)
     finally:
@@ -263,7 +276,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="comma-separated shields, 'none' for bare (default none,fastslam)",
     )
     parser.add_argument(
-        "--modes", default="single,native,sync,async,subproc", help=f"comma-separated of {', '.join(MODES)}"
+        "--modes",
+        default="single,native,sync,async,subproc,sb3",
+        help=f"comma-separated of {', '.join(MODES)}",
     )
     parser.add_argument("--steps", type=int, default=2000, help="timed (vector) steps per run (default 2000)")
     parser.add_argument("--warmup", type=int, default=200, help="untimed (vector) steps first (default 200)")
