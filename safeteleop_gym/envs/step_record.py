@@ -106,9 +106,20 @@ class StepRecord:
                 *values,
             ]
         )
+        self._derive()
+
+    def _derive(self) -> None:
         self._paths = set(self.paths)
         self._plan = _plan(self.paths)
         self._getters = [_getter(path) for path in self.paths]
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The getters are closures: a worker started by spawn or forkserver rebuilds them.
+        return {"paths": self.paths, "dtype": self.dtype}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.paths, self.dtype = state["paths"], state["dtype"]
+        self._derive()
 
     @property
     def itemsize(self) -> int:

@@ -378,8 +378,13 @@ class QuadrotorVectorEnv(VectorEnv):
         if self.closed:
             raise RuntimeError("QuadrotorVectorEnv: the env is closed")
         payload = _STEP if message == ("step",) else pickle.dumps(message)
-        for conn in self._conns:
-            conn.send_bytes(payload)
+        try:
+            for conn in self._conns:
+                conn.send_bytes(payload)
+        except (BrokenPipeError, ConnectionResetError):
+            raise RuntimeError(
+                "QuadrotorVectorEnv: a worker process died; close and rebuild the env"
+            ) from None
         try:
             results = list(local())
         finally:
@@ -395,7 +400,10 @@ class QuadrotorVectorEnv(VectorEnv):
             try:
                 status, payload = conn.recv()
             except EOFError:
-                status, payload = "error", RuntimeError("QuadrotorVectorEnv: a worker process died")
+                status, payload = (
+                    "error",
+                    RuntimeError("QuadrotorVectorEnv: a worker process died; close and rebuild the env"),
+                )
             if status == "error" and error is None:
                 error = payload
             answers.append(payload if status == "ok" else None)

@@ -205,3 +205,29 @@ def test_gymnasium_vector_wrappers_and_family_ids_work():
         assert all(seed >= 1_000_000 for seed in worlds)  # the family id's test split
     finally:
         envs.close()
+
+
+def test_workers_started_by_spawn_give_the_same_episodes():
+    actions = _actions(2, 12)
+    envs = {ctx: QuadrotorVectorEnv(num_envs=2, context=ctx, **FAST) for ctx in ("spawn", None)}
+    try:
+        runs = {}
+        for ctx, env in envs.items():
+            obs = [env.reset(seed=11)[0]] + [env.step(a)[0] for a in actions]
+            runs[ctx] = np.stack(obs)
+        np.testing.assert_array_equal(runs["spawn"], runs[None])
+    finally:
+        for env in envs.values():
+            env.close()
+
+
+def test_a_dead_worker_is_reported_not_waited_for():
+    envs = QuadrotorVectorEnv(num_envs=2, **FAST)
+    try:
+        envs.reset(seed=0)
+        envs.processes[0].kill()
+        envs.processes[0].join()
+        with pytest.raises(RuntimeError, match="worker process died"):
+            envs.step(np.zeros((2, 4)))
+    finally:
+        envs.close()
