@@ -9,8 +9,20 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import safeteleop_gym
 from safeteleop_gym.envs.sb3_vec import SB3VecEnv, split_info
+from shields import ShieldWrapper
 
 KWARGS = {"world": "room", "time_limit": 0.5}  # episodes of 10 steps: autoresets within the test
+
+
+def _assert_numeric_equal(info: dict, want: dict, where: str) -> None:
+    """``info`` holds every entry of ``want`` that is a number (info="numeric"), equal; nothing else."""
+    for key, value in want.items():
+        if isinstance(value, dict):
+            _assert_numeric_equal(info[key], value, f"{where}: {key}")
+        elif isinstance(value, (bool, int, float, np.ndarray)):
+            np.testing.assert_array_equal(info[key], value, err_msg=f"{where}: {key}")
+        else:  # a SensorFrame, a string, None: not carried
+            assert key not in info, f"{where}: {key}"
 
 
 def test_same_steps_and_infos_as_sb3s_own_vec_env():
@@ -28,14 +40,13 @@ def test_same_steps_and_infos_as_sb3s_own_vec_env():
             np.testing.assert_array_equal(reward.astype(np.float32), reward_b)  # DummyVecEnv keeps float32
             np.testing.assert_array_equal(done, done_b)
             for info, info_b in zip(infos, infos_b, strict=True):
-                assert set(info_b) - set(info) == {"sensors"}  # info="numeric" carries no frame
-                for key in set(info_b) - {"sensors"}:
-                    np.testing.assert_array_equal(info[key], info_b[key], err_msg=f"step {t}: {key}")
+                _assert_numeric_equal(info, info_b, f"step {t}")
             dones += int(done.sum())
         assert dones >= 4
         assert ours.get_attr("dt") == [0.05, 0.05]
         assert ours.env_method("get_wrapper_attr", "max_speed", indices=[1]) == [5.0]
-        assert ours.env_is_wrapped(gym.Wrapper) == [False, False]
+        for wrapper in (ShieldWrapper, gym.wrappers.TimeLimit):
+            assert ours.env_is_wrapped(wrapper) == theirs.env_is_wrapped(wrapper)
     finally:
         ours.close()
         theirs.close()
