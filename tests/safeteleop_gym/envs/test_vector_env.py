@@ -231,3 +231,17 @@ def test_a_dead_worker_is_reported_not_waited_for():
             envs.step(np.zeros((2, 4)))
     finally:
         envs.close()
+
+
+def test_render_gives_every_sub_envs_frame():
+    envs = QuadrotorVectorEnv(num_envs=2, render_mode="rgb_array", **FAST)
+    try:
+        envs.reset(seed=0)
+        frames = envs.render()
+        assert len(frames) == 2 and all(
+            f.ndim == 3 and f.shape[2] == 3 and f.dtype == np.uint8 for f in frames
+        )
+    finally:
+        envs.close()
+    with pytest.raises(ConfigError, match="render_mode"):
+        QuadrotorVectorEnv(num_envs=2, render_mode="human")
