@@ -203,6 +203,61 @@ class _EnvFactory:
         return gym.make(self.env_id, **self.kwargs)
 
 
+def message_costs(shield: str | None = None, world: str = "room", steps: int = 300, seed: int = 0) -> dict:
+    """Per-step CPU cost of what crosses between processes, on ``steps`` recorded steps, us.
+
+    ``dumps`` / ``loads``: pickling one step's ``(obs, reward, terminated, truncated, info)`` as
+    Gymnasium's async worker and SB3's ``SubprocVecEnv`` send it; ``merge``: Gymnasium's
+    ``VectorEnv._add_info`` of two sub-envs' infos; ``write``: one row of the native env's
+    :class:`~safeteleop_gym.envs.step_record.StepRecord`; ``gather``: its info of two sub-envs.
+    """
+    import pickle
+
+    import gymnasium as gym
+
+    import safeteleop_gym
+    from safeteleop_gym.envs.step_record import StepRecord
+
+    env = gym.make(safeteleop_gym.ENV_ID, **_env_kwargs(world, shield, seed))
+    try:
+        _, sample = env.reset(seed=seed)
+        actions = _HeldActions(1, 20, seed)
+        outs = []
+        for _ in range(steps):
+            out = env.step(actions.next()[0])
+            outs.append(out)
+            if out[2] or out[3]:
+                env.reset()
+        space = env.observation_space
+    finally:
+        env.close()
+    blobs = [pickle.dumps(o, protocol=pickle.HIGHEST_PROTOCOL) for o in outs]
+    merger = gym.vector.VectorEnv()
+    merger.num_envs = 2
+    record = StepRecord(space, sample)
+    rows = np.zeros(2, dtype=record.dtype)
+
+    def merge(o):
+        merger._add_info(merger._add_info({}, o[4], 0), o[4], 1)
+
+    def per_step(f, items) -> float:
+        for item in items:  # warm: the timed pass runs hot, as in a process doing nothing else
+            f(item)
+        c0 = time.thread_time()
+        for item in items:
+            f(item)
+        return 1e6 * (time.thread_time() - c0) / len(items)
+
+    return {
+        "shield": shield or "none",
+        "dumps_us": per_step(lambda o: pickle.dumps(o, protocol=pickle.HIGHEST_PROTOCOL), outs),
+        "loads_us": per_step(pickle.loads, blobs),
+        "merge_us": per_step(merge, outs),
+        "write_us": per_step(lambda o: record.write(rows, 0, *o), outs),
+        "gather_us": per_step(lambda _: record.gather(rows.view(np.uint8).copy().view(record.dtype)), outs),
+    }
+
+
 def load() -> str:
     """The 1, 5 and 15 minute load averages, for the record beside a timing."""
     one, five, fifteen = os.getloadavg()
@@ -299,6 +354,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the envs and of the commands")
     parser.add_argument("--json", default=None, help="also write every run's figures to this JSON file")
+    parser.add_argument(
+        "--costs",
+        action="store_true",
+        help="only the per-step cost of what crosses between processes (pickles, info merges)",
+    )
 
 
 def _names(text: str) -> list[str]:
@@ -321,6 +381,17 @@ def run(args: argparse.Namespace) -> int:
         return 2
     shields = [None if s == "none" else s for s in _names(args.shields)]
     print(f"{os.cpu_count()} cores; load average before: {load()}")
+    if args.costs:
+        print("us per step (thread CPU): pickle dumps / loads of a step, Gymnasium's info merge of 2,")
+        print("the native env's row write and info gather of 2")
+        for shield in shields:
+            c = message_costs(shield, args.world, seed=args.seed)
+            print(
+                f"  {c['shield']:<10} dumps {c['dumps_us']:6.1f}  loads {c['loads_us']:6.1f}  "
+                f"merge {c['merge_us']:6.1f}  write {c['write_us']:6.1f}  gather {c['gather_us']:6.1f}"
+            )
+        print(f"load average after: {load()}")
+        return 0
     results = run_table(
         shields,
         modes,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from safeteleop_gym import cli
-from safeteleop_gym.perf.vec import format_table, measure, summarize
+from safeteleop_gym.perf.vec import format_table, measure, message_costs, summarize
 
 
 @pytest.mark.parametrize("mode", ["single", "native", "sync", "async", "sb3"])
@@ -43,3 +43,9 @@ def test_summary_gives_ratios_to_the_single_env_of_the_same_shield():
 def test_perf_vec_rejects_an_unknown_mode(capsys):
     assert cli.main(["perf", "vec", "--modes", "single,threads"]) == 2
     assert "--modes: unknown 'threads'" in capsys.readouterr().out
+
+
+def test_message_costs_times_every_part_of_the_crossing():
+    costs = message_costs("fastslam", steps=20)
+    parts = ("dumps_us", "loads_us", "merge_us", "write_us", "gather_us")
+    assert costs["shield"] == "fastslam" and all(costs[p] > 0 for p in parts)
