@@ -53,6 +53,9 @@ GUARD_SLAM_DEFAULTS = {
     "velocity_noise": 0.05,
 }
 
+SLIDE_ANGLES_DEG = (15.0, 30.0, 45.0, 60.0, 75.0)
+"""Deflections tried, either side, of a command an occupied cell caps (``DecisionBlock.slide``)."""
+
 
 class FastSLAMGuard(FastSLAMShield):
     """FastSLAM and the decision block with the changes of the module docstring.
@@ -110,6 +113,11 @@ class FastSLAMGuard(FastSLAMShield):
         # Below this the stopping distance (about v * 0.5 s) is under 5 cm: the estimate's noise,
         # not a motion to classify.
         self.block.rest_speed = 0.1
+        # A command an occupied cell caps is turned up to 75 deg either way, in steps of half a
+        # sonar's 30 deg cone, to the nearest velocity the cap allows (the pilot passes a pillar
+        # instead of hovering before it); 90 deg would keep nothing of the command.
+        self.block.look_at_blocking_cell = True
+        self.block.slide_angles = tuple(math.radians(a) for a in SLIDE_ANGLES_DEG)
         # Vertically the hull keeps the same clearance the volume check keeps across the motion.
         self.vertical = VerticalGovernor(
             layout, c.hull_radius, c.margin + c.lateral_margin, c.latency, c.vehicle

@@ -33,12 +33,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from safeteleop_gym.action_scales import ActionScales, PilotCommand
-from safeteleop_gym.occupancy_grid import OccupancyGrid
+from safeteleop_gym.occupancy_grid import UNKNOWN, OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorLayout
 from safeteleop_gym.shield_info import THREAT_LEVELS
 from shields.base import Decision
@@ -278,17 +278,31 @@ class DecisionBlock:
         """Slow, Stop and Evasive on the current motion command no vertical speed."""
         self.rest_speed = MIN_SPEED
         """m/s: a current speed up to this is rest (no level from the current check)."""
+        self.look_at_blocking_cell = False
+        """Active perception faces the unknown cell that blocks the command, not the command's direction."""
+        self.slide_angles: tuple[float, ...] = ()
+        """Deflections (rad, tried on either side) of a command an occupied cell caps (:meth:`slide`)."""
         self.last_command_hit: VolumeHit = _NO_HIT
         self.last_current_hit: VolumeHit = _NO_HIT
 
     def sweep(
-        self, grid: OccupancyGrid, outside: int, position: np.ndarray, direction: np.ndarray
+        self,
+        grid: OccupancyGrid,
+        outside: int,
+        position: np.ndarray,
+        direction: np.ndarray,
+        radius: float | None = None,
+        length: float | None = None,
     ) -> VolumeHit:
-        """The volume check along unit ``direction`` from ``position`` (inputs already validated)."""
+        """The volume check along unit ``direction`` from ``position`` (inputs already validated);
+        with ``radius`` and ``length`` (m, ``volume="hull"`` only) a ball of that radius instead of
+        ``b / 2``, swept that far instead of the visibility bound."""
         res = grid.resolution
         if self._hull:
+            r = self._half_side if radius is None else radius
+            length = self._visibility if length is None else length
             d_occ, d_unk = _kernels.sweep_hull(
-                grid.data, grid.origin, res, outside, position, direction, self._half_side, self._visibility
+                grid.data, grid.origin, res, outside, position, direction, r, length
             )
             return VolumeHit(d_occ, d_unk)
         step = self._step or 0.25 * res
@@ -296,6 +310,99 @@ class DecisionBlock:
             grid.data, grid.origin, res, outside, position, direction, self._half_side, self._visibility, step
         )
         return VolumeHit(d_occ, d_unk)
+
+    def blocking_cell_direction(self, grid: OccupancyGrid, outside: int, p: np.ndarray, u, distance: float):
+        """Horizontal unit direction from ``p`` to the unknown cell the hull meets first along ``u``
+        (at ``distance`` m, as the volume check reports it); ``u`` itself if none is found.
+
+        The cones face the command, but the cell that stops it may lie beside the cone: near the
+        vehicle the swept hull reaches cells up to its radius off the path, 25-30 deg off the
+        boresight at a metre (a 30 deg cone sees 15). Turning toward that cell maps it.
+        """
+        res = grid.resolution
+        radius = self._half_side
+        s = max(distance - radius, 0.0)
+        q = p + s * np.asarray(u, dtype=np.float64)
+        origin = np.asarray(grid.origin, dtype=np.float64)
+        lo = np.floor((q - radius - origin) / res).astype(np.int64)
+        hi = np.floor((q + radius - origin) / res).astype(np.int64) + 1
+        idx = np.stack(
+            np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi, strict=True)], indexing="ij"), -1
+        )
+        idx = idx.reshape(-1, 3)
+        inside = np.all((idx >= 0) & (idx < np.array(grid.data.shape)), axis=1)
+        cls = np.full(len(idx), outside, dtype=np.int64)
+        cls[inside] = grid.data[idx[inside, 0], idx[inside, 1], idx[inside, 2]]
+        idx = idx[cls == UNKNOWN]
+        if len(idx) == 0:
+            return u
+        cell_lo = origin + idx * res
+        near = np.clip(q, cell_lo, cell_lo + res) - q
+        best = idx[int(np.argmin(np.einsum("ij,ij->i", near, near)))]
+        w = origin + (best + 0.5) * res - p
+        h = math.hypot(w[0], w[1])
+        return u if h < 1e-9 else (w[0] / h, w[1] / h, 0.0)
+
+    def slide(self, grid: OccupancyGrid, outside: int, p: np.ndarray, vp, obstacle: float):
+        """A turn of the pilot's ``vp`` past the occupied cell that caps it (at ``obstacle`` m).
+
+        Directions ``u`` turned by :attr:`slide_angles` about the vertical, nearest first, either
+        way; the command kept along ``u`` is its projection ``(v_p . u) u``, capped by
+        ``v_allow(d_u)`` of ``u``'s own obstacle distance. The first turn that passes the obstacle
+        (its path's first obstacle, projected on the pilot's direction, lies at least a cell beyond
+        the capping one) and whose projection the cap leaves whole wins; of the two sides, the one
+        that gets farther. So the pilot pushing at a pillar passes beside it, on the side the
+        pillar leaves open, at an oblique wall slides along it, and is turned while still at the
+        stopping distance, where a small turn clears the obstacle. (The projection nearest the
+        pilot's command at each step would not: slowing down straight on errs less than turning,
+        until the vehicle is too close for any turn to clear.) When no turn is whole, the
+        projection nearest the pilot's command, if nearer than the capped command itself, wins:
+        so a turn never keeps more toward an obstacle than along itself allows.
+
+        A turned direction must not approach an occupied cell nearer than ``r + m`` (the hull and
+        the clearance the block keeps along the motion): such a cell is met at once. Otherwise
+        sliding obliquely toward an obstacle the pilot is stopped at would creep into the
+        clearance, which the straight command cannot; passing beside it is what the slide is for.
+
+        Returns ``(v, hit)`` for the chosen direction, or None: the pilot's own direction.
+        """
+        c = self.config
+        allow = c.classifier.allowed_speed
+        th = c.unknown_threshold
+        ball = c.hull_radius + c.margin
+        sp2 = vp[0] * vp[0] + vp[1] * vp[1] + vp[2] * vp[2]
+        sp = math.sqrt(sp2)
+        s0 = min(sp, allow(obstacle))
+        best_err = sp2 - 2.0 * s0 * sp + s0 * s0
+        best = None
+        for a in self.slide_angles:
+            whole = None
+            for turn in (a, -a):
+                ca, sa = math.cos(turn), math.sin(turn)
+                w = (vp[0] * ca - vp[1] * sa, vp[0] * sa + vp[1] * ca, vp[2])
+                n = _norm(w)
+                u = (w[0] / n, w[1] / n, w[2] / n)
+                proj = vp[0] * u[0] + vp[1] * u[1] + vp[2] * u[2]
+                if proj <= 0.0:
+                    continue
+                ud = np.array(u)
+                if self.sweep(grid, outside, p, ud, ball, ball).occupied == 0.0:
+                    continue  # toward an obstacle already within the clearance
+                hit = self.sweep(grid, outside, p, ud)
+                d = hit.obstacle(th)
+                v = (u[0] * proj, u[1] * proj, u[2] * proj)
+                reach = d * (proj / sp)  # how far along the pilot's direction this path gets
+                if allow(d) >= proj and reach >= obstacle + grid.resolution:
+                    if whole is None or reach > whole[0]:
+                        whole = (reach, v, hit)
+                    continue
+                s = min(proj, allow(d))
+                err = sp2 - 2.0 * s * proj + s * s
+                if err < best_err:
+                    best_err, best = err, (v, hit)
+            if whole is not None:
+                return whole[1], whole[2]
+        return best
 
     def _vertical(self, arb: Arbitration, vz: float, grid, outside: int, p, vertical) -> Arbitration:
         """Add the vertical command to the horizontal outcome: held under an override, bounded by
@@ -393,10 +500,13 @@ class DecisionBlock:
         if sp > MIN_SPEED:
             u_p = (vp[0] / sp, vp[1] / sp, vp[2] / sp)
             hit_p = self.sweep(grid, outside, p, np.array(u_p))
+            look = u_p
+            if self.look_at_blocking_cell and hit_p.unknown < min(hit_p.occupied, c.unknown_threshold):
+                look = self.blocking_cell_direction(grid, outside, p, u_p, hit_p.unknown)
             perception = active_perception(
                 self.ring,
                 yaw,
-                u_p,
+                look,
                 hit_p.unknown < hit_p.occupied,
                 c.cover_fraction,
                 c.perception_time_constant,
@@ -411,17 +521,31 @@ class DecisionBlock:
         def along(u: tuple[float, float, float]) -> float:
             return self.sweep(grid, outside, p, np.array(u)).obstacle(th)
 
+        vp_flown, hit_flown = vp, hit_p
+        d_p = hit_p.obstacle(th)
+        slid = None
+        if (
+            self.slide_angles
+            and sp > MIN_SPEED
+            and hit_p.occupied <= d_p
+            and c.classifier.allowed_speed(d_p) < sp
+        ):
+            slid = self.slide(grid, outside, p, vp, d_p)
+            if slid is not None:
+                vp_flown, hit_flown = slid
         arb = arbitrate(
             c.classifier,
             c.evasive_speed,
-            vp,
+            vp_flown,
             vc,
-            hit_p.obstacle(th),
+            hit_flown.obstacle(th),
             hit_c.obstacle(th),
             along,
             hit_c.occupied if self.evasive_needs_occupied else None,
             self.rest_speed,
         )
+        if slid is not None:  # the pilot's direction was turned: an override, at least Slow
+            arb = replace(arb, level=max(arb.level, ThreatLevel.SLOW), pilot_speed_kept=False)
         if vertical is not None:
             arb = self._vertical(arb, vz_pilot, grid, outside, p, vertical)
         shown = hit_p if sp > MIN_SPEED else hit_c

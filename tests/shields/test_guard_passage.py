@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_guard_failures import fly, world
+from test_guard_failures import fly, pillar, world
 
 WALL_ALONGSIDE = world(boxes=[{"center": [15.0, 1.3, 2.5], "half_extents": [20.0, 0.1, 2.5]}])  # face y = 1.2
 GAP = world(
@@ -45,3 +45,23 @@ def test_kept_speed_figures(shield, speed, spec):
         rows = fly(shield, spec, [speed / 5.0, 0.0, 0.0, 0.0], 300, seed)
         assert not any(r["collision"] for r in rows)
         print(f"{shield} {speed} m/s seed {seed}: {100 * kept_speed(rows) / speed:.0f} %")
+
+
+@pytest.mark.parametrize(
+    "shield",
+    [
+        pytest.param("fastslam", marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar")),
+        pytest.param(
+            "fastslam-guard",
+            marks=pytest.mark.xfail(strict=True, reason="the map puts the pillar on the wrong side"),
+        ),
+    ],
+)
+def test_a_pillar_in_the_way_is_passed(shield):
+    # A pillar (r 0.15 m) 9 m ahead, 0.3 m off the line of flight, pushed at with 2 m/s: the paper's
+    # block holds the vehicle before it for as long as the pilot pushes. The guard turns, but
+    # toward the pillar: FastSLAM attributed its echo to a cell 0.8 m to the right (docs/shield.md,
+    # "Why the guard reaches no goal"). Failing first: the mark goes when the map places it.
+    rows = fly(shield, pillar(0.3), [0.4, 0.0, 0.0, 0.0], 300)
+    assert not any(r["collision"] for r in rows)
+    assert max(r["pos"][0] for r in rows) > 11.0
