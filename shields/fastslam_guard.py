@@ -43,6 +43,13 @@ from shields.obstacle_memory import DEFAULT_HORIZON, ObstacleMemory
 from shields.registry import register_shield
 from shields.velocity_estimate import VelocityEstimator
 
+DETECTION_RANGE = 2.3
+"""m: within this range the sonars surely echo a pillar of radius 0.15 m (the thinnest obstacle the
+worlds hold). The simulated sonar samples its 30 deg cone with 13 rays whose azimuths leave gaps of
+7.5 deg; such a pillar fits in a gap beyond 0.15 / sin(3.75 deg) = 2.3 m, and a reading without an
+echo there is no evidence that the pillar's cell is empty. A real sonar's datasheet gives the
+figure for its own lobe."""
+
 GUARD_SLAM_DEFAULTS = {
     # 19 rays per cone (the boresight and rings at half and full cone angle): 7 leave cells of
     # 0.5 m beside the hull unvisited, unknown, and in the way.
@@ -51,6 +58,9 @@ GUARD_SLAM_DEFAULTS = {
     # x' = x + v dt with v the control (see FastSLAM's command model).
     "velocity_time_constant": 1e-3,
     "velocity_noise": 0.05,
+    # Misses beyond the detection range free a cell only weakly (one echo takes it back), so a thin
+    # pillar's cells, seen through from afar, are still the echo's first choice when it comes.
+    "detection_range": DETECTION_RANGE,
 }
 
 SLIDE_ANGLES_DEG = (15.0, 30.0, 45.0, 60.0, 75.0)
@@ -124,7 +134,13 @@ class FastSLAMGuard(FastSLAMShield):
         )
         self.estimator = VelocityEstimator(c.vehicle, self.dt)
         self._seen: SensorFrame | None = None
-        self.memory = ObstacleMemory(layout, self.slam.shape, self.slam.params.echo_margin, memory_horizon)
+        self.memory = ObstacleMemory(
+            layout,
+            self.slam.shape,
+            self.slam.params.echo_margin,
+            memory_horizon,
+            detection_range=self.slam.params.detection_range or math.inf,
+        )
         self.dead_reckoning = np.zeros(3)
         """Noise-free integration of the same velocity estimate from the start pose, m (the yardstick)."""
 

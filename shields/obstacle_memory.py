@@ -19,6 +19,8 @@ clear it; the cell's centre stands for the cell, as the occupancy of a grid cell
 edge, where the simulated cone's rays let a 0.2 m pillar slip between them); measured at 0.5, it
 kept the phantom cells that oblique walls leave ahead and stalled a flight along a wall 1.2 m off,
 so the default is the whole cone.
+Beyond ``detection_range`` a reading clears nothing: a cone sampled by rays a few degrees apart lets
+a thin pillar slip between them there, so "no echo" says nothing of the pillar's cell.
 A cell that has stayed out of the window the block reads (the visibility bound) for
 ``horizon`` seconds is forgotten too: it does not matter now, and if the vehicle returns, the
 map and the sonars speak for it again.
@@ -57,6 +59,8 @@ class ObstacleMemory:
         s: see the module docstring.
     core : float
         Share of each cone's half-angle whose readings clear (1: the whole cone).
+    detection_range : float
+        m: a reading clears only cells whose centre lies nearer the sonar than this (inf: any).
     """
 
     def __init__(
@@ -66,11 +70,15 @@ class ObstacleMemory:
         echo_margin: float = 0.05,
         horizon: float = DEFAULT_HORIZON,
         core: float = DEFAULT_CORE,
+        detection_range: float = math.inf,
     ) -> None:
         if not (isinstance(core, (int, float)) and 0 < core <= 1):
             raise ValueError(f"memory_core: must be in (0, 1], got {core!r}")
         if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon >= 0):
             raise ValueError(f"memory_horizon: must be a number of seconds >= 0, got {horizon!r}")
+        if not (isinstance(detection_range, (int, float)) and detection_range > 0):
+            raise ValueError(f"detection_range: must be a positive number of metres, got {detection_range!r}")
+        self.detection_range = float(detection_range)
         self.horizon = float(horizon)
         self.echo_margin = float(echo_margin)
         self._dirs = np.asarray(layout.directions, dtype=np.float64)
@@ -101,7 +109,8 @@ class ObstacleMemory:
         if not use.any():
             return None
         origins = position + self._offs[use] @ r.T
-        return origins, self._dirs[use] @ r.T, z[use] - self.echo_margin, self._cos_half[use]
+        free_to = np.minimum(z[use] - self.echo_margin, self.detection_range)
+        return origins, self._dirs[use] @ r.T, free_to, self._cos_half[use]
 
     def carve(self, map_origin, resolution: float, position, radius: float) -> None:
         """Mark the cells the hull (a ball of ``radius`` m about ``position``, map frame) overlaps."""

@@ -474,7 +474,9 @@ def guard_map_run(flight: Flight, world, seed: int) -> dict:
     params.pop("velocity_time_constant"), params.pop("velocity_noise")  # the recorded commands drive it
     slam = FastSLAM(layout, num_particles=10, resolution=res, seed=seed, **params)
     slam.reset(flight.start)
-    memory = ObstacleMemory(layout, slam.shape, slam.params.echo_margin)
+    memory = ObstacleMemory(
+        layout, slam.shape, slam.params.echo_margin, detection_range=slam.params.detection_range or math.inf
+    )
     floor = FloorEchoFilter(layout)
     for frame, u in zip(flight.frames, flight.controls, strict=True):
         seen = floor(frame)

@@ -364,6 +364,12 @@ class DecisionBlock:
         sliding obliquely toward an obstacle the pilot is stopped at would creep into the
         clearance, which the straight command cannot; passing beside it is what the slide is for.
 
+        A vehicle already within ``r + m`` of a face ahead (the map moved the obstacle, or it came
+        into view late) approaches it along every such turn, and would hover there for good: then
+        it steps sideways (a turn of 90 deg, approaching nothing within ``r + m``) at the speed of
+        the widest turn, ``|v_p| cos(max slide angle)``, toward the side with more room, until a
+        turn passes the face.
+
         Returns ``(v, hit)`` for the chosen direction, or None: the pilot's own direction.
         """
         c = self.config
@@ -375,6 +381,7 @@ class DecisionBlock:
         s0 = min(sp, allow(obstacle))
         best_err = sp2 - 2.0 * s0 * sp + s0 * s0
         best = None
+        hemmed = False  # every turn tried approaches an occupied cell within the clearance
         for a in self.slide_angles:
             whole = None
             for turn in (a, -a):
@@ -387,6 +394,7 @@ class DecisionBlock:
                     continue
                 ud = np.array(u)
                 if self.sweep(grid, outside, p, ud, ball, ball).occupied == 0.0:
+                    hemmed = True
                     continue  # toward an obstacle already within the clearance
                 hit = self.sweep(grid, outside, p, ud)
                 d = hit.obstacle(th)
@@ -402,7 +410,29 @@ class DecisionBlock:
                     best_err, best = err, (v, hit)
             if whole is not None:
                 return whole[1], whole[2]
+        if best is None and hemmed:
+            return self._sidestep(grid, outside, p, vp, sp * math.cos(max(self.slide_angles)), ball)
         return best
+
+    def _sidestep(self, grid: OccupancyGrid, outside: int, p: np.ndarray, vp, speed: float, ball: float):
+        """The horizontal perpendicular of ``vp`` that approaches no occupied cell within ``ball`` and
+        has more room ahead, at ``speed`` (capped by its own obstacle distance); None if neither."""
+        h = math.hypot(vp[0], vp[1])
+        if h < 1e-9:
+            return None
+        allow = self.config.classifier.allowed_speed
+        th = self.config.unknown_threshold
+        found = None
+        for side in (1.0, -1.0):
+            ud = np.array((-side * vp[1] / h, side * vp[0] / h, 0.0))
+            if self.sweep(grid, outside, p, ud, ball, ball).occupied == 0.0:
+                continue
+            hit = self.sweep(grid, outside, p, ud)
+            d = hit.obstacle(th)
+            s = min(speed, allow(d))
+            if s > 0.0 and (found is None or d > found[0]):
+                found = (d, (ud[0] * s, ud[1] * s, 0.0), hit)
+        return None if found is None else (found[1], found[2])
 
     def _vertical(self, arb: Arbitration, vz: float, grid, outside: int, p, vertical) -> Arbitration:
         """Add the vertical command to the horizontal outcome: held under an override, bounded by

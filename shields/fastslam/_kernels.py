@@ -54,9 +54,10 @@ FP_RW_SIGMA = 14  # 14, 15, 16
 FP_RESAMPLE = 17
 FP_GROUND_Z = 18
 FP_ECHO_MARGIN = 19
-FP_CLEAR_COVERED = 20  # 1: a miss lowers an occupied cell only if the cone covers all of it
+FP_CLEAR_COVERED = 20  # a miss lowers an occupied cell only if the cone covers all of it (1) or its centre (2)
 FP_COVER_HALF_ANGLE = 21  # rad, the cone half-angle that covering is judged with
-FP_SIZE = 22
+FP_DETECTION_RANGE = 22  # m: misses of cells whose centre lies farther only weakly free them (inf: off)
+FP_SIZE = 23
 
 # Slots of the integer parameter vector ``ip``.
 IP_MOTION = 0
@@ -544,11 +545,20 @@ def observe_particle(
     before ``max_range``. Each cell changes at most once per reading (stamps); candidates are
     stamped first, so no other ray of the reading frees them.
 
-    With ``fp[FP_CLEAR_COVERED]`` set, a miss lowers a cell of positive log-odds (one that holds a
-    surface) only if the cone covers the whole cell before the free range ends (:func:`covers`,
+    With ``fp[FP_CLEAR_COVERED]`` 1 ("covered"), a miss lowers a cell of positive log-odds (one that
+    holds a surface) only if the cone covers the whole cell before the free range ends (:func:`covers`,
     with the cell's half diagonal and ``fp[FP_COVER_HALF_ANGLE]``): rays grazing a pillar's cell,
-    or a no-echo reading through the gap beside a door jamb, leave it occupied. Unknown and free
-    cells are freed by any ray as before.
+    or a no-echo reading through the gap beside a door jamb, leave it occupied; with 2 ("centre"),
+    only if the cone holds the cell's centre (a ball of radius 0) before the free range ends and
+    within the detection range. Unknown and free cells are freed by any ray as before.
+
+    With a finite ``fp[FP_DETECTION_RANGE]`` (``R``, m), a miss of a cell whose centre lies farther
+    than ``R`` from the sonar lowers it at most to ``log_odds_miss``: beyond the range within which
+    the sonar surely echoes the thinnest obstacle, a reading without an echo there is weak
+    evidence, so such a cell reads free but one echo makes it occupied again. In the attribution
+    a candidate no freer than ``log_odds_miss`` then counts as unknown (one miss is no evidence
+    against the echo), so a pillar's own cells, freed from afar before its echo came, are not
+    passed over for an arc cell beside it.
     """
     nx = shape[0]
     ny = shape[1]
@@ -636,7 +646,11 @@ def observe_particle(
     hi = np.float32(fp[FP_HI])
     keep = fp[FP_CLEAR_COVERED] != 0.0
     half_angle = fp[FP_COVER_HALF_ANGLE]
-    ball = 0.5 * math.sqrt(3.0) * res
+    detect = fp[FP_DETECTION_RANGE]
+    weak = math.isfinite(detect)
+    detect2 = detect * detect
+    # The ball that stands for a cell: its half diagonal ("covered"), or its centre alone ("centre").
+    ball = 0.5 * math.sqrt(3.0) * res if fp[FP_CLEAR_COVERED] == 1.0 else 0.0
     ty = ny >> TILE_BITS
     tz = nz >> TILE_BITS
     for s in range(n_sonar):
@@ -644,7 +658,7 @@ def observe_particle(
         if code == SKIP:
             continue
         end = ranges[s] + eps if code == ECHO else max_range[s]
-        clear_to = ranges[s] - margin if code == ECHO else max_range[s]
+        clear_to = min(ranges[s] - margin if code == ECHO else max_range[s], detect)
         ox = px + offs_w[s, 0]
         oy = py + offs_w[s, 1]
         oz = pz + offs_w[s, 2]
@@ -680,6 +694,8 @@ def observe_particle(
                 key = key_buf[s, k, c_end - 1]
                 slot = tables[p, key >> (3 * TILE_BITS)]
                 v = pool[slot, key & (TILE_CELLS - 1)] if slot >= 0 else np.float32(0.0)
+                if weak and miss <= v <= 0.0:
+                    v = np.float32(0.0)  # one miss, or misses from afar: no evidence against the echo
                 cand_value[k] = v
                 if v > v_best:
                     v_best = v
@@ -755,6 +771,10 @@ def observe_particle(
                         v = lo
                     elif v > hi:
                         v = hi
+                    if phase == 1 and weak and v < miss:
+                        cx, cy, cz = cell_center(key, ty, tz, gx, gy, gz, res)
+                        if (cx - ox) ** 2 + (cy - oy) ** 2 + (cz - oz) ** 2 > detect2:
+                            v = max(v, min(pool[slot, off], miss))  # seen free from afar: weakly
                     pool[slot, off] = v
     return ll
 

@@ -11,7 +11,7 @@ from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
 
 MOTION_MODELS = ("command", "random-walk")
-CLEARING_RULES = ("any", "covered")
+CLEARING_RULES = ("any", "covered", "centre")
 
 DEFAULT_VELOCITY_TIME_CONSTANT = 0.4
 """s. Time constant of the first-order model of the onboard velocity loop, used when the vehicle
@@ -79,13 +79,22 @@ class FastSLAMParams:
         m, where the cell faces lie in the map frame: on ``grid_offset + k * resolution``. The paper's
         grid has its faces through the start pose (0, 0, 0); a sonar whose boresight runs along a
         face marks and frees the cells on either side of it by the last bit of its direction.
-    clear_occupied : {"any", "covered"}
+    clear_occupied : {"any", "covered", "centre"}
         Which misses lower a cell that holds a surface (positive log-odds). ``"any"``: every ray
         that crosses it before the reading (the inverse sensor model as written). ``"covered"``:
         only a cone that covers the whole cell (its half diagonal) before the free range ends; a
         ray grazing the cell, or a no-echo reading through the space beside it, says nothing of
-        the part of the cell the cone did not see (:func:`._kernels.covers`). Unknown and free cells
-        are freed by any ray either way.
+        the part of the cell the cone did not see (:func:`._kernels.covers`). ``"centre"``: only a
+        cone that holds the cell's centre before the free range ends (and within
+        ``detection_range``): the cell's centre stands for the cell, as its class does. Unknown and
+        free cells are freed by any ray either way.
+    detection_range : float or None
+        m, the range within which a sonar surely echoes the thinnest obstacle the map must hold.
+        A miss of a cell whose centre lies farther lowers it at most to ``log_odds_miss`` (it reads
+        free; one echo makes it occupied again), and an echo's candidate cell no freer than that
+        counts as unknown in the attribution. None (the paper's model): every miss counts fully.
+        A cone sampled by rays a few degrees apart lets a 0.15 m pillar slip between them beyond
+        a couple of metres, and a no-echo reading then frees the pillar's cells at full weight.
     """
 
     motion_model: str = "command"
@@ -108,6 +117,7 @@ class FastSLAMParams:
     ground_z: float | None = None
     clear_occupied: str = "any"
     grid_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    detection_range: float | None = None
 
     def __post_init__(self) -> None:
         """Validate every field; the first bad one raises :class:`ConfigError` naming it."""
@@ -131,6 +141,8 @@ class FastSLAMParams:
         v.in_range("resample_threshold", self.resample_threshold, 0.0, 1.0, open_lo=True)
         if self.ground_z is not None:
             v.number("ground_z", self.ground_z)
+        if self.detection_range is not None:
+            v.positive("detection_range", self.detection_range)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> FastSLAMParams:
@@ -165,7 +177,7 @@ def _coerce(name: str, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, numbers.Real) or not float(value).is_integer():
             raise ConfigError(f"cone_rings: must be an integer in [0, 6], got {value!r}")
         return int(value)
-    if value is None and name in ("velocity_time_constant", "ground_z"):
+    if value is None and name in ("velocity_time_constant", "ground_z", "detection_range"):
         return None
     if isinstance(value, bool):
         raise ConfigError(f"{name}: must be a number, got {value!r}")

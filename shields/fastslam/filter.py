@@ -53,7 +53,7 @@ from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 from shields.fastslam import _kernels as K
 from shields.fastslam.cone import layout_rays
-from shields.fastslam.config import FastSLAMParams
+from shields.fastslam.config import CLEARING_RULES, FastSLAMParams
 from shields.fastslam.tile_map import TileMap
 
 _MAX_TABLE_BYTES = 1 << 30
@@ -175,8 +175,9 @@ class FastSLAM:
         fp[K.FP_RESAMPLE] = p.resample_threshold
         fp[K.FP_GROUND_Z] = np.nan
         fp[K.FP_ECHO_MARGIN] = p.echo_margin
-        fp[K.FP_CLEAR_COVERED] = float(p.clear_occupied == "covered")
+        fp[K.FP_CLEAR_COVERED] = float(CLEARING_RULES.index(p.clear_occupied))
         fp[K.FP_COVER_HALF_ANGLE] = 0.5 * float(np.min(layout.fov)) if layout.n else 0.0
+        fp[K.FP_DETECTION_RANGE] = math.inf if p.detection_range is None else p.detection_range
         self._fp = fp
         ip = np.zeros(K.IP_SIZE, dtype=np.int64)
         ip[K.IP_MOTION] = K.COMMAND if p.motion_model == "command" else K.RANDOM_WALK

@@ -18,6 +18,7 @@ from shields.fastslam._kernels import (
     ECHO,
     FP_CLEAR_COVERED,
     FP_COVER_HALF_ANGLE,
+    FP_DETECTION_RANGE,
     FP_ECHO_MARGIN,
     FP_GROUND_Z,
     FP_HI,
@@ -178,6 +179,8 @@ def observe_particle(
         ll += gauss_log(altitude, float(position[2]) - fp[FP_GROUND_Z], fp[FP_SIGMA_ALT])
     hit, miss = np.float32(fp[FP_HIT]), np.float32(fp[FP_MISS])
     lo, hi = np.float32(fp[FP_LO]), np.float32(fp[FP_HI])
+    detect = float(fp[FP_DETECTION_RANGE])
+    weak = math.isfinite(detect)
     for s, item in enumerate(rays):
         if item is None:
             continue
@@ -193,15 +196,18 @@ def observe_particle(
                 if inside.any() and exits[inside][-1] >= end:  # the ray reached its echo point
                     c = tuple(int(v) for v in cells[inside][-1])
                     ring = ring_of(k)
-                    candidates[c] = (float(dense[c]), min(ring, candidates.get(c, (0.0, ring))[1]))
+                    value = float(dense[c])
+                    if weak and miss <= value <= 0.0:
+                        value = 0.0  # one miss, or misses from afar: no evidence against the echo
+                    candidates[c] = (value, min(ring, candidates.get(c, (0.0, ring))[1]))
                 free.update(tuple(int(v) for v in c) for c in cells[exits <= z - margin])
             else:
                 free.update(tuple(int(v) for v in c) for c in cells)
         free -= set(candidates)
-        if fp[FP_CLEAR_COVERED] != 0.0:  # occupied cells only where the cone saw all of them
+        if fp[FP_CLEAR_COVERED] != 0.0:  # occupied cells only where the cone saw all of them (or the centre)
             origin = position + offs_w[s]
-            limit = z - margin if echo else float(max_range[s])
-            ball = 0.5 * math.sqrt(3.0) * res
+            limit = min(z - margin if echo else float(max_range[s]), detect)
+            ball = 0.5 * math.sqrt(3.0) * res if fp[FP_CLEAR_COVERED] == 1.0 else 0.0
             free = {
                 c
                 for c in free
@@ -224,7 +230,13 @@ def observe_particle(
         for group, delta in ((best, share), (free, miss)):
             if group:
                 i = np.array(sorted(group)).T
-                dense[i[0], i[1], i[2]] = np.clip(dense[i[0], i[1], i[2]] + delta, lo, hi)
+                before = dense[i[0], i[1], i[2]]
+                after = np.clip(before + delta, lo, hi)
+                if weak and delta == miss:  # cells whose centre lies beyond R: down to one miss at most
+                    centres = np.asarray(grid_origin) + (i.T + 0.5) * res
+                    far = np.sum((centres - (position + offs_w[s])) ** 2, axis=1) > detect * detect
+                    after = np.where(far & (after < miss), np.maximum(after, np.minimum(before, miss)), after)
+                dense[i[0], i[1], i[2]] = after
     return ll
 
 

@@ -48,20 +48,20 @@ def test_kept_speed_figures(shield, speed, spec):
 
 
 @pytest.mark.parametrize(
-    "shield",
+    ("shield", "offset"),
     [
-        pytest.param("fastslam", marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar")),
-        pytest.param(
-            "fastslam-guard",
-            marks=pytest.mark.xfail(strict=True, reason="the map puts the pillar on the wrong side"),
-        ),
+        pytest.param("fastslam", 0.3, marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar")),
+        ("fastslam-guard", 0.3),
+        ("fastslam-guard", -0.3),
+        ("fastslam-guard", 0.0),
     ],
 )
-def test_a_pillar_in_the_way_is_passed(shield):
-    # A pillar (r 0.15 m) 9 m ahead, 0.3 m off the line of flight, pushed at with 2 m/s: the paper's
-    # block holds the vehicle before it for as long as the pilot pushes. The guard turns, but
-    # toward the pillar: FastSLAM attributed its echo to a cell 0.8 m to the right (docs/shield.md,
-    # "Why the guard reaches no goal"). Failing first: the mark goes when the map places it.
-    rows = fly(shield, pillar(0.3), [0.4, 0.0, 0.0, 0.0], 300)
+def test_a_pillar_in_the_way_is_passed(shield, offset):
+    # A pillar (r 0.15 m) 9 m ahead, ``offset`` off the line of flight, pushed at with 2 m/s: the
+    # paper's block holds the vehicle before it for as long as the pilot pushes. The guard turns
+    # past it; when the map moves the pillar's cell under the turn (its echo first attributed to
+    # the cell on the cone's axis, then to its own), the vehicle, already within the clearance of
+    # the face ahead, steps sideways until a turn passes it (docs/shield.md).
+    rows = fly(shield, pillar(offset), [0.4, 0.0, 0.0, 0.0], 300)
     assert not any(r["collision"] for r in rows)
     assert max(r["pos"][0] for r in rows) > 11.0

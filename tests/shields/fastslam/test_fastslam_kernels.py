@@ -130,6 +130,7 @@ def _fp(**kw):
     fp[K.FP_ECHO_MARGIN] = kw.get("margin", 0.05)
     fp[K.FP_CLEAR_COVERED] = float(kw.get("covered", False))
     fp[K.FP_COVER_HALF_ANGLE] = math.radians(15.0)
+    fp[K.FP_DETECTION_RANGE] = kw.get("detection", math.inf)
     return fp
 
 
@@ -141,9 +142,10 @@ def _random_dense(rng):
     return dense
 
 
-@pytest.mark.parametrize("covered", [False, True])
+@pytest.mark.parametrize("detection", [math.inf, 1.5])
+@pytest.mark.parametrize("covered", [0, 1, 2], ids=["any", "covered", "centre"])
 @pytest.mark.parametrize("seed", range(6))
-def test_observe_particle_equals_reference_and_copies_on_write(seed, covered):
+def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, detection):
     rng = np.random.default_rng(seed)
     res = 0.25
     layout = make_layout(fov_deg=30.0, max_range=3.0)
@@ -163,6 +165,7 @@ def test_observe_particle_equals_reference_and_copies_on_write(seed, covered):
         ground_z=float(rng.uniform(-0.5, 0.5)),
         margin=float(rng.choice([0.0, 0.05, 0.3])),
         covered=covered,
+        detection=detection,
     )
     altitude = float(rng.uniform(0.5, 2.0))
 
@@ -342,7 +345,7 @@ def test_filter_step_equals_the_reference_filter_over_a_flight():
     assert resamples >= 3 and slam.resample_count == resamples
 
 
-@pytest.mark.parametrize("covered", [False, True])
+@pytest.mark.parametrize("covered", [0, 1, 2], ids=["any", "covered", "centre"])
 def test_covered_clearing_keeps_an_occupied_cell_the_cone_saw_only_in_part(covered):
     """A no-echo reading along +x from (0, 0, 1.5): the cone (15 deg half-angle, 3 m) grazes an
     occupied cell beside its axis and covers one on its axis; only the second may be cleared."""
@@ -361,4 +364,32 @@ def test_covered_clearing_keeps_an_occupied_cell_the_cone_saw_only_in_part(cover
     origin = np.array([0.0, 0.0, 1.5])
     R.observe_particle(dense, origin, ORIGIN, res, rays, np.zeros((1, 3)), *reading, math.nan, fp, False)
     assert dense[covered_cell] < 3.5  # wholly inside the cone: seen empty
-    assert (dense[grazed] == 3.5) == covered  # a grazed surface stays when only a covering cone clears
+    # A grazed surface stays when only a covering cone clears, or a cone holding its centre (the
+    # grazed cell's centre lies 19 deg off the axis, outside the 15 deg cone).
+    assert (dense[grazed] == 3.5) == (covered != 0)
+
+
+def test_a_reading_without_an_echo_frees_beyond_the_detection_range_only_weakly():
+    """A no-echo reading along +x (15 deg half-angle, 3 m): within the detection range (1.5 m) its
+    misses count fully; beyond it a cell falls at most to one miss, and an echo there then takes
+    the cell on the axis (the pillar's) rather than an unknown arc cell beside it."""
+    res = 0.25
+    cell = lambda x, y, z: tuple(int(v) for v in np.floor((np.array([x, y, z]) - ORIGIN) / res))  # noqa: E731
+    near, far = cell(1.0, 0.0, 1.5), cell(2.6, 0.0, 1.5)
+    rays = np.stack([_cone(np.array([1.0, 0.0, 0.0]), 2)])
+    origin = np.array([0.0, 0.0, 1.5])
+    fp = _fp(res=res, detection=1.5)
+    no_echo = (np.array([3.0]), np.array([3.0]), np.array([K.NO_ECHO], dtype=np.int8))
+    dense = np.zeros(SHAPE, dtype=np.float32)
+    for _ in range(5):
+        R.observe_particle(dense, origin, ORIGIN, res, rays, np.zeros((1, 3)), *no_echo, math.nan, fp, False)
+    assert dense[near] == pytest.approx(-2.0)  # clamped: seen free, near
+    assert dense[far] == pytest.approx(-0.4)  # one miss at most: seen free, from afar
+    echo = (np.array([3.0]), np.array([2.5]), np.array([K.ECHO], dtype=np.int8))
+    R.observe_particle(dense, origin, ORIGIN, res, rays, np.zeros((1, 3)), *echo, math.nan, fp, False)
+    assert dense[far] > 0.0  # one echo and the pillar's cell is occupied again
+    paper = _fp(res=res)
+    dense = np.zeros(SHAPE, dtype=np.float32)
+    for _ in range(5):
+        R.observe_particle(dense, origin, ORIGIN, res, rays, np.zeros((1, 3)), *no_echo, math.nan, paper, False)
+    assert dense[far] == pytest.approx(-2.0)  # the paper's model: every miss counts
