@@ -58,8 +58,8 @@ GUARD_SLAM_DEFAULTS = {
     # x' = x + v dt with v the control (see FastSLAM's command model).
     "velocity_time_constant": 1e-3,
     "velocity_noise": 0.05,
-    # Misses beyond the detection range free a cell only weakly (one echo takes it back), so a thin
-    # pillar's cells, seen through from afar, are still the echo's first choice when it comes.
+    # Misses beyond the detection range free a cell only weakly (one echo takes it back): a thin
+    # pillar the rays slipped past from afar is not held free at full weight when it is met.
     "detection_range": DETECTION_RANGE,
 }
 
@@ -140,6 +140,7 @@ class FastSLAMGuard(FastSLAMShield):
             self.slam.params.echo_margin,
             memory_horizon,
             detection_range=self.slam.params.detection_range or math.inf,
+            particles=self.slam.num_particles,
         )
         self.dead_reckoning = np.zeros(3)
         """Noise-free integration of the same velocity estimate from the start pose, m (the yardstick)."""
@@ -166,6 +167,9 @@ class FastSLAMGuard(FastSLAMShield):
             seen = self.floor_filter(frame) if self.floor_filter is not None else frame
             self._seen = seen
             self.slam.update(seen, (*v_mean.tolist(), float(self._control[3])), self.dt)
+            source = self.slam.resample_source
+            if source is not None:
+                self.memory.resample(source)
             self.dead_reckoning = self.dead_reckoning + v_mean * self.dt
             self.vertical.observe(frame)
             self._last_t = frame.t
@@ -174,6 +178,7 @@ class FastSLAMGuard(FastSLAMShield):
         ok = bool(np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)))
         grid = self.slam.map_classes(window=(pos, self.map_window)) if ok else None
         if grid is not None:
+            self.memory.particle = self.slam.best_index
             self.memory.carve(self.slam.grid_origin, self.slam.resolution, pos, self.config.hull_radius)
             grid = self.memory.apply(grid, self.slam.grid_origin, self._seen, pos)
         if grid is None:

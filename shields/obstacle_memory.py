@@ -10,7 +10,13 @@ The hull carves free space too: a cell the vehicle's hull has been in held nothi
 stays free in the block's view until an echo marks it (:meth:`ObstacleMemory.carve`); so the cells
 beside the hull at take-off, which no cone can see, do not hold the vehicle forever.
 
-The memory keeps every cell that the best particle's map has shown occupied, and forgets it only
+The memory is kept per particle, as the maps are: each particle remembers what its own map showed
+occupied while it was the estimate (eq. 5), and resampling copies memories with the maps
+(:meth:`ObstacleMemory.resample`). One memory for the whole filter would union the occupied cells
+of every particle that was ever best: each map attributes an echo to its own cell, and each switch
+of the best particle would add that particle's choices to the others'.
+
+A particle's memory keeps every cell its map has shown occupied, and forgets it only
 on evidence about the cell itself: a sonar reading whose cone holds the cell's centre and reaches
 beyond it (an echo farther than the centre plus ``echo_margin``, or no echo within range). A cone
 that passes beside the centre says nothing of the part of the cell it did not see, so it does not
@@ -61,6 +67,8 @@ class ObstacleMemory:
         Share of each cone's half-angle whose readings clear (1: the whole cone).
     detection_range : float
         m: a reading clears only cells whose centre lies nearer the sonar than this (inf: any).
+    particles : int
+        Particles of the filter (one memory each).
     """
 
     def __init__(
@@ -71,6 +79,7 @@ class ObstacleMemory:
         horizon: float = DEFAULT_HORIZON,
         core: float = DEFAULT_CORE,
         detection_range: float = math.inf,
+        particles: int = 1,
     ) -> None:
         if not (isinstance(core, (int, float)) and 0 < core <= 1):
             raise ValueError(f"memory_core: must be in (0, 1], got {core!r}")
@@ -85,18 +94,39 @@ class ObstacleMemory:
         self._offs = np.asarray(layout.positions, dtype=np.float64)
         self._cos_half = np.cos(core * 0.5 * np.asarray(layout.fov, dtype=np.float64))
         self._max_range = np.asarray(layout.max_range, dtype=np.float64)
-        self.kept = np.zeros(tuple(int(n) for n in shape), dtype=bool)
-        self.carved = np.zeros(self.kept.shape, dtype=bool)
+        cells = tuple(int(n) for n in shape)
+        self.kept_by_particle = np.zeros((int(particles), *cells), dtype=bool)
+        """Per particle, the cells it remembers occupied."""
+        self.particle = 0
+        """Whose memory :meth:`apply` reads and writes (the filter's best particle)."""
+        self.carved = np.zeros(cells, dtype=bool)
         """Cells the hull has been in: nothing stands there that no sonar has marked since."""
-        self.last_in_view = np.zeros(self.kept.shape, dtype=np.float32)
+        self.last_by_particle = np.zeros(self.kept_by_particle.shape, dtype=np.float32)
         self.cleared = 0
         """Remembered cells a reading has cleared since the last reset (a diagnostic)."""
 
+    @property
+    def kept(self) -> np.ndarray:
+        """The cells :attr:`particle` remembers occupied (a view)."""
+        return self.kept_by_particle[self.particle]
+
     def reset(self) -> None:
         """Forget every cell."""
-        self.kept.fill(False)
+        self.kept_by_particle.fill(False)
         self.carved.fill(False)
+        self.particle = 0
         self.cleared = 0
+
+    def resample(self, source) -> None:
+        """Memories follow resampling: particle ``i`` takes the memory of ``source[i]``
+        (:attr:`shields.fastslam.FastSLAM.resample_source`)."""
+        src = np.asarray(source, dtype=np.int64)
+        if src.shape != (len(self.kept_by_particle),):
+            raise ValueError(f"source: must hold {len(self.kept_by_particle)} particle indices, got {src.shape}")
+        moved = np.flatnonzero(src != np.arange(len(src)))
+        # Survivors keep their own slot (resample_assignment), so copying in any order is safe.
+        self.kept_by_particle[moved] = self.kept_by_particle[src[moved]]
+        self.last_by_particle[moved] = self.last_by_particle[src[moved]]
 
     def _look(self, frame: SensorFrame, position: np.ndarray):
         """Sonar origins, boresights and free ranges of the readings that see past something."""
@@ -136,8 +166,8 @@ class ObstacleMemory:
         data = grid.data.copy()
         self.cleared += _memory_kernels.apply(
             data,
-            self.kept,
-            self.last_in_view,
+            self.kept_by_particle[self.particle],
+            self.last_by_particle[self.particle],
             self.carved,
             lo,
             float(frame.t),

@@ -475,12 +475,19 @@ def guard_map_run(flight: Flight, world, seed: int) -> dict:
     slam = FastSLAM(layout, num_particles=10, resolution=res, seed=seed, **params)
     slam.reset(flight.start)
     memory = ObstacleMemory(
-        layout, slam.shape, slam.params.echo_margin, detection_range=slam.params.detection_range or math.inf
+        layout,
+        slam.shape,
+        slam.params.echo_margin,
+        detection_range=slam.params.detection_range or math.inf,
+        particles=slam.num_particles,
     )
     floor = FloorEchoFilter(layout)
     for frame, u in zip(flight.frames, flight.controls, strict=True):
         seen = floor(frame)
         slam.update(seen, u, flight.dt)
+        if slam.resample_source is not None:
+            memory.resample(slam.resample_source)
+        memory.particle = slam.best_index
         pos = slam.pose()
         memory.carve(slam.grid_origin, res, pos, 0.38)
         memory.apply(slam.map_classes(window=(pos, 7.7)), slam.grid_origin, seen, pos)

@@ -555,10 +555,8 @@ def observe_particle(
     With a finite ``fp[FP_DETECTION_RANGE]`` (``R``, m), a miss of a cell whose centre lies farther
     than ``R`` from the sonar lowers it at most to ``log_odds_miss``: beyond the range within which
     the sonar surely echoes the thinnest obstacle, a reading without an echo there is weak
-    evidence, so such a cell reads free but one echo makes it occupied again. In the attribution
-    a candidate no freer than ``log_odds_miss`` then counts as unknown (one miss is no evidence
-    against the echo), so a pillar's own cells, freed from afar before its echo came, are not
-    passed over for an arc cell beside it.
+    evidence, so such a cell reads free but one echo makes it occupied again (a thin pillar the
+    cone's rays slipped past from afar is not held free at full weight when it is met).
     """
     nx = shape[0]
     ny = shape[1]
@@ -694,8 +692,6 @@ def observe_particle(
                 key = key_buf[s, k, c_end - 1]
                 slot = tables[p, key >> (3 * TILE_BITS)]
                 v = pool[slot, key & (TILE_CELLS - 1)] if slot >= 0 else np.float32(0.0)
-                if weak and miss <= v <= 0.0:
-                    v = np.float32(0.0)  # one miss, or misses from afar: no evidence against the echo
                 cand_value[k] = v
                 if v > v_best:
                     v_best = v
@@ -886,6 +882,7 @@ def filter_step(
     loglik,
     best,
     resampled,
+    source,
     control,
     dt,
     noise,
@@ -923,7 +920,8 @@ def filter_step(
     only when that is 0. Before each particle it checks that ``ip[IP_CAPACITY]`` free tile slots
     remain; if not it returns that particle's index so the caller can grow the pool and call again
     from there. Returns ``N`` when the update is complete. ``best[0]`` is updated; ``resampled[0]``
-    is set to 1 if it resampled. ``altitude`` is NaN when the altimeter is not to be used.
+    is set to 1 if it resampled, and ``source[i]`` to the slot whose particle slot ``i`` now holds
+    (``i`` itself when not resampled). ``altitude`` is NaN when the altimeter is not to be used.
     """
     n = pos.shape[0]
     start = ip[IP_START]
@@ -931,6 +929,8 @@ def filter_step(
     res = fp[FP_RES]
     if start == 0:
         resampled[0] = 0
+        for i in range(n):
+            source[i] = i
         if ip[IP_MOTION] == COMMAND:
             predict_command(
                 pos,
@@ -997,6 +997,7 @@ def filter_step(
         idx = low_variance_indices(logw, u0)
         src = resample_assignment(idx)
         apply_resampling(src, pos, vel, tables, refcount, free_stack, free_top)
+        source[:] = src
         b = best[0]
         if src[b] != b:
             # Rounding starved the best particle (its weight is >= 1/N): take its first copy.

@@ -91,8 +91,7 @@ class FastSLAMParams:
     detection_range : float or None
         m, the range within which a sonar surely echoes the thinnest obstacle the map must hold.
         A miss of a cell whose centre lies farther lowers it at most to ``log_odds_miss`` (it reads
-        free; one echo makes it occupied again), and an echo's candidate cell no freer than that
-        counts as unknown in the attribution. None (the paper's model): every miss counts fully.
+        free; one echo makes it occupied again). None (the paper's model): every miss counts fully.
         A cone sampled by rays a few degrees apart lets a 0.15 m pillar slip between them beyond
         a couple of metres, and a no-echo reading then frees the pillar's cells at full weight.
     """

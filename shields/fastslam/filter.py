@@ -200,6 +200,7 @@ class FastSLAM:
         self._loglik = np.zeros(n)
         self._best = np.zeros(1, dtype=np.int64)
         self._resampled = np.zeros(1, dtype=np.int64)
+        self._source = np.arange(n, dtype=np.int64)
         self._control = np.zeros(3)
         self._ranges = np.zeros(n_sonar)
         self._codes = np.zeros(n_sonar, dtype=np.int8)
@@ -234,6 +235,7 @@ class FastSLAM:
         self._vel[:] = 0.0
         self._logw[:] = 0.0
         self._best[0] = 0
+        self._resampled[0] = 0
         self.reset_yaw = float(yaw)
         self._fp[K.FP_GROUND_Z] = np.nan if self.params.ground_z is None else self.params.ground_z
         self.resample_count = 0
@@ -284,6 +286,7 @@ class FastSLAM:
                 self._loglik,
                 self._best,
                 self._resampled,
+                self._source,
                 self._control,
                 dt,
                 noise,
@@ -326,6 +329,12 @@ class FastSLAM:
             self._fp[K.FP_GROUND_Z] = self._pos[self._best[0], 2] - ground_altitude
 
     # ------------------------------------------------------------------ estimates
+
+    @property
+    def resample_source(self) -> np.ndarray | None:
+        """After an update that resampled, ``src`` (N,): slot ``i`` now holds the particle (pose, map)
+        that slot ``src[i]`` held before; None when the update did not resample."""
+        return self._source.copy() if self._resampled[0] else None
 
     @property
     def best_index(self) -> int:

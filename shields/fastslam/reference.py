@@ -196,10 +196,7 @@ def observe_particle(
                 if inside.any() and exits[inside][-1] >= end:  # the ray reached its echo point
                     c = tuple(int(v) for v in cells[inside][-1])
                     ring = ring_of(k)
-                    value = float(dense[c])
-                    if weak and miss <= value <= 0.0:
-                        value = 0.0  # one miss, or misses from afar: no evidence against the echo
-                    candidates[c] = (value, min(ring, candidates.get(c, (0.0, ring))[1]))
+                    candidates[c] = (float(dense[c]), min(ring, candidates.get(c, (0.0, ring))[1]))
                 free.update(tuple(int(v) for v in c) for c in cells[exits <= z - margin])
             else:
                 free.update(tuple(int(v) for v in c) for c in cells)

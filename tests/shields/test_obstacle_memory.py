@@ -133,3 +133,43 @@ def test_only_the_core_of_a_cone_clears_when_asked():
     data[6, 4, 3] = FREE
     out = memory.apply(window(data), origin, frame(0.05, [5.0] * LAYOUT.n, NO_ECHO), position)
     assert math.radians(7.5) < bearing < math.radians(15.0) and out.data[6, 4, 3] == OCCUPIED
+
+
+def test_beyond_the_detection_range_a_reading_clears_nothing():
+    # The first test's pillar, its centre 0.86 m from the front sonar once yawed toward it: a cone
+    # that sees nothing within 5 m clears it, unless the sonar's detection range is shorter.
+    data = np.full((8, 8, 8), FREE, dtype=np.int8)
+    pillar = (5, 5, 3)
+    data[pillar] = OCCUPIED
+    position = np.array([0.0, 0.0, 1.7])
+    looking = frame(0.05, [5.0] * LAYOUT.n, NO_ECHO, yaw=math.pi / 4)
+    for detection_range, cleared in ((0.5, False), (1.0, True)):
+        memory = ObstacleMemory(LAYOUT, (8, 8, 8), detection_range=detection_range)
+        memory.apply(window(data), np.array([-2.0, -2.0, 0.0]), frame(0.0, [5.0] * LAYOUT.n, NO_ECHO), position)
+        forgot = data.copy()
+        forgot[pillar] = FREE
+        out = memory.apply(window(forgot), np.array([-2.0, -2.0, 0.0]), looking, position)
+        assert (out.data[pillar] == FREE) == cleared
+
+
+def test_each_particle_remembers_its_own_map_and_resampling_copies_memories():
+    # Two particles' maps put one echo in different cells: the memory of the estimate is its own
+    # particle's, not the union of every particle that was ever best.
+    memory = ObstacleMemory(LAYOUT, (8, 8, 8), particles=3)
+    silent = frame(0.0, [np.nan] * LAYOUT.n, [SonarStatus.INVALID] * LAYOUT.n)
+    origin, position = np.array([-2.0, -2.0, 0.0]), np.zeros(3)
+    a, b = (6, 4, 3), (6, 5, 3)
+    for particle, cell in ((0, a), (1, b)):
+        data = np.full((8, 8, 8), FREE, dtype=np.int8)
+        data[cell] = OCCUPIED
+        memory.particle = particle
+        memory.apply(window(data), origin, silent, position)
+    empty = window(np.full((8, 8, 8), FREE, dtype=np.int8))
+    memory.particle = 1
+    out = memory.apply(empty, origin, silent, position)
+    assert out.data[b] == OCCUPIED and out.data[a] == FREE
+    memory.resample([0, 0, 2])  # slot 1 now holds particle 0 (its pose, its map, its memory)
+    out = memory.apply(empty, origin, silent, position)
+    assert out.data[a] == OCCUPIED and out.data[b] == FREE
+    with pytest.raises(ValueError, match="source"):
+        memory.resample([0, 1])

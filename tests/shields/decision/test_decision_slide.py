@@ -82,13 +82,22 @@ def test_the_slide_never_exceeds_the_pilot_along_its_own_direction():
     )
 
 
-def test_within_the_clearance_of_an_obstacle_the_slide_does_not_creep_toward_it():
+def test_within_the_clearance_of_an_obstacle_the_slide_steps_sideways_never_toward_it():
     # Stopped 0.5 m before a pillar cell dead ahead (its face 0.55 m from the centre): every turn
-    # up to 75 deg still approaches it, so the command stays a hover, as the paper's block has it.
+    # up to 75 deg still approaches it. The paper's block hovers there for good; the guard's steps
+    # sideways (nothing toward the face), at the widest turn's speed, to where a turn passes.
     grid = grid_with([(0.9, 0.25)])
+    paper = applied_velocity(block(slide=False).decide(grid, P, (0, 0, 0), 0.0, (1, 0, 0, 0)), block().config)
     d = block().decide(grid, P, (0, 0, 0), 0.0, (1, 0, 0, 0))
     v = applied_velocity(d, block().config)
-    assert v[0] <= 1e-6 and d.level == "stop"
+    assert np.linalg.norm(paper) <= 1e-6  # hover
+    assert v[0] <= 1e-6  # nothing toward the face
+    assert abs(v[1]) == pytest.approx(5.0 * math.cos(math.radians(max(SLIDE_ANGLES_DEG))), rel=1e-6)
+    assert d.level == "slow" and d.overridden
+    # With the way sideways blocked too (cells beside the vehicle within the clearance), it hovers.
+    boxed = grid_with([(0.9, 0.25), (0.25, 0.9), (0.25, -0.4)])
+    v = applied_velocity(block().decide(boxed, P, (0, 0, 0), 0.0, (1, 0, 0, 0)), block().config)
+    assert np.linalg.norm(v) <= 1e-6
 
 
 def test_a_wall_straight_ahead_is_approached_no_faster_than_the_cap():

@@ -184,6 +184,7 @@ def test_resampling_shares_tiles_instead_of_copying_maps():
     )
     x = np.array([0.0, 0.0, 1.5])
     slam.reset(x)
+    assert slam.resample_source is None
     rng = np.random.default_rng(0)
     for i in range(200):
         x = x + [0.025, 0.01, 0.0]
@@ -191,11 +192,16 @@ def test_resampling_shares_tiles_instead_of_copying_maps():
         slam.update(frame, (0.5, 0.2, 0.0, 1.0), 0.05)
         if slam.resample_count:
             break
+        assert slam.resample_source is None
     assert slam.resample_count == 1
     slam.maps.check()
     tables = slam.maps.tables
     twins = [(a, b) for a in range(8) for b in range(a) if np.array_equal(tables[a], tables[b])]
     assert twins  # a drawn-twice particle holds the very same tiles, not a copy
+    source = slam.resample_source  # who holds whose map: the copies name their origin
+    assert sorted(set(source)) != list(range(8))
+    for i, j in enumerate(source):
+        np.testing.assert_array_equal(tables[i], tables[j])
     held = sum(np.count_nonzero(t >= 0) for t in tables)
     assert slam.maps.tiles_in_use < held
     a, b = twins[0]

@@ -371,8 +371,8 @@ def test_covered_clearing_keeps_an_occupied_cell_the_cone_saw_only_in_part(cover
 
 def test_a_reading_without_an_echo_frees_beyond_the_detection_range_only_weakly():
     """A no-echo reading along +x (15 deg half-angle, 3 m): within the detection range (1.5 m) its
-    misses count fully; beyond it a cell falls at most to one miss, and an echo there then takes
-    the cell on the axis (the pillar's) rather than an unknown arc cell beside it."""
+    misses count fully; beyond it a cell falls at most to one miss, and one echo there makes it
+    occupied again."""
     res = 0.25
     cell = lambda x, y, z: tuple(int(v) for v in np.floor((np.array([x, y, z]) - ORIGIN) / res))  # noqa: E731
     near, far = cell(1.0, 0.0, 1.5), cell(2.6, 0.0, 1.5)
