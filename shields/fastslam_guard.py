@@ -35,20 +35,13 @@ import numpy as np
 from safeteleop_gym.occupancy_grid import UNKNOWN
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 from shields.base import Decision
-from shields.decision.block import hover_decision
+from shields.decision.block import SLIDE_ANGLES_DEG, hover_decision
 from shields.decision.config import DecisionConfig
 from shields.decision.vertical import VerticalGovernor
 from shields.fastslam_shield import FastSLAMShield
 from shields.obstacle_memory import DEFAULT_HORIZON, ObstacleMemory
 from shields.registry import register_shield
 from shields.velocity_estimate import VelocityEstimator
-
-DETECTION_RANGE = 2.3
-"""m: within this range the sonars surely echo a pillar of radius 0.15 m (the thinnest obstacle the
-worlds hold). The simulated sonar samples its 30 deg cone with 13 rays whose azimuths leave gaps of
-7.5 deg; such a pillar fits in a gap beyond 0.15 / sin(3.75 deg) = 2.3 m, and a reading without an
-echo there is no evidence that the pillar's cell is empty. A real sonar's datasheet gives the
-figure for its own lobe."""
 
 GUARD_SLAM_DEFAULTS = {
     # 19 rays per cone (the boresight and rings at half and full cone angle): 7 leave cells of
@@ -58,13 +51,7 @@ GUARD_SLAM_DEFAULTS = {
     # x' = x + v dt with v the control (see FastSLAM's command model).
     "velocity_time_constant": 1e-3,
     "velocity_noise": 0.05,
-    # Misses beyond the detection range free a cell only weakly (one echo takes it back): a thin
-    # pillar the rays slipped past from afar is not held free at full weight when it is met.
-    "detection_range": DETECTION_RANGE,
 }
-
-SLIDE_ANGLES_DEG = (15.0, 30.0, 45.0, 60.0, 75.0)
-"""Deflections tried, either side, of a command an occupied cell caps (``DecisionBlock.slide``)."""
 
 
 class FastSLAMGuard(FastSLAMShield):
@@ -81,6 +68,13 @@ class FastSLAMGuard(FastSLAMShield):
         Map cell edge, m (0.5).
     seed, map_window, reject_floor_echoes
         As for :class:`~shields.fastslam_shield.FastSLAMShield`.
+    memory_horizon : float
+        s, see :class:`~shields.obstacle_memory.ObstacleMemory`.
+    slide : bool
+        Turn a command an occupied cell caps past the obstacle, step sideways out of the clearance
+        of a face ahead, and face the unknown cell that blocks a command
+        (:meth:`~shields.decision.block.DecisionBlock.slide`). Off: it passes a pillar in the way,
+        but slows a flight along a wall 1.2 m off below 80 % of the command (docs/shield.md).
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
     """
@@ -97,6 +91,7 @@ class FastSLAMGuard(FastSLAMShield):
         map_window: float | None = None,
         reject_floor_echoes: bool = True,
         memory_horizon: float = DEFAULT_HORIZON,
+        slide: bool = False,
         **slam_params,
     ) -> None:
         config = DecisionConfig() if config is None else config
@@ -123,25 +118,18 @@ class FastSLAMGuard(FastSLAMShield):
         # Below this the stopping distance (about v * 0.5 s) is under 5 cm: the estimate's noise,
         # not a motion to classify.
         self.block.rest_speed = 0.1
-        # A command an occupied cell caps is turned up to 75 deg either way, in steps of half a
-        # sonar's 30 deg cone, to the nearest velocity the cap allows (the pilot passes a pillar
-        # instead of hovering before it); 90 deg would keep nothing of the command.
-        self.block.look_at_blocking_cell = True
-        self.block.slide_angles = tuple(math.radians(a) for a in SLIDE_ANGLES_DEG)
+        if slide:
+            # A command an occupied cell caps is turned past the obstacle, and active perception
+            # faces the unknown cell that blocks the command (DecisionBlock.slide).
+            self.block.look_at_blocking_cell = True
+            self.block.slide_angles = tuple(math.radians(a) for a in SLIDE_ANGLES_DEG)
         # Vertically the hull keeps the same clearance the volume check keeps across the motion.
         self.vertical = VerticalGovernor(
             layout, c.hull_radius, c.margin + c.lateral_margin, c.latency, c.vehicle
         )
         self.estimator = VelocityEstimator(c.vehicle, self.dt)
         self._seen: SensorFrame | None = None
-        self.memory = ObstacleMemory(
-            layout,
-            self.slam.shape,
-            self.slam.params.echo_margin,
-            memory_horizon,
-            detection_range=self.slam.params.detection_range or math.inf,
-            particles=self.slam.num_particles,
-        )
+        self.memory = ObstacleMemory(layout, self.slam.shape, self.slam.params.echo_margin, memory_horizon)
         self.dead_reckoning = np.zeros(3)
         """Noise-free integration of the same velocity estimate from the start pose, m (the yardstick)."""
 
@@ -167,9 +155,6 @@ class FastSLAMGuard(FastSLAMShield):
             seen = self.floor_filter(frame) if self.floor_filter is not None else frame
             self._seen = seen
             self.slam.update(seen, (*v_mean.tolist(), float(self._control[3])), self.dt)
-            source = self.slam.resample_source
-            if source is not None:
-                self.memory.resample(source)
             self.dead_reckoning = self.dead_reckoning + v_mean * self.dt
             self.vertical.observe(frame)
             self._last_t = frame.t
@@ -178,7 +163,6 @@ class FastSLAMGuard(FastSLAMShield):
         ok = bool(np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)))
         grid = self.slam.map_classes(window=(pos, self.map_window)) if ok else None
         if grid is not None:
-            self.memory.particle = self.slam.best_index
             self.memory.carve(self.slam.grid_origin, self.slam.resolution, pos, self.config.hull_radius)
             grid = self.memory.apply(grid, self.slam.grid_origin, self._seen, pos)
         if grid is None:

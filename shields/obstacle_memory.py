@@ -122,7 +122,9 @@ class ObstacleMemory:
         (:attr:`shields.fastslam.FastSLAM.resample_source`)."""
         src = np.asarray(source, dtype=np.int64)
         if src.shape != (len(self.kept_by_particle),):
-            raise ValueError(f"source: must hold {len(self.kept_by_particle)} particle indices, got {src.shape}")
+            raise ValueError(
+                f"source: must hold {len(self.kept_by_particle)} particle indices, got {src.shape}"
+            )
         moved = np.flatnonzero(src != np.arange(len(src)))
         # Survivors keep their own slot (resample_assignment), so copying in any order is safe.
         self.kept_by_particle[moved] = self.kept_by_particle[src[moved]]

@@ -450,19 +450,22 @@ def map_quality_study(
             row["observed_obstacle_cells"] = int(np.mean([r["observed_obstacle_cells"] for r in runs]))
             rows.append(row)
     if guard:
-        runs = [guard_map_run(flight, world, seed) for seed in seeds]
-        row = {"particles": 10, "resolution": 0.5, "clear_occupied": "guard", "seeds": len(runs)}
-        for key in ("agreement", "recall", "precision"):
-            values = [r[key] for r in runs]
-            row[key], row[key + "_min"] = float(np.mean(values)), float(np.min(values))
-        row["observed_obstacle_cells"] = int(np.mean([r["observed_obstacle_cells"] for r in runs]))
-        rows.append(row)
+        for name, per_particle in (("guard", False), ("guard/pp", True)):
+            runs = [guard_map_run(flight, world, seed, per_particle) for seed in seeds]
+            row = {"particles": 10, "resolution": 0.5, "clear_occupied": name, "seeds": len(runs)}
+            for key in ("agreement", "recall", "precision"):
+                values = [r[key] for r in runs]
+                row[key], row[key + "_min"] = float(np.mean(values)), float(np.min(values))
+            row["observed_obstacle_cells"] = int(np.mean([r["observed_obstacle_cells"] for r in runs]))
+            rows.append(row)
     return rows
 
 
-def guard_map_run(flight: Flight, world, seed: int) -> dict:
+def guard_map_run(flight: Flight, world, seed: int, per_particle: bool = False) -> dict:
     """The map ``fastslam-guard`` decides on after ``flight``: its FastSLAM (0.5 m, 19-ray cones, grid
-    faces off the start) with the obstacle memory kept over the window it reads each step."""
+    faces off the start) with the obstacle memory kept over the window it reads each step; with
+    ``per_particle``, one memory per particle, following resampling (``guard/pp`` in the table),
+    instead of the guard's one memory of whatever the best particle showed."""
     from shields.fastslam import FREE, OCCUPIED, UNKNOWN, FastSLAM
     from shields.fastslam.floor_echo import FloorEchoFilter
     from shields.fastslam_guard import GUARD_SLAM_DEFAULTS
@@ -474,20 +477,15 @@ def guard_map_run(flight: Flight, world, seed: int) -> dict:
     params.pop("velocity_time_constant"), params.pop("velocity_noise")  # the recorded commands drive it
     slam = FastSLAM(layout, num_particles=10, resolution=res, seed=seed, **params)
     slam.reset(flight.start)
-    memory = ObstacleMemory(
-        layout,
-        slam.shape,
-        slam.params.echo_margin,
-        detection_range=slam.params.detection_range or math.inf,
-        particles=slam.num_particles,
-    )
+    memory = ObstacleMemory(layout, slam.shape, slam.params.echo_margin, particles=10 if per_particle else 1)
     floor = FloorEchoFilter(layout)
     for frame, u in zip(flight.frames, flight.controls, strict=True):
         seen = floor(frame)
         slam.update(seen, u, flight.dt)
-        if slam.resample_source is not None:
-            memory.resample(slam.resample_source)
-        memory.particle = slam.best_index
+        if per_particle:
+            if slam.resample_source is not None:
+                memory.resample(slam.resample_source)
+            memory.particle = slam.best_index
         pos = slam.pose()
         memory.carve(slam.grid_origin, res, pos, 0.38)
         memory.apply(slam.map_classes(window=(pos, 7.7)), slam.grid_origin, seen, pos)

@@ -49,6 +49,10 @@ from shields.decision.threat_levels import ThreatClassifier, ThreatLevel
 from shields.decision.volume_check import VolumeHit
 
 MIN_SPEED = 1e-3
+
+SLIDE_ANGLES_DEG = (15.0, 30.0, 45.0, 60.0, 75.0)
+"""Deflections to try, either side, when :attr:`DecisionBlock.slide_angles` is turned on: steps of
+half a sonar's 30 deg cone up to 75 deg (90 would keep nothing of the command)."""
 """Speeds below this (m/s) count as no motion: no direction to check."""
 
 _NO_HIT = VolumeHit(math.inf, math.inf)
@@ -364,11 +368,11 @@ class DecisionBlock:
         sliding obliquely toward an obstacle the pilot is stopped at would creep into the
         clearance, which the straight command cannot; passing beside it is what the slide is for.
 
-        A vehicle already within ``r + m`` of a face ahead (the map moved the obstacle, or it came
-        into view late) approaches it along every such turn, and would hover there for good: then
-        it steps sideways (a turn of 90 deg, approaching nothing within ``r + m``) at the speed of
-        the widest turn, ``|v_p| cos(max slide angle)``, toward the side with more room, until a
-        turn passes the face.
+        A vehicle stopped within ``r + m`` of a face ahead (the map moved the obstacle, or it came
+        into view late: the cap leaves the command nothing) approaches it along every such turn,
+        and would hover there for good: then it steps sideways (a turn of 90 deg, approaching
+        nothing within ``r + m``) at the speed of the widest turn, ``|v_p| cos(max slide angle)``,
+        toward the side with more room, until a turn passes the face.
 
         Returns ``(v, hit)`` for the chosen direction, or None: the pilot's own direction.
         """
@@ -410,7 +414,7 @@ class DecisionBlock:
                     best_err, best = err, (v, hit)
             if whole is not None:
                 return whole[1], whole[2]
-        if best is None and hemmed:
+        if best is None and hemmed and s0 <= 0.0:  # stopped before the face, every turn into it
             return self._sidestep(grid, outside, p, vp, sp * math.cos(max(self.slide_angles)), ball)
         return best
 

@@ -54,7 +54,9 @@ FP_RW_SIGMA = 14  # 14, 15, 16
 FP_RESAMPLE = 17
 FP_GROUND_Z = 18
 FP_ECHO_MARGIN = 19
-FP_CLEAR_COVERED = 20  # a miss lowers an occupied cell only if the cone covers all of it (1) or its centre (2)
+FP_CLEAR_COVERED = (
+    20  # a miss lowers an occupied cell only if the cone covers all of it (1) or its centre (2)
+)
 FP_COVER_HALF_ANGLE = 21  # rad, the cone half-angle that covering is judged with
 FP_DETECTION_RANGE = 22  # m: misses of cells whose centre lies farther only weakly free them (inf: off)
 FP_SIZE = 23

@@ -46,10 +46,10 @@ CEILING = world(boxes=[{"center": [10.0, 0.0, 3.2], "half_extents": [16.0, 8.0, 
 OPEN = world()
 
 
-def fly(shield: str, spec, action, steps: int | None, seed: int = 0) -> list[dict]:
+def fly(shield: str, spec, action, steps: int | None, seed: int = 0, **shield_kwargs) -> list[dict]:
     """Fly ``action`` for ``steps`` (or a script ``[(action, steps), ...]`` with ``steps=None``)."""
     script = [(action, steps)] if steps is not None else action
-    kwargs = {"seed": seed} if shield.startswith("fastslam") else None
+    kwargs = {"seed": seed, **shield_kwargs} if shield.startswith("fastslam") else None
     env = gym.make(safeteleop_gym.ENV_ID, world=spec, task="free", shield=shield, shield_kwargs=kwargs)
     rows = []
     try:

@@ -48,20 +48,29 @@ def test_kept_speed_figures(shield, speed, spec):
 
 
 @pytest.mark.parametrize(
-    ("shield", "offset"),
+    "shield",
     [
-        pytest.param("fastslam", 0.3, marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar")),
-        ("fastslam-guard", 0.3),
-        ("fastslam-guard", -0.3),
-        ("fastslam-guard", 0.0),
+        pytest.param("fastslam", marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar")),
+        pytest.param(
+            "fastslam-guard",
+            marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar: the slide is off"),
+        ),
     ],
 )
-def test_a_pillar_in_the_way_is_passed(shield, offset):
-    # A pillar (r 0.15 m) 9 m ahead, ``offset`` off the line of flight, pushed at with 2 m/s: the
-    # paper's block holds the vehicle before it for as long as the pilot pushes. The guard turns
-    # past it; when the map moves the pillar's cell under the turn (its echo first attributed to
-    # the cell on the cone's axis, then to its own), the vehicle, already within the clearance of
-    # the face ahead, steps sideways until a turn passes it (docs/shield.md).
-    rows = fly(shield, pillar(offset), [0.4, 0.0, 0.0, 0.0], 300)
+def test_a_pillar_in_the_way_is_passed(shield):
+    # A pillar (r 0.15 m) 9 m ahead, 0.3 m off the line of flight, pushed at with 2 m/s: the paper's
+    # block holds the vehicle before it for as long as the pilot pushes, and so does the guard by
+    # default. Failing first: the mark goes when the guard passes it.
+    rows = fly(shield, pillar(0.3), [0.4, 0.0, 0.0, 0.0], 300)
+    assert not any(r["collision"] for r in rows)
+    assert max(r["pos"][0] for r in rows) > 11.0
+
+
+@pytest.mark.parametrize("offset", [0.3, -0.3, 0.0])
+def test_with_the_slide_a_pillar_in_the_way_is_passed(offset):
+    # The guard's slide (slide=True) turns the push past the pillar; when the map moves the pillar's
+    # cell under the turn, the vehicle, stopped within the clearance of the face ahead, steps
+    # sideways until a turn passes it (docs/shield.md).
+    rows = fly("fastslam-guard", pillar(offset), [0.4, 0.0, 0.0, 0.0], 300, slide=True)
     assert not any(r["collision"] for r in rows)
     assert max(r["pos"][0] for r in rows) > 11.0

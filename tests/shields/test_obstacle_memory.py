@@ -145,7 +145,9 @@ def test_beyond_the_detection_range_a_reading_clears_nothing():
     looking = frame(0.05, [5.0] * LAYOUT.n, NO_ECHO, yaw=math.pi / 4)
     for detection_range, cleared in ((0.5, False), (1.0, True)):
         memory = ObstacleMemory(LAYOUT, (8, 8, 8), detection_range=detection_range)
-        memory.apply(window(data), np.array([-2.0, -2.0, 0.0]), frame(0.0, [5.0] * LAYOUT.n, NO_ECHO), position)
+        memory.apply(
+            window(data), np.array([-2.0, -2.0, 0.0]), frame(0.0, [5.0] * LAYOUT.n, NO_ECHO), position
+        )
         forgot = data.copy()
         forgot[pillar] = FREE
         out = memory.apply(window(forgot), np.array([-2.0, -2.0, 0.0]), looking, position)

@@ -16,7 +16,7 @@ import pytest
 from safeteleop_gym.occupancy_grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from safeteleop_gym.sensors.presets import load_sensors
 from shields.decision import DecisionBlock, DecisionConfig
-from shields.fastslam_guard import SLIDE_ANGLES_DEG
+from shields.decision.block import SLIDE_ANGLES_DEG
 
 LAYOUT = load_sensors("paper-sim")[0]
 ORIGIN = np.array([-5.0, -5.0, 0.0])

@@ -391,5 +391,7 @@ def test_a_reading_without_an_echo_frees_beyond_the_detection_range_only_weakly(
     paper = _fp(res=res)
     dense = np.zeros(SHAPE, dtype=np.float32)
     for _ in range(5):
-        R.observe_particle(dense, origin, ORIGIN, res, rays, np.zeros((1, 3)), *no_echo, math.nan, paper, False)
+        R.observe_particle(
+            dense, origin, ORIGIN, res, rays, np.zeros((1, 3)), *no_echo, math.nan, paper, False
+        )
     assert dense[far] == pytest.approx(-2.0)  # the paper's model: every miss counts
