@@ -424,7 +424,7 @@ def map_quality_study(
     world,
     seeds=range(3),
     configs=MAP_QUALITY_CONFIGS,
-    rules=("any", "covered"),
+    rules=("any", "covered", "centre"),
     guard: bool = True,
 ) -> list[dict]:
     """The map after ``flight`` per configuration and clearing rule (``clear_occupied``), over seeds;

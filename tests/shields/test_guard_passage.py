@@ -36,15 +36,19 @@ def test_keeps_80_percent_of_the_commanded_speed(spec):
 
 
 @pytest.mark.benchmark
-@pytest.mark.parametrize("shield", ["fastslam-guard", "fastslam", "oracle"])
+@pytest.mark.parametrize("shield", ["fastslam-guard", "fastslam-guard+slide", "fastslam", "oracle"])
 @pytest.mark.parametrize("speed", [2.0, 5.0])
 @pytest.mark.parametrize("spec", [world(), WALL_ALONGSIDE, GAP], ids=["open", "wall-1.2m-off", "gap-2m"])
 def test_kept_speed_figures(shield, speed, spec):
     """The figures of docs/shield.md: share of the commanded speed kept, seeds 0 and 1."""
+    name, _, option = shield.partition("+")
+    kwargs = {option: True} if option else {}
     for seed in (0, 1):
-        rows = fly(shield, spec, [speed / 5.0, 0.0, 0.0, 0.0], 300, seed)
+        rows = fly(name, spec, [speed / 5.0, 0.0, 0.0, 0.0], 300, seed, **kwargs)
         assert not any(r["collision"] for r in rows)
-        print(f"{shield} {speed} m/s seed {seed}: {100 * kept_speed(rows) / speed:.0f} %")
+        x_max = max(r["pos"][0] for r in rows)
+        kept = f"{100 * kept_speed(rows) / speed:.0f} %" if x_max > 14.0 else f"stopped at x = {x_max:.1f} m"
+        print(f"{shield} {speed} m/s seed {seed}: {kept}")
 
 
 @pytest.mark.parametrize(
