@@ -1,4 +1,4 @@
-"""``fastslam-guard``: the paper's shield with the changes that keep it safe off the presets.
+"""``fastslam-guard``: the paper's shield plus an obstacle memory, hull volume check and vertical governor.
 
 The same FastSLAM and decision block as :mod:`shields.fastslam_shield`, with these changes, each
 argued from geometry or physics rather than fitted (``docs/shield.md`` has the measurements):
@@ -180,5 +180,7 @@ class FastSLAMGuard(FastSLAMShield):
 
 
 register_shield(
-    "fastslam-guard", FastSLAMGuard, "the paper's shield with the changes that keep it safe off the presets"
+    "fastslam-guard",
+    FastSLAMGuard,
+    "the paper's shield plus an obstacle memory, the hull's volume check and a vertical governor",
 )
