@@ -55,6 +55,17 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def add_max_time(parser: argparse.ArgumentParser, default: float) -> None:
+    """The ``--max-time S`` flag of a subcommand that flies episodes (simulated seconds)."""
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        default=default,
+        metavar="S",
+        help=f"episode time limit, simulated s (default {default:g})",
+    )
+
+
 def json_object(text: str) -> dict[str, Any]:
     """An argparse ``type``: JSON text of an object (``'{"margin": 0.8}'``), as a dict.
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from safeteleop_gym.cli import add_max_time
+
 DEFAULT_SHIELDS = ("none", "fastslam")
 DEFAULT_MAX_TIME_S = 15.0
 """Simulated s: the unshielded flight hits the pillar after about 2 s; the shielded one hovers short of it."""
@@ -34,13 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--speed", type=float, default=0.6, help="cruise speed as a fraction of full speed (0-1]"
     )
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
-    parser.add_argument(
-        "--max-time",
-        type=float,
-        default=DEFAULT_MAX_TIME_S,
-        metavar="S",
-        help=f"episode time limit, simulated s (default {DEFAULT_MAX_TIME_S:g})",
-    )
+    add_max_time(parser, DEFAULT_MAX_TIME_S)
     parser.add_argument(
         "--image",
         default=None,

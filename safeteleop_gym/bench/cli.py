@@ -45,7 +45,7 @@ from safeteleop_gym.bench.summary import (
     write_csv,
     write_markdown,
 )
-from safeteleop_gym.cli import json_object
+from safeteleop_gym.cli import add_max_time, json_object
 from safeteleop_gym.errors import BackendError, ConfigError, DependencyNotInstalled
 from safeteleop_gym.validation import show
 from safeteleop_gym.worlds.families import FAMILIES
@@ -136,13 +136,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"({SPLITS['train'].purpose})",
     )
     parser.add_argument("--seed-offset", type=int, default=0, help="first seed (default 0)")
-    parser.add_argument(
-        "--max-time",
-        type=float,
-        default=DEFAULT_MAX_TIME_S,
-        metavar="S",
-        help=f"episode time limit, simulated s (default {DEFAULT_MAX_TIME_S:g})",
-    )
+    add_max_time(parser, DEFAULT_MAX_TIME_S)
     parser.add_argument(
         "--workers",
         type=int,
