@@ -84,15 +84,12 @@ def measure_block(iterations: int = 20000, seed: int = 0) -> dict:
     }
 
 
-def measure_env(
-    shield: str | None = "fastslam",
-    world: str = "room",
-    steps: int = 4000,
-    warmup: int = 200,
-    hold: float = 1.0,
-    seed: int = 0,
-) -> dict:
-    """Real-time factor of the env with ``shield`` (None: unshielded) under held random commands."""
+def _warmed_env(shield: str | None, world: str, seed: int, warmup: int, hold: float):
+    """The env both measurements fly: made, flown ``warmup`` untimed steps, and reset.
+
+    Returns ``(env, rng, hold_steps)``: the command generator continues from the warm-up, and a
+    random command is held ``hold`` s. A FastSLAM-based shield is seeded with ``seed`` as well.
+    """
     import gymnasium as gym
 
     import safeteleop_gym
@@ -109,11 +106,29 @@ def measure_env(
     )
     try:
         rng = np.random.default_rng(seed)
-        dt = env.unwrapped.dt
-        hold_steps = max(1, round(hold / dt))
+        hold_steps = max(1, round(hold / env.unwrapped.dt))
         env.reset(seed=seed)
         fly(env, warmup, hold_steps, rng)
         env.reset()
+    except BaseException:
+        env.close()
+        raise
+    return env, rng, hold_steps
+
+
+def measure_env(
+    shield: str | None = "fastslam",
+    world: str = "room",
+    steps: int = 4000,
+    warmup: int = 200,
+    hold: float = 1.0,
+    seed: int = 0,
+) -> dict:
+    """Real-time factor of the env with ``shield`` (None: unshielded) under held random commands."""
+    from safeteleop_gym.perf.env import fly
+
+    env, rng, hold_steps = _warmed_env(shield, world, seed, warmup, hold)
+    try:
         t0, c0 = time.perf_counter(), time.process_time()
         episodes, sim_time = fly(env, steps, hold_steps, rng)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -160,25 +175,10 @@ def profile_env(
     ``text``, the 30 functions with the most time of their own. cProfile charges roughly half a
     microsecond to every Python call it sees, so Python-heavy parts read high against kernels.
     """
-    import gymnasium as gym
-
-    import safeteleop_gym
     from safeteleop_gym.perf.env import fly
 
-    env = gym.make(
-        safeteleop_gym.ENV_ID,
-        world=world,
-        sensors="paper-sim",
-        task="goal",
-        shield=shield,
-        shield_kwargs={"seed": seed} if shield == "fastslam" else None,
-    )
+    env, rng, hold_steps = _warmed_env(shield, world, seed, warmup=300, hold=1.0)
     try:
-        rng = np.random.default_rng(seed)
-        hold_steps = max(1, round(1.0 / env.unwrapped.dt))
-        env.reset(seed=seed)
-        fly(env, 300, hold_steps, rng)
-        env.reset()
         shield_file = _shield_module_file(env)
         profiler = cProfile.Profile()
         profiler.enable()
