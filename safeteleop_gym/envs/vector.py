@@ -37,6 +37,7 @@ from safeteleop_gym.validation import show
 
 INFO_MODES = ("numeric", "full")
 _STEP = pickle.dumps(("step",))  # the message of every step, pickled once
+_WORKER_DIED = "QuadrotorVectorEnv: a worker process died; close and rebuild the env"
 
 
 class _SubEnvs:
@@ -307,8 +308,9 @@ class QuadrotorVectorEnv(VectorEnv):
             lambda: self._local.reset(seeds, options or None, mask_list),
         )
         snapshot = self._snapshot()
-        info = self.record.gather(snapshot[mask]) if not mask.all() else self.record.gather(snapshot)
-        if not mask.all():
+        whole = bool(mask.all())
+        info = self.record.gather(snapshot if whole else snapshot[mask])
+        if not whole:
             info = self._widen(info, mask)
         if self.info_mode == "full":
             merge_others(info, others, self.num_envs)
@@ -382,9 +384,7 @@ class QuadrotorVectorEnv(VectorEnv):
             for conn in self._conns:
                 conn.send_bytes(payload)
         except (BrokenPipeError, ConnectionResetError):
-            raise RuntimeError(
-                "QuadrotorVectorEnv: a worker process died; close and rebuild the env"
-            ) from None
+            raise RuntimeError(_WORKER_DIED) from None
         try:
             results = list(local())
         finally:
@@ -400,10 +400,7 @@ class QuadrotorVectorEnv(VectorEnv):
             try:
                 status, payload = conn.recv()
             except EOFError:
-                status, payload = (
-                    "error",
-                    RuntimeError("QuadrotorVectorEnv: a worker process died; close and rebuild the env"),
-                )
+                status, payload = "error", RuntimeError(_WORKER_DIED)
             if status == "error" and error is None:
                 error = payload
             answers.append(payload if status == "ok" else None)
