@@ -74,8 +74,6 @@ def json_object(text: str) -> dict[str, Any]:
     from safeteleop_gym import documents
     from safeteleop_gym.validation import show
 
-    if len(text) > documents.MAX_FILE_BYTES:
-        raise argparse.ArgumentTypeError(f"JSON text longer than {documents.MAX_FILE_BYTES} characters")
     try:
         value = documents.parse(text, "json", "JSON text")
     except ConfigError as e:

@@ -90,7 +90,13 @@ def read_text(
 
 
 def parse(text: str, kind: str, where: str) -> Any:
-    """The document in ``text`` (``kind`` ``"yaml"`` or ``"json"``), within the limits above."""
+    """The document in ``text`` (``kind`` ``"yaml"`` or ``"json"``), within the limits above.
+
+    ``text`` may come from a file (:func:`read_text` already bounded it) or straight from a user
+    (JSON text on the command line), so its length is bounded here too.
+    """
+    if len(text) > MAX_FILE_BYTES:
+        raise ConfigError(f"{where}: longer than {MAX_FILE_BYTES} characters")
     if kind == "json":
         try:
             data = json.loads(text, parse_constant=_refuse_constant)

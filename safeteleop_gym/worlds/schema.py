@@ -97,8 +97,6 @@ def load_world(spec: str | os.PathLike | Mapping[str, Any] | World) -> World:
 
 def _json_text(text: str) -> Mapping[str, Any]:
     """A world given as JSON text (``'{"bounds": ...}'``), as on the command line, within the file limits."""
-    if len(text) > documents.MAX_FILE_BYTES:
-        raise ConfigError(f"world: JSON text longer than {documents.MAX_FILE_BYTES} characters")
     data = documents.parse(text, "json", "world: JSON text")
     if not isinstance(data, Mapping):
         raise ConfigError(f"world: JSON text must hold an object with fields {', '.join(TOP_FIELDS)}")
