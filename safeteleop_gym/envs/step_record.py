@@ -110,7 +110,7 @@ class StepRecord:
 
     def _derive(self) -> None:
         self._paths = set(self.paths)
-        self._plan = _plan(self.paths)
+        self._stores, self._nodes = _compile(_plan(self.paths))
         self._getters = [_getter(path) for path in self.paths]
 
     def __getstate__(self) -> dict[str, Any]:
@@ -159,9 +159,14 @@ class StepRecord:
         """
         present = snapshot["present"]
         if present.all():  # the usual case: every sub-env reported every leaf
+            # Every mask is then all True: they share one read-only array (one allocation).
             everywhere = np.ones(len(snapshot), dtype=np.bool_)
             everywhere.flags.writeable = False
-            return _build(self._plan, snapshot, everywhere)
+            nodes = [{} for _ in range(self._nodes)]
+            for node, key, mask_key, field, child in self._stores:
+                nodes[node][key] = snapshot[field] if child is None else nodes[child]
+                nodes[node][mask_key] = everywhere
+            return nodes[0]
         reported = present.any(axis=0).tolist()
         info: dict[str, Any] = {}
         for k, path in enumerate(self.paths):
@@ -171,7 +176,7 @@ class StepRecord:
 
 
 def _plan(paths: list[Path]) -> dict[str, Any]:
-    """The nested dict of leaf fields that :func:`_build` fills (nested keys get an ``_key`` mask)."""
+    """The nested dict of leaf fields that ``gather`` fills (nested keys get an ``_key`` mask)."""
     plan: dict[str, Any] = {}
     for k, path in enumerate(paths):
         node = plan
@@ -181,16 +186,28 @@ def _plan(paths: list[Path]) -> dict[str, Any]:
     return plan
 
 
-def _build(plan: dict[str, Any], snapshot: np.ndarray, everywhere: np.ndarray) -> dict[str, Any]:
-    """``plan`` filled from ``snapshot`` where every sub-env reported every leaf.
+def _compile(plan: dict[str, Any]) -> tuple[list[tuple], int]:
+    """``plan`` as a flat list of stores, for :meth:`StepRecord.gather` to fill without recursion.
 
-    Every mask is then all True: they share one read-only array (one allocation per step).
+    Each store is ``(node, key, "_key", field, child)``: ``nodes[node][key]`` gets the snapshot's
+    ``field`` or, for a nested dict, ``nodes[child]``; in ``plan``'s order (node 0 is the info).
+    Returns the stores and the number of nodes.
     """
-    info: dict[str, Any] = {}
-    for key, node in plan.items():
-        info[key] = _build(node, snapshot, everywhere) if isinstance(node, dict) else snapshot[node]
-        info[f"_{key}"] = everywhere
-    return info
+    stores: list[tuple] = []
+    count = 1
+
+    def visit(tree: dict[str, Any], node: int) -> None:
+        nonlocal count
+        for key, value in tree.items():
+            if isinstance(value, dict):
+                child, count = count, count + 1
+                stores.append((node, key, f"_{key}", None, child))
+                visit(value, child)
+            else:
+                stores.append((node, key, f"_{key}", value, None))
+
+    visit(plan, 0)
+    return stores, count
 
 
 def _put(info: dict[str, Any], path: Path, value: Any, mask: np.ndarray) -> None:

@@ -10,7 +10,9 @@ the calling process, which then does as much work per step as a worker; this one
   the caller copies the records once per step and reads every field as an array;
 * the pipe carries one short message per worker and step, actions go through shared memory;
 * the calling process steps the first group of sub-envs itself while the workers step theirs,
-  so ``workers`` processes use ``workers`` cores and none waits idle for the others' results.
+  so ``workers`` processes use ``workers`` cores and none waits idle for the others' results;
+* a process that waits for the other side polls its pipe for up to ``spin`` seconds before it
+  blocks: a process that sleeps for every step gives its core away and wakes late and cold.
 
 Episodes are those of ``num_envs`` single envs: sub-env ``i`` of ``reset(seed=s)`` is seeded
 ``s + i`` (Gymnasium's convention), and it autoresets in Gymnasium's default ``next_step`` mode
@@ -22,6 +24,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import time
 import traceback
 from collections.abc import Sequence
 from typing import Any
@@ -36,6 +39,7 @@ from safeteleop_gym.errors import ActionError, ConfigError
 from safeteleop_gym.validation import show
 
 INFO_MODES = ("numeric", "full")
+SPIN = 0.002  # s a waiting process polls before it blocks (a step is ~1-2 ms; see docs/performance.md)
 _STEP = pickle.dumps(("step",))  # the message of every step, pickled once
 _WORKER_DIED = "QuadrotorVectorEnv: a worker process died; close and rebuild the env"
 
@@ -94,7 +98,15 @@ class _SubEnvs:
 
 
 def _worker(
-    conn, buffer, record: StepRecord, num_envs: int, start: int, count: int, env_kwargs: dict, full: bool
+    conn,
+    buffer,
+    record: StepRecord,
+    num_envs: int,
+    start: int,
+    count: int,
+    env_kwargs: dict,
+    full: bool,
+    spin: float,
 ):
     """A worker process: build its sub-envs, then answer the caller's commands until ``close``."""
     from safeteleop_gym.envs.factory import make_env
@@ -114,6 +126,7 @@ def _worker(
         return
     try:
         while True:
+            _await(conn, spin)
             command, *args = conn.recv()
             if command == "close":
                 break
@@ -132,6 +145,15 @@ def _worker(
     finally:
         group.close()
         conn.close()
+
+
+def _await(conn, spin: float) -> None:
+    """Return once ``conn`` has a message or ``spin`` seconds have passed, polling (not sleeping)."""
+    if spin <= 0.0 or conn.poll():
+        return
+    deadline = time.perf_counter() + spin
+    while not conn.poll() and time.perf_counter() < deadline:
+        pass
 
 
 def _portable(e: BaseException) -> BaseException:
@@ -183,6 +205,11 @@ class QuadrotorVectorEnv(VectorEnv):
         mask ``info["_key"]``.
     context : str, optional
         The ``multiprocessing`` start method of the workers (default: the platform's).
+    spin : float
+        Seconds a process waiting for the other side (the caller for a worker's step, a worker
+        for the next command) polls before it blocks (default ``SPIN``, 2 ms). Polling keeps
+        both cores busy and warm between steps; ``0`` never polls, for a machine whose cores
+        other jobs need more (polling then only takes their time).
     **env_kwargs
         The arguments of ``gymnasium.make("SafeTeleop/Quadrotor-v0", ...)`` for every sub-env
         (``world``, ``sensors``, ``shield`` by name, ``shield_kwargs``, ...); not ``record``.
@@ -196,6 +223,7 @@ class QuadrotorVectorEnv(VectorEnv):
         workers: int | None = None,
         info: str = "numeric",
         context: str | None = None,
+        spin: float = SPIN,
         **env_kwargs: Any,
     ) -> None:
         from safeteleop_gym.envs.factory import make_env
@@ -209,6 +237,8 @@ class QuadrotorVectorEnv(VectorEnv):
             raise ConfigError(f"workers: must be an integer in 1..num_envs={num_envs}, got {show(workers)}")
         if info not in INFO_MODES:
             raise ConfigError(f"info: must be one of {', '.join(INFO_MODES)}, got {show(info)}")
+        if isinstance(spin, bool) or not isinstance(spin, (int, float)) or not 0.0 <= spin <= 1.0:
+            raise ConfigError(f"spin: must be seconds in 0..1, got {show(spin)}")
         if env_kwargs.get("record") is not None:
             raise ConfigError(
                 "record: one flight log cannot hold several envs; record single envs, or use "
@@ -227,6 +257,7 @@ class QuadrotorVectorEnv(VectorEnv):
         self.num_envs = num_envs
         self.workers = workers
         self.info_mode = info
+        self.spin = float(spin)
         self.render_mode = env_kwargs.get("render_mode")
         self._env_kwargs = dict(env_kwargs)
         groups = _split(num_envs, workers)
@@ -261,6 +292,7 @@ class QuadrotorVectorEnv(VectorEnv):
                         count,
                         env_kwargs,
                         info == "full",
+                        self.spin,
                     ),
                     name=f"QuadrotorVectorEnv-{start}",
                     daemon=True,
@@ -398,6 +430,7 @@ class QuadrotorVectorEnv(VectorEnv):
         answers, error = [], None
         for conn in self._conns:
             try:
+                _await(conn, self.spin)
                 status, payload = conn.recv()
             except EOFError:
                 status, payload = "error", RuntimeError(_WORKER_DIED)
@@ -440,4 +473,4 @@ class QuadrotorVectorEnv(VectorEnv):
         )
 
 
-__all__ = ["INFO_MODES", "QuadrotorVectorEnv"]
+__all__ = ["INFO_MODES", "SPIN", "QuadrotorVectorEnv"]

@@ -2,7 +2,8 @@
 
 The paths RL users and sweeps take: one ``SafeTeleop/Quadrotor-v0`` stepped in a loop (``single``),
 ``gymnasium.make_vec`` with its default, the package's shared-memory ``QuadrotorVectorEnv``
-(``native``; ``native-sync`` with ``workers=1``, every sub-env in the calling process), and with
+(``native``; ``native-nospin`` with ``spin=0``, processes that block on their pipes at once;
+``native-sync`` with ``workers=1``, every sub-env in the calling process), and with
 ``vectorization_mode="sync"`` and ``"async"``, with ``N`` sub-envs;
 Stable-Baselines3's ``SubprocVecEnv`` (``subproc``) and ``SB3VecEnv`` over the native vector env
 (``sb3``), each with and without a shield, in ``room``
@@ -30,7 +31,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-MODES = ("single", "native", "native-sync", "sync", "async", "subproc", "sb3")
+MODES = ("single", "native", "native-nospin", "native-sync", "sync", "async", "subproc", "sb3")
 TARGET_ASYNC = 1.6
 TARGET_SYNC = 0.95
 
@@ -95,9 +96,10 @@ def measure(
 
     Parameters
     ----------
-    mode : {"single", "native", "native-sync", "sync", "async", "subproc", "sb3"}
+    mode : {"single", "native", "native-nospin", "native-sync", "sync", "async", "subproc", "sb3"}
         One env; ``gymnasium.make_vec`` with its default (the package's ``QuadrotorVectorEnv``,
-        one process per core; ``native-sync``: ``workers=1``) or with that vectorization mode;
+        one process per core; ``native-nospin``: ``spin=0``; ``native-sync``: ``workers=1``) or
+        with that vectorization mode;
         SB3's ``SubprocVecEnv``; ``SB3VecEnv`` over the native one.
     workers : int
         Sub-envs of a vector env (ignored for ``single``).
@@ -153,11 +155,11 @@ def measure(
         def step() -> None:
             env.step(actions.next())
 
-    elif mode in ("native", "native-sync"):
+    elif mode.startswith("native"):
         # The id's vector entry point (QuadrotorVectorEnv), make_vec's default; "native-sync"
-        # steps every sub-env in this process (workers=1).
-        workers_kw = {"workers": 1} if mode == "native-sync" else {}
-        env = gym.make_vec(safeteleop_gym.ENV_ID, num_envs=n, **workers_kw, **kwargs)
+        # steps every sub-env in this process (workers=1), "native-nospin" never polls (spin=0).
+        options = {"native-sync": {"workers": 1}, "native-nospin": {"spin": 0.0}}.get(mode, {})
+        env = gym.make_vec(safeteleop_gym.ENV_ID, num_envs=n, **options, **kwargs)
         env.reset(seed=seed)
 
         def step() -> None:
@@ -342,7 +344,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--modes",
-        default="single,native,native-sync,sync,async,subproc,sb3",
+        default="single,native,native-nospin,native-sync,sync,async,subproc,sb3",
         help=f"comma-separated of {', '.join(MODES)}",
     )
     parser.add_argument("--steps", type=int, default=2000, help="timed (vector) steps per run (default 2000)")

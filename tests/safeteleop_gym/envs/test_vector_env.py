@@ -49,12 +49,15 @@ def _single_episodes(n: int, seed: int, actions: np.ndarray, **kwargs):
             env.close()
 
 
-@pytest.mark.parametrize(("shield", "workers"), [(None, 2), ("fastslam", 2), (None, 1)])
-def test_same_episodes_as_single_envs_for_the_same_seeds(shield, workers):
+@pytest.mark.parametrize(
+    ("shield", "workers", "spin"),
+    [(None, 2, 0.002), ("fastslam", 2, 0.002), (None, 1, 0.002), (None, 2, 0.0)],
+)
+def test_same_episodes_as_single_envs_for_the_same_seeds(shield, workers, spin):
     n, steps = 3, 36
     actions = _actions(n, steps)
     reference = _single_episodes(n, 7, actions, shield=shield, **FAST)
-    envs = gym.make_vec(ENV_ID, num_envs=n, workers=workers, shield=shield, **FAST)
+    envs = gym.make_vec(ENV_ID, num_envs=n, workers=workers, spin=spin, shield=shield, **FAST)
     try:
         assert isinstance(envs.unwrapped, QuadrotorVectorEnv)
         obs, _ = envs.reset(seed=7)
@@ -162,6 +165,9 @@ def test_bad_actions_and_arguments_say_what_is_wrong():
         QuadrotorVectorEnv(num_envs=0)
     with pytest.raises(ConfigError, match="info"):
         QuadrotorVectorEnv(num_envs=1, info="sensors")
+    for spin in (-0.001, 2.0, "fast", True):
+        with pytest.raises(ConfigError, match="spin"):
+            QuadrotorVectorEnv(num_envs=1, spin=spin)
     with pytest.raises(ConfigError, match="record"):
         QuadrotorVectorEnv(num_envs=2, record="flight.jsonl")
     with pytest.raises(ConfigError, match="world"):
