@@ -288,7 +288,13 @@ def run_table(
 
 
 def summarize(results: list[dict]) -> dict[tuple[str, str, int], dict]:
-    """Median and range of env-steps/s per configuration, and the ratio to the single env."""
+    """Median and range of env-steps/s per configuration, and the ratio to the single env.
+
+    The ratio is the median over rounds of the round's rate over the same round's single env
+    (runs that carry ``round``): paired so, a machine whose speed drifts between rounds (other
+    jobs, a host that throttles the VM) moves both sides of each ratio alike. Without rounds it
+    is the ratio of the medians.
+    """
     groups: dict[tuple[str, str, int], list[dict]] = {}
     for r in results:
         groups.setdefault((r["shield"], r["mode"], r["workers"]), []).append(r)
@@ -301,9 +307,22 @@ def summarize(results: list[dict]) -> dict[tuple[str, str, int], dict]:
             "max": max(rates),
             "cpu_us": statistics.median(r["cpu_us_per_env_step"] for r in rows),
         }
-    for (shield, _, _), row in table.items():
+    singles = {
+        (r["shield"], r["round"]): r["env_steps_per_s"]
+        for r in results
+        if r["mode"] == "single" and "round" in r
+    }
+    for (shield, mode, w), row in table.items():
         single = table.get((shield, "single", 1))
-        row["ratio"] = row["median"] / single["median"] if single else float("nan")
+        paired = [
+            r["env_steps_per_s"] / singles[(shield, r["round"])]
+            for r in groups[(shield, mode, w)]
+            if (shield, r.get("round")) in singles
+        ]
+        if paired:
+            row["ratio"] = statistics.median(paired)
+        else:
+            row["ratio"] = row["median"] / single["median"] if single else float("nan")
     return table
 
 
@@ -408,7 +427,7 @@ def run(args: argparse.Namespace) -> int:
     table = summarize(results)
     print(
         f"world {args.world}, paper-sim, random commands held {args.hold} s; "
-        f"median (range) of {args.repeats} rounds"
+        f"median (range) of {args.repeats} rounds; ratios: median over rounds of the round's ratio"
     )
     print(format_table(table, workers, modes))
     loads = [r["load_1min"] for r in results]

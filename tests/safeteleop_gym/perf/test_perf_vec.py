@@ -54,3 +54,23 @@ def test_message_costs_times_every_part_of_the_crossing():
     costs = message_costs("fastslam", steps=20)
     parts = ("dumps_us", "loads_us", "merge_us", "write_us", "gather_us")
     assert costs["shield"] == "fastslam" and all(costs[p] > 0 for p in parts)
+
+
+def test_ratios_pair_each_round_with_the_same_rounds_single_env():
+    # The machine sped up in round 2 for the single env only: the pairs say 1.5x in two rounds of three.
+    rates = {"single": (100.0, 200.0, 400.0), "native": (150.0, 300.0, 200.0)}
+    runs = [
+        {
+            "shield": "none",
+            "mode": m,
+            "workers": 1 if m == "single" else 2,
+            "round": r,
+            "env_steps_per_s": v[r],
+            "cpu_us_per_env_step": 1.0,
+        }
+        for m, v in rates.items()
+        for r in range(3)
+    ]
+    table = summarize(runs)
+    assert table[("none", "native", 2)]["median"] == table[("none", "single", 1)]["median"] == 200.0
+    assert table[("none", "native", 2)]["ratio"] == pytest.approx(1.5)
