@@ -1,6 +1,8 @@
 """``safeteleop perf vec``: env-steps per second of one env and of vectorised envs, by workers.
 
 The paths RL users and sweeps take: one ``SafeTeleop/Quadrotor-v0`` stepped in a loop (``single``),
+``N`` of them in ``N`` processes that never exchange a message (``apart``: what the cores give, the
+ceiling of any vector env, which steps its sub-envs in lockstep),
 ``gymnasium.make_vec`` with its default, the package's shared-memory ``QuadrotorVectorEnv``
 (``native``; ``native-nospin`` with ``spin=0``, processes that block on their pipes at once;
 ``native-sync`` with ``workers=1``, every sub-env in the calling process), and with
@@ -31,7 +33,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-MODES = ("single", "native", "native-nospin", "native-sync", "sync", "async", "subproc", "sb3")
+MODES = ("single", "apart", "native", "native-nospin", "native-sync", "sync", "async", "subproc", "sb3")
 TARGET_ASYNC = 1.6
 TARGET_SYNC = 0.95
 
@@ -96,8 +98,9 @@ def measure(
 
     Parameters
     ----------
-    mode : {"single", "native", "native-nospin", "native-sync", "sync", "async", "subproc", "sb3"}
-        One env; ``gymnasium.make_vec`` with its default (the package's ``QuadrotorVectorEnv``,
+    mode : {"single", "apart", "native", "native-nospin", "native-sync", "sync", "async", "subproc", "sb3"}
+        One env; ``workers`` single envs in as many processes, timed together (``apart``);
+        ``gymnasium.make_vec`` with its default (the package's ``QuadrotorVectorEnv``,
         one process per core; ``native-nospin``: ``spin=0``; ``native-sync``: ``workers=1``) or
         with that vectorization mode;
         SB3's ``SubprocVecEnv``; ``SB3VecEnv`` over the native one.
@@ -123,15 +126,11 @@ def measure(
     dt = 0.05
     hold_steps = max(1, round(hold / dt))
     n = 1 if mode == "single" else int(workers)
+    if mode == "apart":
+        return _apart(n, shield, world, steps, warmup, hold, seed)
     actions = _HeldActions(n, hold_steps, seed)
     if mode == "single":
-        env = gym.make(safeteleop_gym.ENV_ID, **kwargs)
-        env.reset(seed=seed)
-
-        def step() -> None:
-            _, _, terminated, truncated, _ = env.step(actions.next()[0])
-            if terminated or truncated:
-                env.reset()
+        env, step = _single(kwargs, hold_steps, seed)
 
     elif mode == "sb3":
         from safeteleop_gym.envs.sb3_vec import SB3VecEnv
@@ -189,6 +188,72 @@ def measure(
         "workers_cpu_s": workers_cpu,
         "env_steps_per_s": steps * n / wall,
         "cpu_us_per_env_step": 1e6 * (cpu + workers_cpu) / (steps * n),
+    }
+
+
+def _single(kwargs: dict, hold_steps: int, seed: int):
+    """One env and its ``step()`` under held random commands (episodes that end are reset)."""
+    import gymnasium as gym
+
+    import safeteleop_gym
+
+    env = gym.make(safeteleop_gym.ENV_ID, **kwargs)
+    env.reset(seed=seed)
+    actions = _HeldActions(1, hold_steps, seed)
+
+    def step() -> None:
+        _, _, terminated, truncated, _ = env.step(actions.next()[0])
+        if terminated or truncated:
+            env.reset()
+
+    return env, step
+
+
+def _apart_process(kwargs: dict, hold_steps: int, seed: int, steps: int, warmup: int, start, out) -> None:
+    env, step = _single(kwargs, hold_steps, seed)
+    try:
+        for _ in range(warmup):
+            step()
+        start.wait()  # every process times the same stretch of the machine's time
+        wall, cpu, _ = _time_loop(step, steps, 0, [])
+        out.put((wall, cpu))
+    finally:
+        env.close()
+
+
+def _apart(n: int, shield: str | None, world: str, steps: int, warmup: int, hold: float, seed: int) -> dict:
+    """``n`` single envs (seeds ``seed + i``) in ``n`` processes timed from one start to the last's end."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context()
+    start, out = ctx.Barrier(n), ctx.Queue()
+    hold_steps = max(1, round(hold / 0.05))
+    processes = [
+        ctx.Process(
+            target=_apart_process,
+            args=(_env_kwargs(world, shield, seed + i), hold_steps, seed + i, steps, warmup, start, out),
+        )
+        for i in range(n)
+    ]
+    for p in processes:
+        p.start()
+    try:
+        results = [out.get(timeout=600) for _ in processes]
+    finally:
+        for p in processes:
+            p.join(timeout=10)
+    wall = max(w for w, _ in results)  # from the common start until the last one is done
+    return {
+        "mode": "apart",
+        "workers": n,
+        "shield": shield or "none",
+        "world": world,
+        "steps": steps * n,
+        "wall_s": wall,
+        "main_cpu_s": 0.0,
+        "workers_cpu_s": sum(c for _, c in results),
+        "env_steps_per_s": steps * n / wall,
+        "cpu_us_per_env_step": 1e6 * sum(c for _, c in results) / (steps * n),
     }
 
 
@@ -363,7 +428,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--modes",
-        default="single,native,native-nospin,native-sync,sync,async,subproc,sb3",
+        default="single,apart,native,native-nospin,native-sync,sync,async,subproc,sb3",
         help=f"comma-separated of {', '.join(MODES)}",
     )
     parser.add_argument("--steps", type=int, default=2000, help="timed (vector) steps per run (default 2000)")
