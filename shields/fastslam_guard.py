@@ -92,6 +92,7 @@ class FastSLAMGuard(FastSLAMShield):
         reject_floor_echoes: bool = True,
         memory_horizon: float = DEFAULT_HORIZON,
         slide: bool = False,
+        echo_consistency: float | None = None,
         **slam_params,
     ) -> None:
         config = DecisionConfig() if config is None else config
@@ -100,7 +101,12 @@ class FastSLAMGuard(FastSLAMShield):
         # Cell centres on the start's x and y (the sideways boresights run through cell centres,
         # not along faces) and faces on the floor (the map's z is the height above it, see reset).
         offset = (0.5 * float(resolution), 0.5 * float(resolution), 0.0)
-        params = {**GUARD_SLAM_DEFAULTS, "grid_offset": offset, **slam_params}
+        params = {
+            **GUARD_SLAM_DEFAULTS,
+            "grid_offset": offset,
+            "echo_consistency": echo_consistency,
+            **slam_params,
+        }
         super().__init__(
             layout,
             config,

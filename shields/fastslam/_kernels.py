@@ -510,6 +510,7 @@ def observe_particle(
     count_buf,
     exit_buf,
     stamp,
+    refuted,
 ):
     """One particle's measurement log-likelihood (eq. 2-4) and inverse-sensor map update.
 
@@ -546,6 +547,11 @@ def observe_particle(
     the rays that cross them. A no-echo reading frees every cell entered
     before ``max_range``. Each cell changes at most once per reading (stamps); candidates are
     stamped first, so no other ray of the reading frees them.
+
+    ``refuted`` (S, R bool): rays whose candidate does not take the echo, because an earlier pose
+    rules out that the echo comes from them (:mod:`shields.fastslam.echo_history`); all False is
+    the attribution above. When every candidate's ray is ruled out, the echo marks no cell (its
+    free part still frees).
 
     With ``fp[FP_CLEAR_COVERED]`` 1 ("covered"), a miss lowers a cell of positive log-odds (one that
     holds a surface) only if the cone covers the whole cell before the free range ends (:func:`covers`,
@@ -695,18 +701,21 @@ def observe_particle(
                 slot = tables[p, key >> (3 * TILE_BITS)]
                 v = pool[slot, key & (TILE_CELLS - 1)] if slot >= 0 else np.float32(0.0)
                 cand_value[k] = v
-                if v > v_best:
-                    v_best = v
+            for k in range(n_rays):
+                if cand[k] >= 0 and not refuted[s, k] and cand_value[k] > v_best:
+                    v_best = cand_value[k]
             # Ties go to the most central ring holding the best value (a sonar's lobe is strongest on
             # its axis): otherwise an unknown wall seen head-on would share the hit with the arc
             # cells in front of it, and the tie would repeat on every reading.
             ring_best = n_rays
             for k in range(n_rays):
+                if refuted[s, k]:
+                    continue
                 if cand[k] >= 0 and cand_value[k] == v_best and _ring(k) < ring_best:
                     ring_best = _ring(k)
             # Those candidates, each cell counted once.
             for k in range(n_rays):
-                if cand[k] < 0 or cand_value[k] != v_best or _ring(k) != ring_best:
+                if cand[k] < 0 or cand_value[k] != v_best or _ring(k) != ring_best or refuted[s, k]:
                     cand_best[k] = False
                     continue
                 key = key_buf[s, k, cand[k]]
@@ -723,11 +732,13 @@ def observe_particle(
                 free_end[k] = count_buf[s, k]
                 cand[k] = -1
         shared_hit = np.float32(hit / n_best) if n_best > 0 else hit
-        for phase in range(2):
+        # Phases: the candidates the echo is attributed to, the other candidates (stamped only: no
+        # evidence either way; after the first, so a cell two rays reach takes its hit), the misses.
+        for phase in range(3):
             delta = shared_hit if phase == 0 else miss
             for k in range(n_rays):
-                if phase == 0:
-                    if cand[k] < 0:
+                if phase < 2:
+                    if cand[k] < 0 or cand_best[k] != (phase == 0):
                         continue
                     c_start = cand[k]
                     c_stop = c_start + 1
@@ -745,9 +756,9 @@ def observe_particle(
                     elif stamps[slot, off] == cid:
                         continue  # a candidate echo cell, or a cell another ray of this reading freed
                     stamps[slot, off] = cid
-                    if phase == 0 and not cand_best[k]:
-                        continue  # a candidate the echo is not attributed to: no evidence either way
-                    if phase == 1 and keep and pool[slot, off] > 0.0:
+                    if phase == 1:
+                        continue  # a candidate the echo is not attributed to
+                    if phase == 2 and keep and pool[slot, off] > 0.0:
                         cx, cy, cz = cell_center(key, ty, tz, gx, gy, gz, res)
                         if not covers(
                             ox,
@@ -769,7 +780,7 @@ def observe_particle(
                         v = lo
                     elif v > hi:
                         v = hi
-                    if phase == 1 and weak and v < miss:
+                    if phase == 2 and weak and v < miss:
                         cx, cy, cz = cell_center(key, ty, tz, gx, gy, gz, res)
                         if (cx - ox) ** 2 + (cy - oy) ** 2 + (cz - oz) ** 2 > detect2:
                             v = max(v, min(pool[slot, off], miss))  # seen free from afar: weakly
@@ -915,6 +926,7 @@ def filter_step(
     count_buf,
     exit_buf,
     stamp,
+    refuted,
 ):
     """One FastSLAM update: predict, weight (eq. 2-4), map update, best particle (eq. 5), resample.
 
@@ -988,6 +1000,7 @@ def filter_step(
             count_buf,
             exit_buf,
             stamp,
+            refuted,
         )
     if not measure:
         return n

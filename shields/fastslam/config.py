@@ -94,6 +94,11 @@ class FastSLAMParams:
         free; one echo makes it occupied again). None (the paper's model): every miss counts fully.
         A cone sampled by rays a few degrees apart lets a 0.15 m pillar slip between them beyond
         a couple of metres, and a no-echo reading then frees the pillar's cells at full weight.
+    echo_consistency : float or None
+        m: with a number, an echo is given only to rays whose point at an earlier echo, taken a
+        cell or more away, this reading confirms within this much, once it refutes some ray's by
+        more (:mod:`shields.fastslam.echo_history`): the boresight's cell in front of a wall met
+        obliquely or flown along takes no echo. None (the paper's attribution): every ray competes.
     """
 
     motion_model: str = "command"
@@ -117,6 +122,7 @@ class FastSLAMParams:
     clear_occupied: str = "any"
     grid_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     detection_range: float | None = None
+    echo_consistency: float | None = None
 
     def __post_init__(self) -> None:
         """Validate every field; the first bad one raises :class:`ConfigError` naming it."""
@@ -142,6 +148,8 @@ class FastSLAMParams:
             v.number("ground_z", self.ground_z)
         if self.detection_range is not None:
             v.positive("detection_range", self.detection_range)
+        if self.echo_consistency is not None:
+            v.non_negative("echo_consistency", self.echo_consistency)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> FastSLAMParams:
@@ -176,7 +184,12 @@ def _coerce(name: str, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, numbers.Real) or not float(value).is_integer():
             raise ConfigError(f"cone_rings: must be an integer in [0, 6], got {value!r}")
         return int(value)
-    if value is None and name in ("velocity_time_constant", "ground_z", "detection_range"):
+    if value is None and name in (
+        "velocity_time_constant",
+        "ground_z",
+        "detection_range",
+        "echo_consistency",
+    ):
         return None
     if isinstance(value, bool):
         raise ConfigError(f"{name}: must be a number, got {value!r}")

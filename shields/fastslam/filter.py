@@ -49,11 +49,13 @@ import numpy as np
 
 from safeteleop_gym import memory_budget
 from safeteleop_gym.errors import ActionError, ConfigError
+from safeteleop_gym.geometry import rotation
 from safeteleop_gym.occupancy_grid import OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 from shields.fastslam import _kernels as K
 from shields.fastslam.cone import layout_rays
 from shields.fastslam.config import CLEARING_RULES, FastSLAMParams
+from shields.fastslam.echo_history import EchoHistory
 from shields.fastslam.tile_map import TileMap
 
 _MAX_TABLE_BYTES = 1 << 30
@@ -146,6 +148,7 @@ class FastSLAM:
         self._dirs_body = layout_rays(layout, self.params.cone_rings)
         self._offs_body = np.array(layout.positions, dtype=np.float64)
         self._max_range = np.array(layout.max_range, dtype=np.float64)
+        self._rate_hz = np.array(layout.rate_hz, dtype=np.float64)
         self._dirs_w = np.empty_like(self._dirs_body)
         self._offs_w = np.empty_like(self._offs_body)
         n_sonar, n_rays = self._dirs_body.shape[:2]
@@ -156,6 +159,13 @@ class FastSLAM:
         self._count_buf = np.zeros((n_sonar, n_rays), dtype=np.int64)
         self._exit_buf = np.zeros((n_sonar, n_rays))
         self._stamp = np.zeros(1, dtype=np.int64)
+        self._refuted = np.zeros((n_sonar, n_rays), dtype=np.bool_)
+        self.echo_history = None
+        """:class:`~shields.fastslam.echo_history.EchoHistory` with ``echo_consistency``; else None."""
+        if self.params.echo_consistency is not None:
+            self.echo_history = EchoHistory(
+                layout.fov, layout.max_range, n_rays, self.params.echo_consistency, resolution
+            )
         # Free tile slots one particle's update may need at most (every tile its rays cross).
         self._per_particle_tiles = n_sonar * n_rays * K.max_tiles_per_ray(reach, resolution)
 
@@ -239,6 +249,8 @@ class FastSLAM:
         self.reset_yaw = float(yaw)
         self._fp[K.FP_GROUND_Z] = np.nan if self.params.ground_z is None else self.params.ground_z
         self.resample_count = 0
+        if self.echo_history is not None:
+            self.echo_history.reset()
 
     def update(self, frame: SensorFrame, control, dt: float) -> None:
         """Advance the filter by one control period.
@@ -275,6 +287,8 @@ class FastSLAM:
         if self._stamp[0] > _STAMP_LIMIT:
             self.maps.stamps.fill(0)
             self._stamp[0] = 0
+        if self.echo_history is not None:
+            self._judge_echoes(frame, dt)
         ip = self._ip
         ip[K.IP_START] = 0
         maps = self.maps
@@ -317,6 +331,7 @@ class FastSLAM:
                 self._count_buf,
                 self._exit_buf,
                 self._stamp,
+                self._refuted,
             )
             if done >= self.num_particles:
                 break
@@ -327,6 +342,19 @@ class FastSLAM:
             self.resample_count += 1
         if set_ground:
             self._fp[K.FP_GROUND_Z] = self._pos[self._best[0], 2] - ground_altitude
+
+    def _judge_echoes(self, frame: SensorFrame, dt: float) -> None:
+        """Refute the rays an earlier echo's point rules out (:mod:`.echo_history`), from the best
+        particle's pose moved by the control (as the motion model will move it)."""
+        if not np.all(np.isfinite(frame.attitude)):
+            self._refuted[:] = False
+            return
+        r = rotation(*frame.attitude.tolist())
+        pos = self._pos[self._best[0]] + self._control * dt
+        age = float(np.linalg.norm(self._control)) / self._rate_hz  # a held reading is up to a period old
+        self._refuted[:] = self.echo_history.update(
+            frame.sonar_range, frame.sonar_status, pos + self._offs_body @ r.T, self._dirs_body @ r.T, age
+        )
 
     # ------------------------------------------------------------------ estimates
 

@@ -148,11 +148,23 @@ def covers(origin, axis, half_angle, limit, center, radius) -> bool:
 
 
 def observe_particle(
-    dense, position, grid_origin, res, dirs_w, offs_w, max_range, ranges, codes, altitude, fp, do_likelihood
+    dense,
+    position,
+    grid_origin,
+    res,
+    dirs_w,
+    offs_w,
+    max_range,
+    ranges,
+    codes,
+    altitude,
+    fp,
+    do_likelihood,
+    refuted=None,
 ):
     """Log-likelihood of one frame and the inverse-sensor update, on a dense float32 map (in place).
 
-    Same semantics as :func:`._kernels.observe_particle`.
+    Same semantics as :func:`._kernels.observe_particle` (``refuted`` None: no ray refuted).
     """
     shape = dense.shape
     margin = float(fp[FP_ECHO_MARGIN])
@@ -187,20 +199,23 @@ def observe_particle(
         z, traced = item
         echo = codes[s] == ECHO
         end = z + eps if echo else float(max_range[s])
-        candidates: dict[tuple[int, int, int], tuple[float, int]] = {}  # cell -> (value, ring)
+        by_ray: dict[int, tuple[int, int, int]] = {}  # ray -> its candidate cell
         free: set[tuple[int, int, int]] = set()
         for k, (cells, t_enter, t_exit) in enumerate(traced):
             exits = np.append(t_enter[1:], t_exit)
             if echo:
                 inside = t_enter < end
                 if inside.any() and exits[inside][-1] >= end:  # the ray reached its echo point
-                    c = tuple(int(v) for v in cells[inside][-1])
-                    ring = ring_of(k)
-                    candidates[c] = (float(dense[c]), min(ring, candidates.get(c, (0.0, ring))[1]))
+                    by_ray[k] = tuple(int(v) for v in cells[inside][-1])
                 free.update(tuple(int(v) for v in c) for c in cells[exits <= z - margin])
             else:
                 free.update(tuple(int(v) for v in c) for c in cells)
-        free -= set(candidates)
+        free -= set(by_ray.values())
+        open_rays = [k for k in by_ray if refuted is None or not refuted[s][k]]
+        candidates: dict[tuple[int, int, int], tuple[float, int]] = {}  # cell -> (value, ring)
+        for k in open_rays:
+            c, ring = by_ray[k], ring_of(k)
+            candidates[c] = (float(dense[c]), min(ring, candidates.get(c, (0.0, ring))[1]))
         if fp[FP_CLEAR_COVERED] != 0.0:  # occupied cells only where the cone saw all of them (or the centre)
             origin = position + offs_w[s]
             limit = min(z - margin if echo else float(max_range[s]), detect)
@@ -302,6 +317,7 @@ def filter_step(
     fp,
     motion,
     measure,
+    refuted=None,
 ):
     """One update of the reference filter; ``state`` holds ``pos, vel, logw, best, maps`` (dense).
 
@@ -347,6 +363,7 @@ def filter_step(
             altitude,
             fp,
             measure,
+            refuted,
         )
     if not measure:
         return False

@@ -142,10 +142,11 @@ def _random_dense(rng):
     return dense
 
 
+@pytest.mark.parametrize("refute", [0.0, 0.5, 1.0], ids=["no-ray-refuted", "half-refuted", "all-refuted"])
 @pytest.mark.parametrize("detection", [math.inf, 1.5])
 @pytest.mark.parametrize("covered", [0, 1, 2], ids=["any", "covered", "centre"])
 @pytest.mark.parametrize("seed", range(6))
-def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, detection):
+def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, detection, refute):
     rng = np.random.default_rng(seed)
     res = 0.25
     layout = make_layout(fov_deg=30.0, max_range=3.0)
@@ -178,6 +179,7 @@ def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, de
         np.zeros(1, dtype=np.int64),
     )
     maps.grow(6 * n_rays * K.max_tiles_per_ray(3.5, res))
+    refuted = rng.random((6, n_rays)) < refute
     ll = K.observe_particle(
         0,
         pos,
@@ -199,10 +201,11 @@ def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, de
         fp,
         True,
         *buf,
+        refuted,
     )
     expected = dense.copy()
     rll = R.observe_particle(
-        expected, pos[0], ORIGIN, res, rays, offs, np.full(6, 3.0), ranges, codes, altitude, fp, True
+        expected, pos[0], ORIGIN, res, rays, offs, np.full(6, 3.0), ranges, codes, altitude, fp, True, refuted
     )
     assert ll == pytest.approx(rll, rel=1e-12, abs=1e-12)
     np.testing.assert_array_equal(maps.log_odds(0), expected)

@@ -1,0 +1,108 @@
+"""Which rays of a cone an echo can have come from: the arcs of two poses.
+
+An echo at range ``z`` says a surface lies on the cone's arc at ``z``, not where on it. The
+attribution of :func:`._kernels.observe_particle` gives it to the candidates the map explains
+best and, among unknown ones, to the most central ring, which is right for a surface met head-on
+and wrong for a wall met obliquely or flown along: there the first return comes from the edge ray
+nearest the wall, and the boresight's cell, a metre in front of the wall, collects every echo. A
+second pose tells them apart. If the echo of an earlier reading, taken at least ``baseline`` m
+away, had come from ray ``k`` (a surface at ``X_k = o_j + z_j d_jk``), that point would now echo
+at ``|X_k - o|`` whenever the cone holds it; a reading now of ``z > |X_k - o| + tolerance`` says
+nothing stands at ``X_k``. Along a wall, the boresight's earlier point is such a point (the range
+stays the same while the vehicle closes on it), the edge ray's is not (its point on the wall has
+slid out of the cone); head-on, every earlier point is where the reading now puts it.
+
+Ray ``k``'s earlier point is *refuted* when the reading is farther than it by more than
+``tolerance``, *confirmed* when the reading is within ``tolerance`` of it, and not judged when the
+cone no longer holds it. When some ray is refuted, the echo is not the head-on surface the
+central rings stand for, and only confirmed rays take it (:func:`._kernels.observe_particle`);
+with none confirmed (a wall flown along: the edge rays' points have slid out of the cone) it marks
+no cell: the arc stays unknown until a pose that sees the surface itself, the side sonar's, marks
+it, and the cells in front of the wall are freed as the cone's free part reaches them. The
+inference is from the earlier reading to this one: a smooth surface returns along rays that change
+slowly with the pose. No ray is ruled out before the vehicle has moved ``baseline`` m, nor for
+readings without an echo.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from safeteleop_gym.sensor_frame import SonarStatus
+
+HISTORY = 32
+"""Readings kept per sonar (1.6 s at 20 Hz): the anchor is the newest of them ``baseline`` m away."""
+
+
+class EchoHistory:
+    """The last :data:`HISTORY` echoes of each sonar, with their origins and ray directions.
+
+    Parameters
+    ----------
+    fov : ndarray (S,)
+        Full cone angles, rad.
+    max_range : ndarray (S,)
+        m.
+    n_rays : int
+        Rays per cone (as the filter traces them).
+    tolerance : float
+        m: how much farther than an earlier point the reading must be to refute it (the range
+        noise and the pose's drift over the baseline).
+    baseline : float
+        m: the least distance between the two sonar origins.
+    """
+
+    def __init__(self, fov, max_range, n_rays: int, tolerance: float, baseline: float) -> None:
+        self._cos_half = np.cos(0.5 * np.asarray(fov, dtype=np.float64))
+        self._max_range = np.asarray(max_range, dtype=np.float64)
+        self.tolerance = float(tolerance)
+        self.baseline = float(baseline)
+        n = len(self._cos_half)
+        self._origin = np.zeros((n, HISTORY, 3))
+        self._dirs = np.zeros((n, HISTORY, int(n_rays), 3))
+        self._range = np.zeros((n, HISTORY))
+        self._count = np.zeros(n, dtype=np.int64)
+        self.refuted = np.zeros((n, int(n_rays)), dtype=np.bool_)
+        """Per sonar and ray, whether the ray may not take this reading's echo (last :meth:`update`)."""
+
+    def reset(self) -> None:
+        """Forget every reading."""
+        self._count[:] = 0
+        self.refuted[:] = False
+
+    def update(self, sonar_range, sonar_status, origins, dirs_w, age=0.0) -> np.ndarray:
+        """Judge this frame's echoes against the history, then record them; returns :attr:`refuted`.
+
+        ``origins`` (S, 3) are the sonars' positions and ``dirs_w`` (S, R, 3) their rays, map frame.
+        ``age`` (m, a number or (S,)): how far the vehicle may have moved since a reading was taken
+        (a sonar slower than the frames holds its last reading), added to the tolerance.
+        """
+        z_all = np.asarray(sonar_range, dtype=np.float64)
+        valid = (np.asarray(sonar_status) == SonarStatus.VALID) & np.isfinite(z_all)
+        tolerance = self.tolerance + np.broadcast_to(np.asarray(age, dtype=np.float64), z_all.shape)
+        self.refuted[:] = False
+        for s in np.flatnonzero(valid):
+            z = float(z_all[s])
+            o = origins[s]
+            n = min(int(self._count[s]), HISTORY)
+            for back in range(n):
+                j = (int(self._count[s]) - 1 - back) % HISTORY
+                if math.dist(self._origin[s, j], o) < self.baseline:
+                    continue
+                w = self._origin[s, j] + self._range[s, j] * self._dirs[s, j] - o  # (R, 3)
+                dist = np.sqrt(np.einsum("ij,ij->i", w, w))
+                inside = (w @ dirs_w[s, 0] >= self._cos_half[s] * dist) & (dist < self._max_range[s])
+                refuted = inside & (z > dist + tolerance[s])
+                if refuted.any():
+                    # The echo comes from a ray whose earlier point this reading puts where it was;
+                    # a ray whose point has left the cone is not judged, and does not take it.
+                    self.refuted[s] = ~(inside & (np.abs(z - dist) <= tolerance[s]))
+                break
+            i = int(self._count[s]) % HISTORY
+            self._origin[s, i] = o
+            self._dirs[s, i] = dirs_w[s]
+            self._range[s, i] = z
+            self._count[s] += 1
+        return self.refuted
