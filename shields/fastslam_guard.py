@@ -19,7 +19,15 @@ argued from geometry or physics rather than fitted (``docs/shield.md`` has the m
    Evasive reverse needs an occupied cell (a vehicle among unknown cells right after take-off has
    nothing to evade), and a current speed under 0.1 m/s is rest (its stopping distance is under
    5 cm: the estimate's noise, not a motion).
-4. **A velocity that does not run away** (:class:`~shields.velocity_estimate.VelocityEstimator`):
+4. **An echo where the obstacle is** (FastSLAM's ``echo_consistency``): a first-return sonar's
+   echo lies somewhere on its arc; the paper's attribution gives an unmapped arc's echo to the
+   central ring, a metre in front of a wall met obliquely. A ray whose point at an earlier echo
+   the present reading overshoots did not return it (:mod:`shields.fastslam.echo_history`).
+5. **Turning past what caps the command** (``slide``): the paper's block scales a command along
+   its own direction, so a push at a pillar slightly off the line of flight keeps nothing; the
+   slide turns it to the first direction that passes the obstacle at full projection, never
+   toward a cell within the clearance, and steps sideways when stopped against a face.
+6. **A velocity that does not run away** (:class:`~shields.velocity_estimate.VelocityEstimator`):
    IMU tilt, optical flow where the suite has it, and the commands in filterpy's Kalman filter;
    FastSLAM integrates that estimate (its motion model's control) and the block uses it as the
    current velocity. ``dead_reckoning`` integrates the same estimate without noise: the yardstick.
@@ -51,6 +59,10 @@ GUARD_SLAM_DEFAULTS = {
     # x' = x + v dt with v the control (see FastSLAM's command model).
     "velocity_time_constant": 1e-3,
     "velocity_noise": 0.05,
+    # An echo goes to the rays an earlier pose confirms once it refutes some (FastSLAM's
+    # echo_consistency): 0.15 m is five times the difference of two readings' range noise (0.02 m
+    # each) and covers the pose's drift over the one-cell baseline.
+    "echo_consistency": 0.15,
 }
 
 
@@ -73,8 +85,14 @@ class FastSLAMGuard(FastSLAMShield):
     slide : bool
         Turn a command an occupied cell caps past the obstacle, step sideways out of the clearance
         of a face ahead, and face the unknown cell that blocks a command
-        (:meth:`~shields.decision.block.DecisionBlock.slide`). Off: it passes a pillar in the way,
-        but slows a flight along a wall 1.2 m off below 80 % of the command (docs/shield.md).
+        (:meth:`~shields.decision.block.DecisionBlock.slide`; True). False: the paper's block,
+        which holds the vehicle before a pillar in its way for as long as the pilot pushes.
+    echo_consistency : float or None
+        m, FastSLAM's ``echo_consistency`` (0.15): an echo is given only to the rays an earlier
+        pose confirms once it refutes some (:mod:`shields.fastslam.echo_history`), so a wall flown
+        along or met obliquely leaves no occupied cell in front of it. None: the paper's
+        attribution, whose cells in front of the wall (kept by the memory) slowed the slide along
+        a wall 1.2 m off to 45 % of the command (docs/shield.md).
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
     """
@@ -91,8 +109,8 @@ class FastSLAMGuard(FastSLAMShield):
         map_window: float | None = None,
         reject_floor_echoes: bool = True,
         memory_horizon: float = DEFAULT_HORIZON,
-        slide: bool = False,
-        echo_consistency: float | None = None,
+        slide: bool = True,
+        echo_consistency: float | None = GUARD_SLAM_DEFAULTS["echo_consistency"],
         **slam_params,
     ) -> None:
         config = DecisionConfig() if config is None else config

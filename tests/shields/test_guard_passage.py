@@ -36,15 +36,13 @@ def test_keeps_80_percent_of_the_commanded_speed(spec):
 
 
 @pytest.mark.benchmark
-@pytest.mark.parametrize("shield", ["fastslam-guard", "fastslam-guard+slide", "fastslam", "oracle"])
+@pytest.mark.parametrize("shield", ["fastslam-guard", "fastslam", "oracle"])
 @pytest.mark.parametrize("speed", [2.0, 5.0])
 @pytest.mark.parametrize("spec", [world(), WALL_ALONGSIDE, GAP], ids=["open", "wall-1.2m-off", "gap-2m"])
 def test_kept_speed_figures(shield, speed, spec):
     """The figures of docs/shield.md: share of the commanded speed kept, seeds 0 and 1."""
-    name, _, option = shield.partition("+")
-    kwargs = {option: True} if option else {}
     for seed in (0, 1):
-        rows = fly(name, spec, [speed / 5.0, 0.0, 0.0, 0.0], 300, seed, **kwargs)
+        rows = fly(shield, spec, [speed / 5.0, 0.0, 0.0, 0.0], 300, seed)
         assert not any(r["collision"] for r in rows)
         x_max = max(r["pos"][0] for r in rows)
         kept = f"{100 * kept_speed(rows) / speed:.0f} %" if x_max > 14.0 else f"stopped at x = {x_max:.1f} m"
@@ -52,29 +50,22 @@ def test_kept_speed_figures(shield, speed, spec):
 
 
 @pytest.mark.parametrize(
-    "shield",
+    "shield, offset",
     [
-        pytest.param("fastslam", marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar")),
         pytest.param(
-            "fastslam-guard",
-            marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar: the slide is off"),
+            "fastslam", 0.3, marks=pytest.mark.xfail(strict=True, reason="hovers before the pillar")
         ),
+        ("fastslam-guard", 0.3),
+        ("fastslam-guard", -0.3),
+        ("fastslam-guard", 0.0),
     ],
 )
-def test_a_pillar_in_the_way_is_passed(shield):
-    # A pillar (r 0.15 m) 9 m ahead, 0.3 m off the line of flight, pushed at with 2 m/s: the paper's
-    # block holds the vehicle before it for as long as the pilot pushes, and so does the guard by
-    # default. Failing first: the mark goes when the guard passes it.
-    rows = fly(shield, pillar(0.3), [0.4, 0.0, 0.0, 0.0], 300)
-    assert not any(r["collision"] for r in rows)
-    assert max(r["pos"][0] for r in rows) > 11.0
-
-
-@pytest.mark.parametrize("offset", [0.3, -0.3, 0.0])
-def test_with_the_slide_a_pillar_in_the_way_is_passed(offset):
-    # The guard's slide (slide=True) turns the push past the pillar; when the map moves the pillar's
-    # cell under the turn, the vehicle, stopped within the clearance of the face ahead, steps
-    # sideways until a turn passes it (docs/shield.md).
-    rows = fly("fastslam-guard", pillar(offset), [0.4, 0.0, 0.0, 0.0], 300, slide=True)
+def test_a_pillar_in_the_way_is_passed(shield, offset):
+    # A pillar (r 0.15 m) 9 m ahead, ``offset`` m left of the line of flight, pushed at with 2 m/s:
+    # the paper's block holds the vehicle before it for as long as the pilot pushes. The guard's
+    # slide turns the push past the pillar; when the map moves the pillar's cell under the turn,
+    # the vehicle, stopped within the clearance of the face ahead, steps sideways until a turn
+    # passes it (docs/shield.md).
+    rows = fly(shield, pillar(offset), [0.4, 0.0, 0.0, 0.0], 300)
     assert not any(r["collision"] for r in rows)
     assert max(r["pos"][0] for r in rows) > 11.0
