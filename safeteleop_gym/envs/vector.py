@@ -172,11 +172,15 @@ def _actions_view(buffer, record: StepRecord, num_envs: int) -> np.ndarray:
 
 
 def _split(num_envs: int, groups: int) -> list[tuple[int, int]]:
-    """(start, count) of ``groups`` contiguous groups of sub-envs, sizes as even as possible."""
+    """(start, count) of ``groups`` contiguous groups of sub-envs, sizes as even as possible.
+
+    The larger groups come last: the first is the calling process's, which also does the serial
+    work of every step (the actions, the copy of the rows, the info).
+    """
     base, extra = divmod(num_envs, groups)
     out, start = [], 0
     for g in range(groups):
-        count = base + (1 if g < extra else 0)
+        count = base + (1 if g >= groups - extra else 0)
         out.append((start, count))
         start += count
     return out

@@ -127,6 +127,7 @@ def test_info_is_merged_as_gymnasiums_vector_envs_merge_it(info):
 def test_spaces_seeds_and_reset_mask():
     envs = QuadrotorVectorEnv(num_envs=3, workers=2, **FAST)
     try:
+        assert len(envs.local_envs) == 1  # the caller, who also does each step's serial work, steps fewer
         single = gym.make(ENV_ID, **FAST)
         assert envs.single_observation_space == single.observation_space
         assert envs.single_action_space == single.action_space
