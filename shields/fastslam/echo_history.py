@@ -26,8 +26,6 @@ readings without an echo.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from safeteleop_gym.sensor_frame import SonarStatus
@@ -64,6 +62,7 @@ class EchoHistory:
         self._dirs = np.zeros((n, HISTORY, int(n_rays), 3))
         self._range = np.zeros((n, HISTORY))
         self._count = np.zeros(n, dtype=np.int64)
+        self._back = np.arange(HISTORY)
         self.refuted = np.zeros((n, int(n_rays)), dtype=np.bool_)
         """Per sonar and ray, whether the ray may not take this reading's echo (last :meth:`update`)."""
 
@@ -79,30 +78,33 @@ class EchoHistory:
         ``age`` (m, a number or (S,)): how far the vehicle may have moved since a reading was taken
         (a sonar slower than the frames holds its last reading), added to the tolerance.
         """
-        z_all = np.asarray(sonar_range, dtype=np.float64)
-        valid = (np.asarray(sonar_status) == SonarStatus.VALID) & np.isfinite(z_all)
-        tolerance = self.tolerance + np.broadcast_to(np.asarray(age, dtype=np.float64), z_all.shape)
+        z = np.asarray(sonar_range, dtype=np.float64)
+        valid = (np.asarray(sonar_status) == SonarStatus.VALID) & np.isfinite(z)
+        tolerance = self.tolerance + np.broadcast_to(np.asarray(age, dtype=np.float64), z.shape)
         self.refuted[:] = False
-        for s in np.flatnonzero(valid):
-            z = float(z_all[s])
-            o = origins[s]
-            n = min(int(self._count[s]), HISTORY)
-            for back in range(n):
-                j = (int(self._count[s]) - 1 - back) % HISTORY
-                if math.dist(self._origin[s, j], o) < self.baseline:
-                    continue
-                w = self._origin[s, j] + self._range[s, j] * self._dirs[s, j] - o  # (R, 3)
-                dist = np.sqrt(np.einsum("ij,ij->i", w, w))
-                inside = (w @ dirs_w[s, 0] >= self._cos_half[s] * dist) & (dist < self._max_range[s])
-                refuted = inside & (z > dist + tolerance[s])
-                if refuted.any():
-                    # The echo comes from a ray whose earlier point this reading puts where it was;
-                    # a ray whose point has left the cone is not judged, and does not take it.
-                    self.refuted[s] = ~(inside & (np.abs(z - dist) <= tolerance[s]))
-                break
-            i = int(self._count[s]) % HISTORY
-            self._origin[s, i] = o
-            self._dirs[s, i] = dirs_w[s]
-            self._range[s, i] = z
-            self._count[s] += 1
+        # The anchor of each sonar: its newest recorded echo a baseline or more from here.
+        order = (self._count[:, None] - 1 - self._back) % HISTORY  # (S, H) slots, newest first
+        gap = np.take_along_axis(np.linalg.norm(self._origin - origins[:, None, :], axis=2), order, 1)
+        far = (gap >= self.baseline) & (self._back < self._count[:, None])
+        judged = np.flatnonzero(valid & far.any(axis=1))
+        if len(judged):
+            j = order[judged, np.argmax(far[judged], axis=1)]
+            # Each ray's point at the anchor's echo, seen from here.
+            w = self._origin[judged, j, None, :] + self._range[judged, j, None, None] * self._dirs[judged, j]
+            w -= origins[judged, None, :]
+            dist = np.sqrt(np.einsum("srk,srk->sr", w, w))
+            axis = dirs_w[judged, 0]
+            inside = np.einsum("srk,sk->sr", w, axis) >= self._cos_half[judged, None] * dist
+            inside &= dist < self._max_range[judged, None]
+            zs, tol = z[judged, None], tolerance[judged, None]
+            refuted = (inside & (zs > dist + tol)).any(axis=1)
+            # The echo comes from a ray whose earlier point this reading puts where it was; a ray
+            # whose point has left the cone is not judged, and does not take it.
+            self.refuted[judged[refuted]] = ~(inside & (np.abs(zs - dist) <= tol))[refuted]
+        new = np.flatnonzero(valid)
+        slot = self._count[new] % HISTORY
+        self._origin[new, slot] = origins[new]
+        self._dirs[new, slot] = dirs_w[new]
+        self._range[new, slot] = z[new]
+        self._count[new] += 1
         return self.refuted
