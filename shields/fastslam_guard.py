@@ -19,18 +19,15 @@ argued from geometry or physics rather than fitted (``docs/shield.md`` has the m
    Evasive reverse needs an occupied cell (a vehicle among unknown cells right after take-off has
    nothing to evade), and a current speed under 0.1 m/s is rest (its stopping distance is under
    5 cm: the estimate's noise, not a motion).
-4. **An echo where the obstacle is** (FastSLAM's ``echo_consistency``): a first-return sonar's
-   echo lies somewhere on its arc; the paper's attribution gives an unmapped arc's echo to the
-   central ring, a metre in front of a wall met obliquely. A ray whose point at an earlier echo
-   the present reading overshoots did not return it (:mod:`shields.fastslam.echo_history`).
-5. **Turning past what caps the command** (``slide``): the paper's block scales a command along
-   its own direction, so a push at a pillar slightly off the line of flight keeps nothing; the
-   slide turns it to the first direction that passes the obstacle at full projection, never
-   toward a cell within the clearance, and steps sideways when stopped against a face.
-6. **A velocity that does not run away** (:class:`~shields.velocity_estimate.VelocityEstimator`):
+4. **A velocity that does not run away** (:class:`~shields.velocity_estimate.VelocityEstimator`):
    IMU tilt, optical flow where the suite has it, and the commands in filterpy's Kalman filter;
    FastSLAM integrates that estimate (its motion model's control) and the block uses it as the
    current velocity. ``dead_reckoning`` integrates the same estimate without noise: the yardstick.
+
+``echo_consistency`` (on) attributes an echo across two poses, so that a wall met obliquely takes
+its echoes instead of the boresight's cell in front of it (:mod:`shields.fastslam.echo_history`).
+``slide`` (an option, off; measured in docs/shield.md) turns a command an occupied cell caps past
+the obstacle: a push at a pillar slightly off the line of flight keeps nothing in the paper's block.
 """
 
 from __future__ import annotations
@@ -85,14 +82,14 @@ class FastSLAMGuard(FastSLAMShield):
     slide : bool
         Turn a command an occupied cell caps past the obstacle, step sideways out of the clearance
         of a face ahead, and face the unknown cell that blocks a command
-        (:meth:`~shields.decision.block.DecisionBlock.slide`; True). False: the paper's block,
-        which holds the vehicle before a pillar in its way for as long as the pilot pushes.
+        (:meth:`~shields.decision.block.DecisionBlock.slide`). Off by default (docs/shield.md): it
+        passes a pillar in the way and keeps the wall passage, but on train seeds it collided more
+        than the paper's block (it moves where the map is poorest: the blind wedges between cones).
     echo_consistency : float or None
         m, FastSLAM's ``echo_consistency`` (0.15): an echo is given only to the rays an earlier
         pose confirms once it refutes some (:mod:`shields.fastslam.echo_history`), so a wall flown
         along or met obliquely leaves no occupied cell in front of it. None: the paper's
-        attribution, whose cells in front of the wall (kept by the memory) slowed the slide along
-        a wall 1.2 m off to 45 % of the command (docs/shield.md).
+        attribution.
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
     """
@@ -109,7 +106,7 @@ class FastSLAMGuard(FastSLAMShield):
         map_window: float | None = None,
         reject_floor_echoes: bool = True,
         memory_horizon: float = DEFAULT_HORIZON,
-        slide: bool = True,
+        slide: bool = False,
         echo_consistency: float | None = GUARD_SLAM_DEFAULTS["echo_consistency"],
         **slam_params,
     ) -> None:
