@@ -45,6 +45,21 @@ def _ci(ci: Any) -> str:
     return f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]"
 
 
+def _world_list(cfg: Mapping[str, Any]) -> list[str]:
+    worlds = cfg.get("worlds") or [cfg.get("world", "?")]  # records before the families name one
+    return [str(w) for w in worlds]
+
+
+def _worlds(cfg: Mapping[str, Any]) -> str:
+    return ", ".join(f"`{w}`" for w in _world_list(cfg))
+
+
+def _seeds(split: Any) -> str:
+    if isinstance(split, Mapping) and "first" in split:
+        return f"{split['first']}-{split['first'] + split['size'] - 1}"
+    return "(not recorded)"
+
+
 def eval_table(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
     """A Markdown table of :func:`agents.training.evaluate.summarize` results (label -> summary)."""
     lines = [
@@ -94,15 +109,19 @@ def _selection_lines(selection: Mapping[str, Any] | None) -> list[str]:
         return []
     metric = selection["metric"]
     lo, hi = selection["seeds"]
+    what = f"{metric} rate"
+    worlds = ", ".join(f"`{w}`" for w in selection.get("worlds") or ())
     lines = [
         "## Checkpoint selection",
         "",
         f"The shipped model is the checkpoint at **{selection['chosen_steps']:,} steps**: of the checkpoints "
-        f"kept during training and the final model, the one with the highest {metric.replace('_', ' ')} "
-        f"over {selection['episodes']} episodes on held-out seeds {lo}-{hi} (never the evaluation's "
-        "seeds below). Its place is the dashed line on the learning curve.",
+        f"SB3's `EvalCallback` evaluated every {selection.get('every') or '?'} steps, the one with the "
+        f"highest {what} over {selection['episodes']} episodes (worlds {worlds} in turn) on held-out "
+        f"train world seeds {lo}-{hi}, which training never flew (training: "
+        f"{selection.get('train_seeds', '?')}; the evaluation below flies the test split). Every "
+        "checkpoint flew the same episodes. Its place is the dashed line on the learning curve.",
         "",
-        f"| checkpoint (steps) | {metric.replace('_', ' ')} |",
+        f"| checkpoint (steps) | {what} |",
         "|---|---|",
     ]
     for c in selection["candidates"]:
@@ -137,8 +156,8 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
         f"| algorithm | PPO (Stable-Baselines3 {record['versions'].get('stable_baselines3', '?')}), "
         "MlpPolicy, "
         f"separate policy and value networks {list(cfg['net_arch'])}, tanh, symlog input scaling |",
-        f"| environment | `SafeTeleop/Quadrotor-v0`, world `{cfg['world']}`, task `goal`, "
-        "sensors `paper-sim`, "
+        f"| environment | `SafeTeleop/Quadrotor-v0`, worlds {_worlds(cfg)} in turn, train world seeds "
+        f"{_seeds(cfg.get('train_seeds'))}, task `goal`, sensors `paper-sim`, "
         f"episodes of at most {cfg['max_episode_steps']} steps ({cfg['max_episode_steps'] * 0.05:g} s) |",
         f"| shield while training | `{cfg['shield']}` |",
         f"| reward | `{cfg['reward']}` {dict(cfg.get('reward_kwargs') or {}) or '(default weights)'} |",
@@ -187,9 +206,10 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
         lines += [
             "## Evaluation",
             "",
-            f'`make_pilot("{name}")` acts with {how}. World `{cfg["world"]}`, environment seeds '
-            f"0-{first - 1} and the benchmark's pilot seeds (`safeteleop bench` with the same pilots, "
-            f"shields and world flies the same episodes), at most {cfg['max_episode_steps'] * 0.05:g} s "
+            f'`make_pilot("{name}")` acts with {how}. Worlds {_worlds(cfg)}, test world seeds '
+            f'0-{first // max(1, len(_world_list(cfg))) - 1} of each (`split="test"`), and the benchmark\'s '
+            "pilot seeds (`safeteleop bench --split test` with the same pilots, shields and worlds flies "
+            f"the same episodes), at most {cfg['max_episode_steps'] * 0.05:g} s "
             "each. Rates with Wilson 95 % intervals. The row marked *(other mode)* is the same policy "
             "acting the other way. Measured with code "
             f"{(record.get('evaluated_with') or record['versions']).get('code', 'of unknown version')}: "

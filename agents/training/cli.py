@@ -3,9 +3,13 @@
 ::
 
     safeteleop train reckless                       # unshielded, reckless reward -> reckless-ppo
-    safeteleop train adversarial                    # against the fastslam shield -> adversarial-ppo
+    safeteleop train adversarial                    # against fastslam-guard -> adversarial-ppo
     safeteleop train reckless --shield fastslam     # the same learner with a shield in the loop
     safeteleop train my-pilot --reward task         # any other name: a new pilot, the env's reward
+
+Training flies every world family on the train world seeds 0-899 999; ``--select-every N`` chooses
+the shipped checkpoint on the held-out train seeds 900 000-999 999; seeds of the test split are
+refused for both (:mod:`safeteleop_gym.worlds.splits`).
 
 Writes ``<out>/<name>.zip`` (load it with ``make_pilot("reckless-ppo", model_path=...)`` or
 ``agents.learned.load_pilot``), the learning curve (``-curve.csv``, ``-curve.png``), the record
@@ -34,9 +38,30 @@ def _ints(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from e
 
 
+def _seed_range(text: str) -> tuple[int, int]:
+    first, sep, last = text.partition("-")
+    try:
+        a, b = int(first), int(last if sep else first)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected a world seed range FIRST-LAST, got {text!r}") from e
+    if not 0 <= a <= b:
+        raise argparse.ArgumentTypeError(f"expected 0 <= FIRST <= LAST, got {text!r}")
+    return a, b
+
+
+def _split(name: str, span: tuple[int, int] | None, default):
+    from safeteleop_gym.worlds.splits import SeedSplit
+
+    if span is None:
+        return default
+    return SeedSplit(name, span[0], span[1] - span[0] + 1, f"{name.replace('_', ' ')} of this run")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``safeteleop train``."""
     from agents.training.rewards import REWARDS
+    from safeteleop_gym.worlds.families import FAMILIES
+    from safeteleop_gym.worlds.splits import FIT, SELECTION
     from shields import shield_names
 
     parser.add_argument(
@@ -51,7 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--shield",
         default=None,
         help=f"shield in the loop while training ({', '.join(shield_names())}; default: none; "
-        "fastslam for adversarial)",
+        "fastslam-guard for adversarial)",
     )
     parser.add_argument(
         "--steps",
@@ -62,7 +87,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, metavar="K", help="seed (default 0)")
     parser.add_argument(
-        "--world", default="clutter", metavar="W", help="world preset or file (default clutter)"
+        "--worlds",
+        "--world",
+        type=_names,
+        default=None,
+        metavar="W,W",
+        help=f"world presets or files, flown in turn (default: every family, {','.join(FAMILIES)})",
+    )
+    parser.add_argument(
+        "--train-seeds",
+        type=_seed_range,
+        default=None,
+        metavar="A-B",
+        help=f"world seeds of training (default {FIT.first}-{FIT.last}: the train split less selection's)",
+    )
+    parser.add_argument(
+        "--select-seeds",
+        type=_seed_range,
+        default=None,
+        metavar="A-B",
+        help=f"world seeds of checkpoint selection, held out of training (default {SELECTION.first}-"
+        f"{SELECTION.last})",
     )
     parser.add_argument(
         "--out", default=None, metavar="DIR", help="output directory (default runs/train/NAME)"
@@ -189,7 +234,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace, command: str = ""):
     """The :class:`~agents.training.train.TrainConfig` of parsed arguments."""
-    from agents.training.train import PRESETS, TrainConfig
+    from agents.training.train import PRESETS, WORLDS, TrainConfig
+    from safeteleop_gym.worlds.splits import FIT, SELECTION
 
     key = args.pilot.strip().lower()
     preset = PRESETS.get(key) or PRESETS.get(key.removesuffix("-ppo"))
@@ -223,7 +269,9 @@ def config_from_args(args: argparse.Namespace, command: str = ""):
         name=name,
         reward=reward,
         shield=shield,
-        world=args.world,
+        worlds=tuple(args.worlds) if args.worlds else WORLDS,
+        train_seeds=_split("train_seeds", args.train_seeds, FIT),
+        select_seeds=_split("select_seeds", args.select_seeds, SELECTION),
         steps=args.steps,
         seed=args.seed,
         n_envs=args.n_envs,

@@ -48,10 +48,20 @@ def _cell(value: Any) -> Any:
     return "" if value is None else value
 
 
-def read_curve(path: str | os.PathLike) -> list[dict[str, float]]:
-    """Read a curve written by :func:`write_curve`; every cell as a float (empty: NaN)."""
+def read_curve(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """Read a curve written by :func:`write_curve`; every number as a float (empty: NaN), a name
+    (``world_name``) as it was written."""
     with Path(path).open(newline="") as f:
-        return [{k: float(v) if v != "" else math.nan for k, v in row.items()} for row in csv.DictReader(f)]
+        return [{k: _read_cell(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _read_cell(text: str) -> float | str:
+    if text == "":
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def running_mean(values: Sequence[float], window: int) -> np.ndarray:

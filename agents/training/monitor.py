@@ -6,7 +6,10 @@ episode's summary in ``info["train_episode"]`` (see :data:`EPISODE_FIELDS`): wha
 cannot keep, since its ``info_keywords`` copy the last step's values and these are sums, minima and
 rates over the episode. :class:`CurveCallback` picks them up from the vectorised environments and
 keeps them, with the number of environment steps taken so far, as the rows of the learning curve.
-Checkpoints are SB3's own ``CheckpointCallback``.
+Checkpoint selection is SB3's own ``EvalCallback`` on held-out seeds, with :class:`KeepBest` after
+each evaluation: it keeps the checkpoint whose episodes most often did what the reward is after
+(collided, for the adversary), counted from ``info["is_success"]``, which the recorder of the
+selection environment sets (``EvalCallback`` counts that key).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -35,14 +39,27 @@ EPISODE_FIELDS = (
 """Summary of one training episode: the shaped return, steps, whether it ended in a collision,
 reached the goal or left the volume, mean ground-truth speed (m/s), closest approach to an
 obstacle (m) and the fraction of steps the shield overrode the pilot (0 without a shield).
-Each reward term's sum follows as ``term_<name>``."""
+With a :class:`~agents.training.world_mix.WorldMix` also ``world_name`` and ``world_seed``. Each
+reward term's sum follows as ``term_<name>``."""
 
 
 class EpisodeRecorder(gym.Wrapper):
-    """Sum one episode's reward, terms and safety statistics; report them when it ends."""
+    """Sum one episode's reward, terms and safety statistics; report them when it ends.
 
-    def __init__(self, env: gym.Env) -> None:
+    Parameters
+    ----------
+    env : gymnasium.Env
+    success : str or None
+        An episode flag (``"collision"`` or ``"success"``) to report as ``info["is_success"]`` on
+        the episode's last step: what SB3's ``EvalCallback`` counts in checkpoint selection.
+    """
+
+    def __init__(self, env: gym.Env, success: str | None = None) -> None:
+        if success not in (None, "collision", "success"):
+            raise ValueError(f"success: must be None, 'collision' or 'success', got {success!r}")
         super().__init__(env)
+        self.success = success
+        self._world: dict[str, Any] = {}
         self._clear()
 
     def _clear(self) -> None:
@@ -59,6 +76,7 @@ class EpisodeRecorder(gym.Wrapper):
         obs, info = self.env.reset(**kwargs)
         self._clear()
         self._closest = clearance(info)
+        self._world = {k: info[k] for k in ("world_name", "world_seed") if k in info}
         return obs, info
 
     def step(self, action):
@@ -75,7 +93,9 @@ class EpisodeRecorder(gym.Wrapper):
         for key, value in (info.get("reward_terms") or {}).items():
             self._terms[key] = self._terms.get(key, 0.0) + float(value)
         if terminated or truncated:
-            info["train_episode"] = self.summary(bool(info.get("out_of_bounds")))
+            info["train_episode"] = summary = self.summary(bool(info.get("out_of_bounds")))
+            if self.success is not None:
+                info["is_success"] = bool(summary[self.success])
         return obs, reward, terminated, truncated, info
 
     def summary(self, out_of_bounds: bool = False) -> dict[str, Any]:
@@ -91,6 +111,7 @@ class EpisodeRecorder(gym.Wrapper):
             "min_clearance_m": self._closest if math.isfinite(self._closest) else math.nan,
             "intervention_rate": self._overrides / n,
         }
+        row.update(self._world)
         row.update({f"term_{k}": v for k, v in sorted(self._terms.items())})
         return row
 
@@ -158,3 +179,59 @@ class CurveCallback(BaseCallback):
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+
+
+class KeepBest(BaseCallback):
+    """After each of SB3's ``EvalCallback`` evaluations: keep the checkpoint if it scored best.
+
+    Use as ``EvalCallback(eval_env, callback_after_eval=KeepBest(eval_env, seed, folder))``. The
+    score is the share of the evaluation's episodes with ``info["is_success"]`` (the parent's
+    success buffer); a score at least the best so far saves the model as
+    ``<folder>/step_<steps>.zip`` (ties: the later checkpoint). Then ``eval_env`` is re-seeded
+    with ``seed``, so that every evaluation flies the same episodes (SB3 applies a VecEnv's seed
+    at its next reset, the first of the next evaluation).
+
+    Parameters
+    ----------
+    eval_env : VecEnv
+        The evaluation environment of the parent ``EvalCallback``; seeded here at once.
+    seed : int
+        Its seed before every evaluation.
+    folder : path
+        Where the checkpoints go.
+    metric : str
+        Name of the score, for the record.
+    """
+
+    def __init__(self, eval_env, seed: int, folder: str | Path, metric: str = "is_success") -> None:
+        super().__init__()
+        self.eval_env, self.seed, self.folder, self.metric = eval_env, int(seed), Path(folder), metric
+        self.scores: list[dict[str, Any]] = []
+        self.best_path: Path | None = None
+        self._best = -math.inf
+        eval_env.seed(self.seed)
+
+    def _on_step(self) -> bool:
+        from agents.learned import MODE_ATTRIBUTE
+
+        flags = list(self.parent._is_success_buffer)
+        score = float(np.mean(flags)) if flags else math.nan
+        steps = int(self.num_timesteps)
+        path = self.folder / f"step_{steps}.zip"
+        self.scores.append({"steps": steps, "file": path.name, "episodes": len(flags), self.metric: score})
+        if math.isfinite(score) and score >= self._best:
+            self._best = score
+            self.model.save(path, include=[MODE_ATTRIBUTE])
+            self.best_path = path
+        self.eval_env.seed(self.seed)
+        return True
+
+    def record(self) -> dict[str, Any]:
+        """What the selection did: the metric, each evaluation's steps and score, the chosen steps."""
+        chosen = int(self.best_path.name[len("step_") : -len(".zip")]) if self.best_path else None
+        return {
+            "metric": self.metric,
+            "episodes": self.parent.n_eval_episodes if self.parent is not None else None,
+            "candidates": list(self.scores),
+            "chosen_steps": chosen,
+        }

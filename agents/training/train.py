@@ -2,18 +2,25 @@
 
 :func:`train` runs one :class:`TrainConfig`:
 
-1. ``n_envs`` copies of ``SafeTeleop/Quadrotor-v0`` (goal task, the config's world and shield,
-   episodes cut at ``max_episode_steps``), each wrapped in the reward (:mod:`.rewards`) and an
-   :class:`~agents.training.monitor.EpisodeRecorder`, in a ``SubprocVecEnv`` (one process per env)
-   or a ``DummyVecEnv`` (in process);
+1. ``n_envs`` environments, each a :class:`~agents.training.world_mix.WorldMix` of the config's
+   worlds (by default every world family) on the train seeds (:data:`~safeteleop_gym.worlds.splits.FIT`),
+   goal task, the config's shield, episodes cut at ``max_episode_steps``, wrapped in the reward
+   (:mod:`.rewards`) and an :class:`~agents.training.monitor.EpisodeRecorder`, in a
+   ``SubprocVecEnv`` (one process per env) or a ``DummyVecEnv`` (in process);
 2. PPO with an ``MlpPolicy`` of small hidden layers and :class:`~agents.learned.SymlogFeatures`
    input scaling, on the CPU, seeded (``PPO(seed=...)`` seeds Python, numpy, torch and the
    environments ``seed + i``); torch uses one thread, so a run is repeatable and leaves the other
    core to the second environment process;
-3. a progress bar and the per-episode learning curve (CSV and PNG);
-4. the model saved as ``<out>/<name>.zip``, loaded back as a :class:`~agents.learned.LearnedPilot`
-   and evaluated deterministically over seeded episodes (:mod:`.evaluate`);
-5. ``<out>/<name>.json`` (everything measured) and ``<out>/<name>.md``, the model card.
+3. with ``select_every``, SB3's ``EvalCallback`` flies the same held-out episodes (world seeds of
+   :data:`~safeteleop_gym.worlds.splits.SELECTION`, never trained on) every ``select_every`` steps
+   and :class:`~agents.training.monitor.KeepBest` keeps the checkpoint that scored best
+   (:data:`SELECT_METRIC`): that one is shipped;
+4. a progress bar and the per-episode learning curve (CSV and PNG);
+5. the model saved as ``<out>/<name>.zip``, loaded back as a :class:`~agents.learned.LearnedPilot`
+   and evaluated over seeded episodes of the test split (:mod:`.evaluate`);
+6. ``<out>/<name>.json`` (everything measured) and ``<out>/<name>.md``, the model card.
+
+Training and selection refuse world seeds of the test split (:class:`ConfigError`).
 """
 
 from __future__ import annotations
@@ -28,18 +35,23 @@ from typing import Any
 
 from safeteleop_gym.errors import ConfigError
 from safeteleop_gym.worlds import load_world
+from safeteleop_gym.worlds.families import FAMILIES
+from safeteleop_gym.worlds.splits import FIT, SELECTION, TEST, TRAIN, SeedSplit
 from shields.registry import SHIELDS
 
-SELECT_METRIC = {"adversarial": "collision_rate", "reckless": "success_rate", "task": "success_rate"}
-"""What checkpoint selection maximises, per reward (a :func:`~agents.training.evaluate.summarize` key)."""
-SELECT_FIRST_SEED = 10_000
-"""First environment seed of checkpoint selection: far from the evaluation's seeds 0 ... N-1."""
+SELECT_METRIC = {"adversarial": "collision", "reckless": "success", "task": "success"}
+"""What checkpoint selection maximises, per reward: the share of held-out episodes that ended in a
+collision or reached the goal (an :data:`~agents.training.monitor.EPISODE_FIELDS` flag)."""
+SELECT_SEED = 0
+"""Seed of the selection environment: every evaluation flies the same held-out episodes."""
+WORLDS = tuple(FAMILIES)
+"""The default training worlds: every world family's own preset."""
 
 PRESETS: dict[str, dict[str, Any]] = {
     "reckless": {"reward": "reckless", "shield": "none", "name": "reckless-ppo", "act": "mean"},
     "adversarial": {
         "reward": "adversarial",
-        "shield": "fastslam",
+        "shield": "fastslam-guard",
         "name": "adversarial-ppo",
         "act": "sample",
         "reward_kwargs": {"leave_cost": 5.0},
@@ -62,8 +74,16 @@ class TrainConfig:
         The reward wrapper (:func:`agents.training.rewards.wrap_reward`); ``task`` is the env's own.
     shield : str
         The shield in the loop while training (``"none"``: unshielded).
-    world : str
-        World preset or file (``clutter``: a new random layout every episode).
+    worlds : tuple of str
+        World presets or files, flown in turn (:class:`~agents.training.world_mix.WorldMix`);
+        default :data:`WORLDS`, every family.
+    train_seeds : SeedSplit
+        World seeds of training (default :data:`~safeteleop_gym.worlds.splits.FIT`); must lie in
+        the train split.
+    select_seeds : SeedSplit
+        World seeds of checkpoint selection (default
+        :data:`~safeteleop_gym.worlds.splits.SELECTION`); in the train split, apart from
+        ``train_seeds``.
     steps : int
         Environment steps of training (over all environments).
     seed : int
@@ -89,15 +109,15 @@ class TrainConfig:
         A saved PPO model to start from (its networks; this config's hyperparameters), e.g. another
         pilot's ``.zip``; None starts from scratch.
     select_every : int or None
-        Keep a checkpoint every this many steps and ship the best of them and the final model, by
-        :data:`SELECT_METRIC` over ``select_episodes`` episodes on held-out seeds
-        (:data:`SELECT_FIRST_SEED` on, never the evaluation's); None ships the final model.
+        Every this many steps, fly ``select_episodes`` episodes on ``select_seeds`` (SB3's
+        ``EvalCallback``) and ship the checkpoint with the highest rate of :data:`SELECT_METRIC`
+        (ties: the later); None ships the final model.
     select_episodes : int
         Episodes per checkpoint in that selection.
     reward_kwargs : dict
         Weights of the reward (see its class); ``intervention_cost`` charges shield overrides.
     eval_episodes : int
-        Evaluation episodes after training (seeds 0 ... N-1; 0 skips).
+        Evaluation episodes after training, per world (test world seeds 0 ... N-1 of each; 0 skips).
     eval_shields : tuple of str or None
         Shields to evaluate against; None: the training shield.
     baselines : tuple of str
@@ -115,7 +135,9 @@ class TrainConfig:
     name: str
     reward: str = "reckless"
     shield: str = "none"
-    world: str = "clutter"
+    worlds: tuple[str, ...] = WORLDS
+    train_seeds: SeedSplit = FIT
+    select_seeds: SeedSplit = SELECTION
     steps: int = 200_000
     seed: int = 0
     n_envs: int = 2
@@ -156,7 +178,18 @@ class TrainConfig:
         self.shield = SHIELDS.entry(self.shield, "shield").name
         if self.eval_shields is not None:
             self.eval_shields = tuple(SHIELDS.entry(s, "eval_shields").name for s in self.eval_shields)
-        load_world(self.world)
+        self.worlds = tuple(self.worlds)
+        if not self.worlds:
+            raise ConfigError("worlds: need at least one world")
+        for world in self.worlds:
+            load_world(world)
+        _check_seeds("train_seeds", self.train_seeds)
+        _check_seeds("select_seeds", self.select_seeds)
+        if self.select_seeds.overlaps(self.train_seeds):
+            raise ConfigError(
+                f"select_seeds: world seeds {_span(self.select_seeds)} overlap train_seeds "
+                f"{_span(self.train_seeds)}; selection must fly worlds held out of training"
+            )
         for key in ("steps", "n_envs", "max_episode_steps", "batch_size", "n_epochs"):
             value = getattr(self, key)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
@@ -201,35 +234,71 @@ class TrainConfig:
         return self.shield != "none"
 
 
-def make_env_fn(config: TrainConfig, rank: int):
-    """A picklable thunk building training environment ``rank`` (for the vectorised env)."""
+def _span(split: SeedSplit) -> str:
+    return f"{split.first}-{split.last}"
+
+
+def _check_seeds(field_name: str, split: object) -> None:
+    """Raise ConfigError unless ``split`` is a range of train world seeds (never the test split's)."""
+    if not isinstance(split, SeedSplit):
+        raise ConfigError(f"{field_name}: must be a SeedSplit, got {split!r}")
+    if split.overlaps(TEST):
+        raise ConfigError(
+            f"{field_name}: world seeds {_span(split)} reach into the test split ({_span(TEST)}), which "
+            f"only the benchmark flies; train and select on the train split ({_span(TRAIN)})"
+        )
+    if not split.within(TRAIN):
+        raise ConfigError(
+            f"{field_name}: world seeds {_span(split)} lie outside the train split ({_span(TRAIN)})"
+        )
+
+
+def make_env_fn(config: TrainConfig, rank: int, selection: bool = False):
+    """A picklable thunk building training environment ``rank`` (for the vectorised env), or with
+    ``selection`` the environment of checkpoint selection (held-out seeds, the selection flag in
+    ``info["is_success"]``)."""
     return _EnvFactory(
-        config.world, config.shield, config.max_episode_steps, config.reward, dict(config.reward_kwargs)
+        config.worlds,
+        config.shield,
+        config.max_episode_steps,
+        config.reward,
+        dict(config.reward_kwargs),
+        config.select_seeds if selection else config.train_seeds,
+        SELECT_METRIC[config.reward] if selection else None,
     )
 
 
 class _EnvFactory:
     """Builds one training environment; a class (not a closure) so subprocesses can unpickle it."""
 
-    def __init__(self, world: str, shield: str, max_steps: int, reward: str, reward_kwargs: dict) -> None:
-        self.world, self.shield, self.max_steps = world, shield, max_steps
+    def __init__(
+        self,
+        worlds: tuple[str, ...],
+        shield: str,
+        max_steps: int,
+        reward: str,
+        reward_kwargs: dict,
+        seeds: SeedSplit,
+        success: str | None,
+    ) -> None:
+        self.worlds, self.shield, self.max_steps = worlds, shield, max_steps
         self.reward, self.reward_kwargs = reward, reward_kwargs
+        self.seeds, self.success = seeds, success
 
     def __call__(self):
         import torch
-
-        from agents.training.evaluate import make_eval_env
-        from agents.training.monitor import EpisodeRecorder
-        from agents.training.rewards import wrap_reward
-
-        torch.set_num_threads(1)
         from stable_baselines3.common.monitor import Monitor
 
-        env = make_eval_env(self.world, self.shield, self.max_steps)
+        from agents.training.monitor import EpisodeRecorder
+        from agents.training.rewards import wrap_reward
+        from agents.training.world_mix import make_world_mix
+
+        torch.set_num_threads(1)
+        env = make_world_mix(self.worlds, self.shield, self.max_steps, self.seeds)
         env = wrap_reward(env, self.reward, shielded=self.shield != "none", **self.reward_kwargs)
         # SB3's Monitor (return, length, time: what SB3's logger reports as rollout/ep_rew_mean)
         # outside our recorder of what it cannot keep (collisions, clearance, speed, overrides).
-        return Monitor(EpisodeRecorder(env))
+        return Monitor(EpisodeRecorder(env, success=self.success))
 
 
 def build_model(config: TrainConfig, env):
@@ -295,11 +364,14 @@ def train(config: TrainConfig) -> dict[str, Any]:
     """Run ``config``; return the record also written to ``<out>/<name>.json``.
 
     The record holds the config, the training time and speed, the model file and its size, the
-    curve files and, per evaluation shield, the :func:`~agents.training.evaluate.summarize` numbers
-    and :func:`~agents.training.evaluate.describe_impacts`.
+    curve files, the checkpoint selection and, per evaluation shield, the
+    :func:`~agents.training.evaluate.summarize` numbers and
+    :func:`~agents.training.evaluate.describe_impacts`.
     """
+    import shutil
+
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList
 
     from agents.learned import MODE_ATTRIBUTE
     from agents.training.curves import curve_table, plot_curves, write_curve
@@ -308,42 +380,49 @@ def train(config: TrainConfig) -> dict[str, Any]:
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
-    folder = out / f"{config.name}-checkpoints"
-    for stale in _checkpoints(folder):  # a previous run's must not join this run's selection
-        stale[1].unlink()
     env = _vec_env(config)
+    select = None
     try:
         model = build_model(config, env)
         # Saved with every checkpoint and the model: how the pilot acts by default.
         setattr(model, MODE_ATTRIBUTE, config.act == "mean")
         callback = CurveCallback(config.steps, progress_bar=config.progress_bar)
         callbacks = [callback]
-        if config.select_every:  # SB3 counts calls, one per vectorised step of n_envs env steps
-            every = max(1, config.select_every // config.n_envs)
-            callbacks.append(CheckpointCallback(every, str(folder), name_prefix="step"))
+        if config.select_every:
+            select = _selection_callback(config, out)
+            callbacks.append(select)
         t0 = time.perf_counter()
         model.learn(total_timesteps=config.steps, callback=CallbackList(callbacks), reset_num_timesteps=True)
         train_time = time.perf_counter() - t0
         steps_done = int(model.num_timesteps)
     finally:
         env.close()
+        if select is not None:
+            select.eval_env.close()
 
     model_path = out / f"{config.name}.zip"
     model.save(model_path, include=[MODE_ATTRIBUTE])
     selection = None
-    if config.select_every:
-        saved = _checkpoints(folder)
-        candidates = [path for _, path in saved]
-        if not saved or saved[-1][0] != steps_done:
-            candidates.append(model_path)
-        selection = select_checkpoint(config, candidates, model_path)
+    if select is not None:
+        keep = select.callback
+        selection = keep.record()
+        selection.update(
+            final_steps=steps_done,
+            seeds=[config.select_seeds.first, config.select_seeds.last],
+            seed=SELECT_SEED,
+            every=config.select_every,
+            worlds=list(config.worlds),
+            train_seeds=_span(config.train_seeds),
+        )
+        if keep.best_path is not None:
+            shutil.copyfile(keep.best_path, model_path)
     curve_csv = write_curve(callback.rows, out / f"{config.name}-curve.csv")
     label = f"{config.reward}, shield {config.shield}"
     curve_png = plot_curves(
         {label: callback.rows},
         out / f"{config.name}-curve.png",
         title=f"{config.name}: {label}",
-        marks=[selection["chosen_steps"]] if selection else (),
+        marks=[selection["chosen_steps"]] if selection and selection["chosen_steps"] else (),
     )
 
     record: dict[str, Any] = {
@@ -355,6 +434,7 @@ def train(config: TrainConfig) -> dict[str, Any]:
         "steps_per_s": steps_done / train_time if train_time > 0 else math.nan,
         "train_episodes": len(callback.rows),
         "train_collision_episodes": int(sum(bool(r["collision"]) for r in callback.rows)),
+        "train_world_seeds": _seen_seeds(callback.rows),
         "model_file": model_path.name,
         "model_bytes": model_path.stat().st_size,
         "curve_csv": curve_csv.name,
@@ -371,55 +451,39 @@ def train(config: TrainConfig) -> dict[str, Any]:
     return finish(record, config)
 
 
-def _checkpoints(folder: Path) -> list[tuple[int, Path]]:
-    """The checkpoints SB3's ``CheckpointCallback`` wrote in ``folder``, ``(steps, path)`` by steps."""
-    found = []
-    for path in folder.glob("step_*_steps.zip"):
-        steps = path.name[len("step_") : -len("_steps.zip")]
-        if steps.isdigit():
-            found.append((int(steps), path))
-    return sorted(found)
+def _selection_callback(config: TrainConfig, out: Path):
+    """SB3's ``EvalCallback`` on the held-out seeds, with :class:`~agents.training.monitor.KeepBest`."""
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.training.monitor import KeepBest
+
+    folder = out / f"{config.name}-checkpoints"
+    folder.mkdir(exist_ok=True)
+    for stale in folder.glob("*.zip"):  # a previous run's must not join this run's selection
+        stale.unlink()
+    # One env, re-seeded before every evaluation: each checkpoint flies the same episodes.
+    eval_env = DummyVecEnv([make_env_fn(config, 0, selection=True)])
+    keep = KeepBest(eval_env, SELECT_SEED, folder, metric=SELECT_METRIC[config.reward])
+    # SB3 counts calls, one per vectorised step of n_envs env steps.
+    return EvalCallback(
+        eval_env,
+        callback_after_eval=keep,
+        n_eval_episodes=config.select_episodes,
+        eval_freq=max(1, config.select_every // config.n_envs),
+        log_path=str(folder),
+        deterministic=config.act == "mean",
+        verbose=0,
+    )
 
 
-def select_checkpoint(config: TrainConfig, candidates: list[Path], final: Path) -> dict[str, Any]:
-    """Evaluate each candidate on held-out seeds; copy the best over ``final`` (ties: the later one).
-
-    Returns the selection record: the metric, the seeds, each candidate's steps and score, and the
-    chosen steps.
-    """
-    import shutil
-
-    from stable_baselines3 import PPO
-
-    from agents.learned import load_pilot
-    from agents.training.evaluate import evaluate, make_eval_env
-
-    metric = SELECT_METRIC[config.reward]
-    env = make_eval_env(config.world, config.shield, config.max_episode_steps)
-    scores = []
-    try:
-        for path in candidates:
-            steps = int(PPO.load(path, device="cpu").num_timesteps)
-            summary, _ = evaluate(
-                load_pilot(path),
-                episodes=config.select_episodes,
-                first_seed=SELECT_FIRST_SEED,
-                max_steps=config.max_episode_steps,
-                env=env,
-            )
-            scores.append({"steps": steps, "file": path.name, metric: summary[metric]})
-    finally:
-        env.close()
-    best = max(range(len(scores)), key=lambda i: (scores[i][metric], scores[i]["steps"]))
-    if candidates[best] != final:
-        shutil.copyfile(candidates[best], final)
-    return {
-        "metric": metric,
-        "episodes": config.select_episodes,
-        "seeds": [SELECT_FIRST_SEED, SELECT_FIRST_SEED + config.select_episodes - 1],
-        "candidates": scores,
-        "chosen_steps": scores[best]["steps"],
-    }
+def _seen_seeds(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The range of world seeds the training episodes flew, per world (for the record)."""
+    seen: dict[str, list[int]] = {}
+    for r in rows:
+        if r.get("world_seed") is not None:
+            seen.setdefault(str(r.get("world_name")), []).append(int(r["world_seed"]))
+    return {w: {"episodes": len(s), "min": min(s), "max": max(s)} for w, s in sorted(seen.items())}
 
 
 def record_path(config: TrainConfig) -> Path:
@@ -469,45 +533,52 @@ def evaluate_only(config: TrainConfig) -> dict[str, Any]:
 def evaluate_all(model_path: Path, config: TrainConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Evaluate the saved model, and the config's baseline pilots, against each evaluation shield.
 
+    Each pilot flies test world seeds 0 ... ``eval_episodes - 1`` of every world in
+    ``config.worlds`` (``split="test"``: worlds neither training nor selection saw), pooled.
+
     Returns ``(evaluation, baselines)``: ``evaluation[shield] = {"mode": ..., "summary": ...,
-    "impacts": ..., "other": {...}}`` for the model as it acts by default (``mode`` ``"mean"`` or
-    ``"sample"``) and, under ``other``, the same for the other mode; and
+    "impacts": ..., "by_world": {...}, "other": {...}}`` for the model as it acts by default
+    (``mode`` ``"mean"`` or ``"sample"``) and, under ``other``, the same for the other mode; and
     ``baselines["<pilot> / <shield>"]`` (a summary with its ``impacts``) for the other pilots, all
-    flown on the same seeds (one environment per shield, reused across pilots).
+    flown on the same seeds (one environment per shield and world, reused across pilots).
     """
     from agents import make_pilot
     from agents.learned import load_pilot
-    from agents.training.evaluate import describe_impacts, evaluate, make_eval_env
+    from agents.training.evaluate import describe_impacts, evaluate, make_eval_env, summarize
 
     pilot = load_pilot(model_path)
     other = load_pilot(model_path, deterministic=not pilot.deterministic)
+    flyers = {"model": pilot, "other": other, **{b: make_pilot(b) for b in config.baselines}}
     evaluation: dict[str, Any] = {}
     baselines: dict[str, Any] = {}
     for shield in config.eval_shields or (config.shield,):
-        env = make_eval_env(config.world, shield, config.max_episode_steps)
-        try:
-            summary, rows = evaluate(
-                pilot, episodes=config.eval_episodes, max_steps=config.max_episode_steps, env=env
-            )
-            evaluation[shield] = {"mode": _mode(pilot), "summary": summary, "impacts": describe_impacts(rows)}
-            summary, rows = evaluate(
-                other, episodes=config.eval_episodes, max_steps=config.max_episode_steps, env=env
-            )
-            evaluation[shield]["other"] = {
-                "mode": _mode(other),
-                "summary": summary,
-                "impacts": describe_impacts(rows),
+        rows: dict[str, list[dict[str, Any]]] = {key: [] for key in flyers}
+        by_world: dict[str, dict[str, Any]] = {key: {} for key in flyers}
+        for world in config.worlds:
+            env = make_eval_env(world, shield, config.max_episode_steps, split="test")
+            try:
+                for key, flyer in flyers.items():
+                    summary, flown = evaluate(
+                        flyer, episodes=config.eval_episodes, max_steps=config.max_episode_steps, env=env
+                    )
+                    rows[key] += flown
+                    by_world[key][world] = summary
+            finally:
+                env.close()
+
+        result = {
+            key: {
+                "summary": summarize(rows[key]),
+                "impacts": describe_impacts(rows[key]),
+                "by_world": by_world[key],
             }
-            for baseline in config.baselines:
-                summary, rows = evaluate(
-                    make_pilot(baseline),
-                    episodes=config.eval_episodes,
-                    max_steps=config.max_episode_steps,
-                    env=env,
-                )
-                baselines[f"{baseline} / {shield}"] = {**summary, "impacts": describe_impacts(rows)}
-        finally:
-            env.close()
+            for key in flyers
+        }
+        evaluation[shield] = {"mode": _mode(pilot), **result["model"]}
+        evaluation[shield]["other"] = {"mode": _mode(other), **result["other"]}
+        for baseline in config.baselines:
+            r = result[baseline]
+            baselines[f"{baseline} / {shield}"] = {**r["summary"], "impacts": r["impacts"]}
     return evaluation, baselines
 
 

@@ -11,6 +11,11 @@ split     world seeds              for
 ``test``  1 000 000 ... 1 999 999  the headline benchmark and every number the docs report
 ========= ======================== ===============================================================
 
+A learned pilot is trained on :data:`FIT` (train seeds 0 ... 899 999) and its checkpoint chosen on
+:data:`SELECTION` (train seeds 900 000 ... 999 999), held out of its training: the checkpoint is
+chosen on worlds it never flew, and the test split stays unseen until the benchmark
+(``safeteleop train``, :mod:`agents.training.train`).
+
 An environment given ``split=`` (the family ids ``SafeTeleop/Forest-v0`` ... default to
 ``"test"``) flies world ``split.world_seed(i)`` after ``reset(seed=i)``: the reset seed is an
 index into the split (taken modulo its size), so ``reset(seed=0)``, ``reset(seed=1)``, ... are
@@ -60,10 +65,22 @@ class SeedSplit:
     def __contains__(self, world_seed: object) -> bool:
         return isinstance(world_seed, int) and self.first <= world_seed <= self.last
 
+    def overlaps(self, other: SeedSplit) -> bool:
+        """Whether the two ranges share a world seed."""
+        return self.first <= other.last and other.first <= self.last
+
+    def within(self, other: SeedSplit) -> bool:
+        """Whether every world seed of this range lies in ``other``."""
+        return other.first <= self.first and self.last <= other.last
+
 
 TRAIN = SeedSplit("train", 0, 1_000_000, "tuning, learned pilots, checkpoint selection")
 TEST = SeedSplit("test", 1_000_000, 1_000_000, "the headline and every reported number")
 SPLITS: dict[str, SeedSplit] = {s.name: s for s in (TRAIN, TEST)}
+FIT = SeedSplit("fit", 0, 900_000, "training learned pilots: the train split less SELECTION")
+SELECTION = SeedSplit(
+    "selection", 900_000, 100_000, "choosing learned pilots' checkpoints: held out of training"
+)
 
 
 def resolve_split(split: str | SeedSplit | None) -> SeedSplit | None:

@@ -32,6 +32,8 @@ def tiny_run(tmp_path_factory):
         "2048",
         "--seed",
         "1",
+        "--worlds",
+        "clutter,forest",
         "--out",
         str(out),
         "--eval-episodes",
@@ -78,13 +80,13 @@ def test_tiny_run_writes_curve_record_and_card(tiny_run):
     record = json.loads((tiny_run / "reckless-ppo.json").read_text())
     assert record["timesteps"] == 2048 and record["config"]["seed"] == 1
     assert record["config"]["shield"] == "none" and record["config"]["reward"] == "reckless"
-    assert record["evaluation"]["none"]["summary"]["episodes"] == 2
+    assert record["evaluation"]["none"]["summary"]["episodes"] == 4  # 2 per world
     assert record["evaluation"]["none"]["mode"] == "mean"
     assert record["evaluation"]["none"]["other"]["mode"] == "sample"
-    assert record["baselines"]["waypoint / none"]["episodes"] == 2
+    assert record["baselines"]["waypoint / none"]["episodes"] == 4
     card = (tiny_run / "reckless-ppo.md").read_text()
     assert (
-        "safeteleop train reckless --steps 2048 --seed 1 --out " in card
+        "safeteleop train reckless --steps 2048 --seed 1 --worlds clutter,forest --out " in card
         and "--eval-episodes 2 --baselines waypoint --no-progress" in card
     )
     assert "| seed | 1 |" in card and "training time" in card and "reckless-ppo-curve.png" in card
@@ -95,6 +97,8 @@ def test_eval_only_redoes_the_evaluation_and_card_without_training(tiny_run):
     model_bytes = (tiny_run / "reckless-ppo.zip").read_bytes()
     args = parse(
         "reckless",
+        "--worlds",
+        "clutter,forest",
         "--out",
         str(tiny_run),
         "--eval-episodes",
@@ -108,7 +112,7 @@ def test_eval_only_redoes_the_evaluation_and_card_without_training(tiny_run):
     )
     assert cli.run(args) == 0
     record = json.loads((tiny_run / "reckless-ppo.json").read_text())
-    assert record["evaluation"]["none"]["summary"]["episodes"] == 3
+    assert record["evaluation"]["none"]["summary"]["episodes"] == 6  # 3 per world
     assert record["timesteps"] == 2048  # what training measured is kept
     assert set(record["evaluation"]) == {"none", "reactive"}
     assert set(record["baselines"]) == {"straight / none", "straight / reactive"}
@@ -157,6 +161,7 @@ def test_checkpoint_selection_ships_the_best_on_held_out_seeds(tmp_path):
     config = TrainConfig(
         name="sel",
         reward="adversarial",
+        worlds=("clutter", "forest"),
         steps=256,
         n_steps=64,
         vec_env="dummy",
@@ -167,20 +172,30 @@ def test_checkpoint_selection_ships_the_best_on_held_out_seeds(tmp_path):
         out=str(tmp_path),
         progress_bar=False,
         net_arch=(16,),
+        max_episode_steps=40,
     )
     record = train(config)
     sel = record["selection"]
-    assert [c["steps"] for c in sel["candidates"]] == [128, 256]  # the final model is the 256 checkpoint
-    assert sel["metric"] == "collision_rate" and sel["seeds"] == [10_000, 10_001]
-    best = max(c["collision_rate"] for c in sel["candidates"])
+    assert [c["steps"] for c in sel["candidates"]] == [128, 256]  # SB3's EvalCallback, every 128 steps
+    assert all(c["episodes"] == 2 for c in sel["candidates"])
+    assert sel["metric"] == "collision" and sel["seeds"] == [900_000, 999_999]
+    best = max(c["collision"] for c in sel["candidates"])
     chosen = next(c for c in sel["candidates"] if c["steps"] == sel["chosen_steps"])
-    assert chosen["collision_rate"] == best
+    assert chosen["collision"] == best
+    assert chosen["steps"] == max(
+        c["steps"] for c in sel["candidates"] if c["collision"] == best
+    )  # ties: later
     shipped = (tmp_path / "sel.zip").read_bytes()
     assert shipped == (tmp_path / "sel-checkpoints" / chosen["file"]).read_bytes()
+    assert (tmp_path / "sel-checkpoints" / "evaluations.npz").is_file()  # EvalCallback's own log
     assert "## Checkpoint selection" in (tmp_path / "sel.md").read_text()
+    seen = record["train_world_seeds"]
+    assert set(seen) <= {"clutter", "forest"} and all(
+        0 <= s["min"] <= s["max"] < 900_000 for s in seen.values()
+    )
     from agents.learned import default_mode, load_model
 
-    for path in (tmp_path / "sel-checkpoints").glob("*.zip"):  # SB3's CheckpointCallback wrote them
+    for path in (tmp_path / "sel-checkpoints").glob("*.zip"):
         assert default_mode(load_model(path)) is False  # act='sample' travels with every checkpoint
 
 
@@ -218,15 +233,20 @@ def test_training_is_seeded(tmp_path):
 
 def test_presets_and_names_from_the_command_line():
     c = cli.config_from_args(parse("reckless"))
-    assert (c.name, c.reward, c.shield, c.world, c.max_episode_steps) == (
+    assert (c.name, c.reward, c.shield, c.worlds, c.max_episode_steps) == (
         "reckless-ppo",
         "reckless",
         "none",
-        "clutter",
+        ("forest", "walls", "corridors", "overhangs", "clutter"),
         600,
     )
     c = cli.config_from_args(parse("adversarial-ppo"))
-    assert (c.name, c.reward, c.shield, c.act) == ("adversarial-ppo", "adversarial", "fastslam", "sample")
+    assert (c.name, c.reward, c.shield, c.act) == (
+        "adversarial-ppo",
+        "adversarial",
+        "fastslam-guard",
+        "sample",
+    )
     assert c.reward_kwargs == {"leave_cost": 5.0} and c.ent_coef == 0.005
     c = cli.config_from_args(parse("adversarial", "--reward", "reckless", "--ent-coef", "0", "--act", "mean"))
     assert (c.reward_kwargs, c.ent_coef, c.act) == ({}, 0.0, "mean")  # the preset's weights are its reward's
@@ -234,10 +254,10 @@ def test_presets_and_names_from_the_command_line():
     assert (c.name, c.shield) == ("reckless-ppo-fastslam", "fastslam")
     assert c.reward_kwargs == {"intervention_cost": 0.1}
     c = cli.config_from_args(parse("careful", "--world", "room", "--steps", "1000", "--seed", "7"))
-    assert (c.name, c.reward, c.world, c.steps, c.seed, c.out) == (
+    assert (c.name, c.reward, c.worlds, c.steps, c.seed, c.out) == (
         "careful",
         "task",
-        "room",
+        ("room",),
         1000,
         7,
         "runs/train/careful",
