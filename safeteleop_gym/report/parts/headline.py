@@ -265,7 +265,11 @@ def _shares(s: Mapping[str, Any]) -> str:
 
 def families_table(results: Results) -> str:
     """Collision % [Wilson 95 %] per shield (rows) and family (columns), every pilot pooled."""
-    v = results["headline"]["values"]
+    return family_table(results["headline"]["values"])
+
+
+def family_table(v: Mapping[str, Any]) -> str:
+    """The shield x family table of a benchmark's values (:func:`pivot` by world under ``families``)."""
     worlds = v["matrix"]["world"]
     first = next(iter(v["families"].values()))
     header = ["shield", *(f"{w} (n={first[w]['n']})" for w in worlds), f"all (n={first['all']['n']})"]
@@ -287,7 +291,11 @@ def pilots_table(results: Results) -> str:
 
 def pooled_table(results: Results) -> str:
     """Per shield over every family and pilot: collision, goal, speed, time to goal, interventions."""
-    v = results["headline"]["values"]
+    return shield_table(results["headline"]["values"])
+
+
+def shield_table(v: Mapping[str, Any]) -> str:
+    """The per-shield table of a benchmark's values (:func:`pooled` under ``pooled``)."""
     rows = [
         [
             name,
