@@ -84,17 +84,17 @@ def impact_table(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
         return ", ".join(f"{k} {v}" for k, v in (d or {}).items()) or "-"
 
     lines = [
-        "| pilot / shield | collisions | what was hit | speed at impact m/s | vertical m/s | height m | "
-        "angle to nearest sonar axis deg | shield level the step before | map cell ahead the step before | "
-        "most severe level in the last 1 s | mean time s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| pilot / shield | collisions | where | what was hit | speed at impact m/s | vertical m/s | "
+        "height m | angle to nearest sonar axis deg | shield level the step before | "
+        "map cell ahead the step before | most severe level in the last 1 s | mean time s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, m in rows.items():
         if not m or not m.get("collisions"):
-            lines.append(f"| {label} | 0 | | | | | | | | | |")
+            lines.append(f"| {label} | 0 | | | | | | | | | | |")
             continue
         lines.append(
-            f"| {label} | {m['collisions']} | {counts(m.get('obstacle'))} | "
+            f"| {label} | {m['collisions']} | {counts(m.get('world'))} | {counts(m.get('obstacle'))} | "
             f"{_num(m['mean_impact_speed_mps'])} | "
             f"{_num(m['mean_abs_vz_mps'])} | {_num(m.get('mean_altitude_m'))} | "
             f"{_num(m['mean_sonar_offset_deg'], '.0f')} | {counts(m['level_before_impact'])} | "
@@ -227,6 +227,10 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
         for label, summary in (record.get("baselines") or {}).items():
             rows[label], impacts[label] = summary, summary.get("impacts")
         lines += eval_table(rows)
+        for shield, e in evaluation.items():
+            if len(e.get("by_world") or {}) > 1:
+                lines += ["", f"Per world, **{name}** / {shield}:", ""]
+                lines += eval_table({world: s for world, s in e["by_world"].items()})
         lines += [
             "",
             "### How the collisions happened",

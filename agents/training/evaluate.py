@@ -275,6 +275,7 @@ def describe_impacts(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "mean_abs_vz_mps": float(np.mean([abs(r["impact_vz_mps"]) for r in hits])),
         "mean_sonar_offset_deg": float(np.nanmean(offsets)) if np.any(np.isfinite(offsets)) else math.nan,
         "obstacle": counts("impact_obstacle"),
+        "world": counts("world") if all("world" in r for r in hits) else {},
         "mean_altitude_m": float(np.nanmean([r["impact_altitude_m"] for r in hits])),
         "level_before_impact": counts("impact_level"),
         "cell_before_impact": counts("impact_cell"),

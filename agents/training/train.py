@@ -561,7 +561,7 @@ def evaluate_all(model_path: Path, config: TrainConfig) -> tuple[dict[str, Any],
                     summary, flown = evaluate(
                         flyer, episodes=config.eval_episodes, max_steps=config.max_episode_steps, env=env
                     )
-                    rows[key] += flown
+                    rows[key] += [{**r, "world": world} for r in flown]
                     by_world[key][world] = summary
             finally:
                 env.close()
