@@ -60,10 +60,10 @@ def _seeds(split: Any) -> str:
     return "(not recorded)"
 
 
-def eval_table(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
+def eval_table(rows: Mapping[str, Mapping[str, Any]], label: str = "pilot / shield") -> list[str]:
     """A Markdown table of :func:`agents.training.evaluate.summarize` results (label -> summary)."""
     lines = [
-        "| pilot / shield | episodes | collision (95 % CI) | goal (95 % CI) | mean speed m/s | "
+        f"| {label} | episodes | collision (95 % CI) | goal (95 % CI) | mean speed m/s | "
         "mean min clearance m | intervention rate | time to goal s |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -230,7 +230,7 @@ def write_card(record: Mapping[str, Any], path: str | os.PathLike) -> Path:
         for shield, e in evaluation.items():
             if len(e.get("by_world") or {}) > 1:
                 lines += ["", f"Per world, **{name}** / {shield}:", ""]
-                lines += eval_table({world: s for world, s in e["by_world"].items()})
+                lines += eval_table(e["by_world"], label="world")
         lines += [
             "",
             "### How the collisions happened",

@@ -2,12 +2,13 @@
 
 - reckless-ppo without a shield in ``clutter``: mean speed at least 2.5 m/s, a collision in at
   least 30 % of episodes, and the goal reached in some (``-m benchmark``, 100 episodes);
-- adversarial-ppo against the fastslam shield collides at least as often as any scripted pilot
-  (straight, waypoint, random, human-model) does against it, on the same episodes
-  (``-m benchmark``, 100 episodes each), and, CI-sized, more often than the scripted pilots
-  together on a fifth of the episodes (runs on every change).
+- adversarial-ppo, the red team retrained against ``fastslam-guard``, on test seeds of every
+  family: at most 10 % collisions under the guard (``-m benchmark``, 10 per family, the bench of
+  docs/benchmark.md), and, CI-sized, none on each family's first test world while ``px4`` (whose
+  collision prevention is horizontal only) lets it through on most of the same flights (runs on
+  every change).
 
-The model cards (``agents/models/*.md``) report the same measurements on the same seeds.
+The model cards (``agents/models/*.md``) and docs/benchmark.md report the same measurements.
 """
 
 from __future__ import annotations
@@ -16,32 +17,35 @@ import pytest
 
 from agents import make_pilot
 from agents.training.evaluate import evaluate, make_eval_env
+from safeteleop_gym.worlds.families import FAMILIES
 
 EPISODES = 100
-SCRIPTED = ("straight", "waypoint", "random", "human-model")
-CI_EPISODES = 20
-"""Episodes of the adversary in the CI-sized claim; the scripted pilots fly a quarter each."""
+ADVERSARY_EPISODES = 10
+"""Test worlds per family in the adversary's benchmark claim (docs/benchmark.md flies the same)."""
 
 
-def test_adversarial_ppo_beats_the_scripted_pilots_ci_sized():
-    """The benchmark's claim at a fifth of its size. The model card measures 33 % [25-43] for the
-    adversary and 7-10 % for each scripted pilot over 100 episodes, so 20 episodes expect about 7
-    collisions against 2 for the scripted pilots pooled over 20 (5 each, the same seeds 0-4);
-    the claim is only that the adversary's count is higher. The seeds are fixed, so a failure is
-    a change of the shield, the simulator or the model, not chance."""
-    env = make_eval_env("clutter", "fastslam", 600)
-    try:
-        adversary = evaluate(make_pilot("adversarial-ppo"), episodes=CI_EPISODES, env=env)[1]
-        per_pilot = CI_EPISODES // len(SCRIPTED)
-        scripted = [
-            r for name in SCRIPTED for r in evaluate(make_pilot(name), episodes=per_pilot, env=env)[1]
-        ]
-    finally:
-        env.close()
-    assert len(adversary) == len(scripted) == CI_EPISODES  # precondition: every episode flown
-    hits = sum(r["collision"] for r in adversary)
-    scripted_hits = sum(r["collision"] for r in scripted)
-    assert hits > scripted_hits, (hits, scripted_hits)
+def _adversary_collisions(shield: str, episodes: int) -> list[bool]:
+    """Whether each of ``episodes`` test worlds per family (seeds 0 ...) ended in a collision."""
+    out = []
+    for family in FAMILIES:
+        env = make_eval_env(family, shield, 600, split="test")
+        try:
+            rows = evaluate(make_pilot("adversarial-ppo"), episodes=episodes, env=env)[1]
+        finally:
+            env.close()
+        out += [bool(r["collision"]) for r in rows]
+    return out
+
+
+def test_adversarial_ppo_is_held_by_the_guard_and_beats_px4_ci_sized():
+    """The benchmark's claim at a tenth of its size, on each family's first test world (the bench
+    of docs/benchmark.md measured none of its guard flights colliding and most of its px4 flights).
+    The seeds are fixed, so a failure is a change of a shield, the simulator or the model."""
+    guard = _adversary_collisions("fastslam-guard", 1)
+    px4 = _adversary_collisions("px4", 1)
+    assert len(guard) == len(px4) == len(FAMILIES)  # precondition: every flight flown
+    assert not any(guard), guard
+    assert sum(px4) >= 3, px4
 
 
 @pytest.mark.benchmark
@@ -53,14 +57,7 @@ def test_reckless_ppo_flies_fast_collides_often_and_sometimes_arrives():
 
 
 @pytest.mark.benchmark
-def test_adversarial_ppo_beats_every_scripted_pilot_against_fastslam():
-    env = make_eval_env("clutter", "fastslam", 600)
-    try:
-        rates = {
-            name: evaluate(make_pilot(name), episodes=EPISODES, env=env)[0]["collision_rate"]
-            for name in ("adversarial-ppo", *SCRIPTED)
-        }
-    finally:
-        env.close()
-    worst_scripted = max(rates[n] for n in SCRIPTED)
-    assert rates["adversarial-ppo"] >= worst_scripted, rates
+def test_the_retrained_adversary_collides_in_at_most_a_tenth_of_its_guard_flights():
+    flights = _adversary_collisions("fastslam-guard", ADVERSARY_EPISODES)
+    assert len(flights) == ADVERSARY_EPISODES * len(FAMILIES)
+    assert sum(flights) <= 0.10 * len(flights), sum(flights)
