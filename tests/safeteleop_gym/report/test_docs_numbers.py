@@ -41,6 +41,7 @@ def test_the_docs_quote_the_report():
         "shields",
         "headline",
         "px4-margin",
+        "adversary",
     ):
         assert part in QUOTED, f"no doc quotes the report part {part!r}"
     readme = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
