@@ -36,7 +36,7 @@ from gymnasium.vector.utils import batch_space
 
 from safeteleop_gym.envs.step_record import StepRecord, merge_others
 from safeteleop_gym.errors import ActionError, ConfigError
-from safeteleop_gym.validation import show
+from safeteleop_gym.validation import in_range, show
 
 INFO_MODES = ("numeric", "full")
 SPIN = 0.002  # s a waiting process polls before it blocks (a step is ~1-2 ms; see docs/performance.md)
@@ -241,8 +241,7 @@ class QuadrotorVectorEnv(VectorEnv):
             raise ConfigError(f"workers: must be an integer in 1..num_envs={num_envs}, got {show(workers)}")
         if info not in INFO_MODES:
             raise ConfigError(f"info: must be one of {', '.join(INFO_MODES)}, got {show(info)}")
-        if isinstance(spin, bool) or not isinstance(spin, (int, float)) or not 0.0 <= spin <= 1.0:
-            raise ConfigError(f"spin: must be seconds in 0..1, got {show(spin)}")
+        spin = in_range("spin", spin, 0.0, 1.0)
         if env_kwargs.get("record") is not None:
             raise ConfigError(
                 "record: one flight log cannot hold several envs; record single envs, or use "
@@ -261,7 +260,7 @@ class QuadrotorVectorEnv(VectorEnv):
         self.num_envs = num_envs
         self.workers = workers
         self.info_mode = info
-        self.spin = float(spin)
+        self.spin = spin
         self.render_mode = env_kwargs.get("render_mode")
         self._env_kwargs = dict(env_kwargs)
         groups = _split(num_envs, workers)
