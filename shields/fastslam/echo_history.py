@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from safeteleop_gym.sensor_frame import SonarStatus
+from shields.fastslam import _echo_kernels
 
 HISTORY = 32
 """Readings kept per sonar (1.6 s at 20 Hz): the anchor is the newest of them ``baseline`` m away."""
@@ -62,7 +63,6 @@ class EchoHistory:
         self._dirs = np.zeros((n, HISTORY, int(n_rays), 3))
         self._range = np.zeros((n, HISTORY))
         self._count = np.zeros(n, dtype=np.int64)
-        self._back = np.arange(HISTORY)
         self.refuted = np.zeros((n, int(n_rays)), dtype=np.bool_)
         """Per sonar and ray, whether the ray may not take this reading's echo (last :meth:`update`)."""
 
@@ -79,32 +79,77 @@ class EchoHistory:
         (a sonar slower than the frames holds its last reading), added to the tolerance.
         """
         z = np.asarray(sonar_range, dtype=np.float64)
-        valid = (np.asarray(sonar_status) == SonarStatus.VALID) & np.isfinite(z)
         tolerance = self.tolerance + np.broadcast_to(np.asarray(age, dtype=np.float64), z.shape)
-        self.refuted[:] = False
-        # The anchor of each sonar: its newest recorded echo a baseline or more from here.
-        order = (self._count[:, None] - 1 - self._back) % HISTORY  # (S, H) slots, newest first
-        gap = np.take_along_axis(np.linalg.norm(self._origin - origins[:, None, :], axis=2), order, 1)
-        far = (gap >= self.baseline) & (self._back < self._count[:, None])
-        judged = np.flatnonzero(valid & far.any(axis=1))
-        if len(judged):
-            j = order[judged, np.argmax(far[judged], axis=1)]
-            # Each ray's point at the anchor's echo, seen from here.
-            w = self._origin[judged, j, None, :] + self._range[judged, j, None, None] * self._dirs[judged, j]
-            w -= origins[judged, None, :]
-            dist = np.sqrt(np.einsum("srk,srk->sr", w, w))
-            axis = dirs_w[judged, 0]
-            inside = np.einsum("srk,sk->sr", w, axis) >= self._cos_half[judged, None] * dist
-            inside &= dist < self._max_range[judged, None]
-            zs, tol = z[judged, None], tolerance[judged, None]
-            refuted = (inside & (zs > dist + tol)).any(axis=1)
-            # The echo comes from a ray whose earlier point this reading puts where it was; a ray
-            # whose point has left the cone is not judged, and does not take it.
-            self.refuted[judged[refuted]] = ~(inside & (np.abs(zs - dist) <= tol))[refuted]
-        new = np.flatnonzero(valid)
-        slot = self._count[new] % HISTORY
-        self._origin[new, slot] = origins[new]
-        self._dirs[new, slot] = dirs_w[new]
-        self._range[new, slot] = z[new]
-        self._count[new] += 1
+        _echo_kernels.judge_and_record(
+            z,
+            np.asarray(sonar_status),
+            np.ascontiguousarray(origins, dtype=np.float64),
+            np.ascontiguousarray(dirs_w, dtype=np.float64),
+            tolerance,
+            self._origin,
+            self._dirs,
+            self._range,
+            self._count,
+            self._cos_half,
+            self._max_range,
+            self.baseline,
+            self.refuted,
+        )
         return self.refuted
+
+
+def judge_and_record_reference(
+    z,
+    status,
+    origins,
+    dirs_w,
+    tolerance,
+    hist_origin,
+    hist_dirs,
+    hist_range,
+    count,
+    cos_half,
+    max_range,
+    baseline,
+    refuted,
+) -> None:
+    """Plain-numpy twin of :func:`._echo_kernels.judge_and_record` (in place).
+
+    Per sonar with a valid echo ``z``: the anchor is the newest recorded echo whose origin lies
+    ``baseline`` m or more from ``origins``; each ray ``k``'s point at the anchor's echo,
+    ``w_k = o_j + z_j d_jk - o``, is *inside* the cone when ``axis . w_k >= cos_half |w_k|`` and
+    ``|w_k| < max_range``; when some inside ray has ``z > |w_k| + tolerance``, ``refuted`` marks
+    every ray not inside with ``| z - |w_k| | <= tolerance``. Then the reading is recorded in the
+    ring of :data:`HISTORY` slots (``count`` readings so far).
+    """
+    z = np.asarray(z, dtype=np.float64)
+    valid = (np.asarray(status) == SonarStatus.VALID) & np.isfinite(z)
+    refuted[:] = False
+    back = np.arange(HISTORY)
+    # The anchor of each sonar: its newest recorded echo a baseline or more from here.
+    order = (count[:, None] - 1 - back) % HISTORY  # (S, H) slots, newest first
+    gap = np.take_along_axis(np.linalg.norm(hist_origin - origins[:, None, :], axis=2), order, 1)
+    far = (gap >= baseline) & (back < count[:, None])
+    judged = np.flatnonzero(valid & far.any(axis=1))
+    if len(judged):
+        j = order[judged, np.argmax(far[judged], axis=1)]
+        # Each ray's point at the anchor's echo, seen from here.
+        w = hist_origin[judged, j, None, :] + hist_range[judged, j, None, None] * hist_dirs[judged, j]
+        w -= origins[judged, None, :]
+        w0, w1, w2 = w[..., 0], w[..., 1], w[..., 2]
+        dist = np.sqrt((w0 * w0 + w2 * w2) + w1 * w1)
+        axis = dirs_w[judged, 0]
+        dot = (w0 * axis[:, None, 0] + w2 * axis[:, None, 2]) + w1 * axis[:, None, 1]
+        inside = dot >= cos_half[judged, None] * dist
+        inside &= dist < max_range[judged, None]
+        zs, tol = z[judged, None], tolerance[judged, None]
+        refuted_any = (inside & (zs > dist + tol)).any(axis=1)
+        # The echo comes from a ray whose earlier point this reading puts where it was; a ray
+        # whose point has left the cone is not judged, and does not take it.
+        refuted[judged[refuted_any]] = ~(inside & (np.abs(zs - dist) <= tol))[refuted_any]
+    new = np.flatnonzero(valid)
+    slot = count[new] % HISTORY
+    hist_origin[new, slot] = origins[new]
+    hist_dirs[new, slot] = dirs_w[new]
+    hist_range[new, slot] = z[new]
+    count[new] += 1

@@ -1,5 +1,6 @@
 """Echo attribution across two poses (``echo_consistency``): a wall flown along marks no cell in
-front of it; a wall met head-on is attributed as the paper attributes it."""
+front of it; a wall met head-on is attributed as the paper attributes it; the kernel equals its
+numpy twin."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ import numpy as np
 import pytest
 from test_fastslam_sim import AXES, BoxWorld, make_layout, sense
 
-from shields.fastslam import FastSLAM
+from shields.fastslam import FastSLAM, _echo_kernels
 from shields.fastslam.cone import layout_rays
-from shields.fastslam.echo_history import EchoHistory
+from shields.fastslam.echo_history import HISTORY, EchoHistory, judge_and_record_reference
 
 # A wall whose face is y = 1.2 beside a path along +x at y = 0, height 1.5 m.
 WALL_ALONG = BoxWorld([((-5.0, 1.2, 0.0), (30.0, 1.4, 4.0))], floor_z=0.0)
@@ -86,3 +87,74 @@ def test_a_wall_flown_along_leaves_no_occupied_cell_in_front_of_it(consistency):
         assert front.sum() >= 3  # failing first: the paper's attribution puts echoes in front of it
     else:
         assert front.sum() == 0, centres[front]
+
+
+def _twin_state(hist):
+    return [hist._origin.copy(), hist._dirs.copy(), hist._range.copy(), hist._count.copy()]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_kernel_equals_reference_on_a_noisy_weaving_flight(seed):
+    """Verdicts and the recorded history of :func:`_echo_kernels.judge_and_record` equal the numpy
+    twin's frame by frame, along and toward walls, with range noise, dropouts and age."""
+    layout = make_layout(AXES, fov_deg=30.0, max_range=5.0)
+    rays = layout_rays(layout, 2)
+    world = BoxWorld(WALL_ALONG.boxes + WALL_AHEAD.boxes, floor_z=0.0)
+    hist = _history(layout, rays)
+    twin = _twin_state(hist)
+    refuted = np.zeros_like(hist.refuted)
+    rng = np.random.default_rng(seed)
+    judged = 0
+    for i in range(3 * HISTORY):  # more frames than the ring holds: its slots wrap
+        t = 0.05 * i
+        pos = np.array([0.08 * i, 0.4 * math.sin(0.3 * i), 1.5 + 0.1 * math.sin(0.2 * i)])
+        yaw = YAW * math.cos(0.15 * i)
+        frame = sense(world, layout, pos, (0.0, 0.0, yaw), rays=rays, noise=0.02, rng=rng, t=t)
+        status = frame.sonar_status.copy()
+        status[rng.random(layout.n) < 0.1] = 2  # dropouts: INVALID readings are neither judged nor kept
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        r = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        origins, dirs = pos + layout.positions @ r.T, rays @ r.T
+        age = rng.uniform(0.0, 0.05, layout.n) if i % 2 else 0.01
+        got = hist.update(frame.sonar_range, status, origins, dirs, age).copy()
+        tolerance = hist.tolerance + np.broadcast_to(np.asarray(age, dtype=np.float64), layout.n)
+        judge_and_record_reference(
+            frame.sonar_range, status, origins, dirs, tolerance, *twin,
+            hist._cos_half, hist._max_range, hist.baseline, refuted,
+        )  # fmt: skip
+        np.testing.assert_array_equal(got, refuted)
+        for a, b in zip(_twin_state(hist), twin, strict=True):
+            np.testing.assert_array_equal(a, b)
+        judged += int(refuted.any())
+    assert judged >= 5  # the flight does refute rays: the verdicts compared are not all False
+
+
+def test_kernel_equals_reference_on_random_histories():
+    """Random rings (origins a baseline apart or not, ranges, rays) judged by both: same verdicts."""
+    rng = np.random.default_rng(7)
+    n_sonars, n_rays = 4, 7
+    disagreements = refutations = 0
+    for _ in range(200):
+        count = rng.integers(0, 2 * HISTORY, n_sonars)
+        hist_origin = rng.uniform(-1.0, 1.0, (n_sonars, HISTORY, 3))
+        hist_dirs = rng.normal(size=(n_sonars, HISTORY, n_rays, 3))
+        hist_dirs /= np.linalg.norm(hist_dirs, axis=3, keepdims=True)
+        hist_range = rng.uniform(0.2, 4.0, (n_sonars, HISTORY))
+        origins = rng.uniform(-1.0, 1.0, (n_sonars, 3))
+        dirs = hist_dirs[:, 0] + rng.normal(scale=0.2, size=(n_sonars, n_rays, 3))
+        z = rng.uniform(0.1, 5.0, n_sonars)
+        z[rng.random(n_sonars) < 0.1] = np.nan
+        status = rng.choice(np.int8([0, 0, 0, 1, 2]), n_sonars)
+        tolerance = rng.uniform(0.05, 0.6, n_sonars)
+        cos_half, max_range = np.cos(rng.uniform(0.2, 0.8, n_sonars)), rng.uniform(3.0, 5.0, n_sonars)
+        out = []
+        for fn in (_echo_kernels.judge_and_record, judge_and_record_reference):
+            state = [hist_origin.copy(), hist_dirs.copy(), hist_range.copy(), count.copy()]
+            refuted = np.zeros((n_sonars, n_rays), dtype=np.bool_)
+            fn(z, status, origins, dirs, tolerance, *state, cos_half, max_range, 0.5, refuted)
+            out.append([refuted, *state])
+        for a, b in zip(*out, strict=True):
+            disagreements += int(not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"))
+        refutations += int(out[1][0].any())
+    assert disagreements == 0
+    assert refutations >= 20
