@@ -146,16 +146,13 @@ class ObstacleMemory:
 
     def carve(self, map_origin, resolution: float, position, radius: float) -> None:
         """Mark the cells the hull (a ball of ``radius`` m about ``position``, map frame) overlaps."""
-        p = np.asarray(position, dtype=np.float64) - np.asarray(map_origin, dtype=np.float64)
-        lo = np.maximum(np.floor((p - radius) / resolution).astype(np.int64), 0)
-        hi = np.minimum(np.floor((p + radius) / resolution).astype(np.int64) + 1, self.carved.shape)
-        if np.any(lo >= hi):
-            return
-        axes = [np.arange(a, b) for a, b in zip(lo, hi, strict=True)]
-        idx = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        near = np.clip(p, idx * resolution, (idx + 1) * resolution) - p
-        idx = idx[np.einsum("ij,ij->i", near, near) < radius * radius]
-        self.carved[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+        _memory_kernels.carve(
+            self.carved,
+            np.asarray(position, dtype=np.float64),
+            np.asarray(map_origin, dtype=np.float64),
+            float(resolution),
+            float(radius),
+        )
 
     def apply(self, grid: OccupancyGrid, map_origin, frame: SensorFrame, position) -> OccupancyGrid:
         """Update from the window ``grid`` (part of the map whose cell (0, 0, 0) has its min corner at
@@ -218,3 +215,20 @@ def apply_reference(
     last[cells][keep] = t
     window[keep] = OCCUPIED
     return cleared
+
+
+def carve_reference(carved, position, map_origin, resolution: float, radius: float) -> None:
+    """Plain-numpy twin of :func:`shields._memory_kernels.carve` (in place): every cell of ``carved``
+    (the whole map, cell (0, 0, 0) with its min corner at ``map_origin``) whose box lies nearer than
+    ``radius`` to ``position`` (the nearest point of the box, squared distance ``< radius**2``)."""
+    p = np.asarray(position, dtype=np.float64) - np.asarray(map_origin, dtype=np.float64)
+    lo = np.maximum(np.floor((p - radius) / resolution).astype(np.int64), 0)
+    hi = np.minimum(np.floor((p + radius) / resolution).astype(np.int64) + 1, carved.shape)
+    if np.any(lo >= hi):
+        return
+    axes = [np.arange(a, b) for a, b in zip(lo, hi, strict=True)]
+    idx = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    near = np.clip(p, idx * resolution, (idx + 1) * resolution) - p
+    near2 = near * near
+    idx = idx[(near2[:, 0] + near2[:, 2]) + near2[:, 1] < radius * radius]
+    carved[idx[:, 0], idx[:, 1], idx[:, 2]] = True

@@ -13,7 +13,7 @@ from safeteleop_gym.sensor_frame import SensorFrame, SonarStatus
 from safeteleop_gym.sensors.presets import load_sensors
 from shields import _memory_kernels
 from shields.fastslam import FREE, OCCUPIED, UNKNOWN
-from shields.obstacle_memory import ObstacleMemory, apply_reference
+from shields.obstacle_memory import ObstacleMemory, apply_reference, carve_reference
 
 LAYOUT = load_sensors("paper-sim")[0]
 RES = 0.5
@@ -106,6 +106,28 @@ def test_kernel_equals_reference(seed):
     np.testing.assert_array_equal(k1, k2)
     np.testing.assert_array_equal(l1, l2)
     np.testing.assert_array_equal(d1, d2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_carve_kernel_equals_reference(seed):
+    """Balls anywhere (partly or wholly off the map) and on cell faces and corners (the ties of
+    ``< radius**2``): the kernel marks exactly the twin's cells."""
+    rng = np.random.default_rng(seed)
+    marked = 0
+    for i in range(300):
+        res = float(rng.choice([0.25, 0.5, 1.0]))
+        origin = rng.uniform(-3.0, 0.0, 3)
+        if i % 2:
+            position = origin + rng.integers(-2, 14, 3) * res + rng.choice([0.0, 0.5 * res], 3)
+            radius = float(rng.choice([0.38, 0.5 * res, res, math.sqrt(2) * 0.5 * res]))
+        else:
+            position, radius = rng.uniform(-4.0, 4.0, 3), float(rng.uniform(0.05, 1.5))
+        got, want = np.zeros((12, 10, 6), dtype=bool), np.zeros((12, 10, 6), dtype=bool)
+        _memory_kernels.carve(got, position, origin, res, radius)
+        carve_reference(want, position, origin, res, radius)
+        np.testing.assert_array_equal(got, want)
+        marked += int(want.any())
+    assert marked >= 50  # the balls do reach the map: the marks compared are not all empty
 
 
 def test_the_hull_carves_free_space_an_echo_can_refill():
