@@ -132,17 +132,19 @@ class ObstacleMemory:
 
     def _look(self, frame: SensorFrame, position: np.ndarray):
         """Sonar origins, boresights and free ranges of the readings that see past something."""
-        if not np.all(np.isfinite(frame.attitude)):
+        # Checked on Python floats: a numpy reduction per check costs more than the rest here.
+        attitude = frame.attitude.tolist()
+        if not all(map(math.isfinite, attitude)):
             return None
-        r = rotation(*frame.attitude.tolist())
         st = frame.sonar_status
         z = np.where(st == SonarStatus.NO_ECHO, self._max_range, frame.sonar_range)
-        use = ((st == SonarStatus.VALID) | (st == SonarStatus.NO_ECHO)) & np.isfinite(z)
+        use = (st != SonarStatus.INVALID) & np.isfinite(z)  # VALID or NO_ECHO, with a range
         if not use.any():
             return None
-        origins = position + self._offs[use] @ r.T
+        r_t = rotation(*attitude).T
+        origins = position + self._offs[use] @ r_t
         free_to = np.minimum(z[use] - self.echo_margin, self.detection_range)
-        return origins, self._dirs[use] @ r.T, free_to, self._cos_half[use]
+        return origins, self._dirs[use] @ r_t, free_to, self._cos_half[use]
 
     def carve(self, map_origin, resolution: float, position, radius: float) -> None:
         """Mark the cells the hull (a ball of ``radius`` m about ``position``, map frame) overlaps."""
@@ -158,24 +160,30 @@ class ObstacleMemory:
         """Update from the window ``grid`` (part of the map whose cell (0, 0, 0) has its min corner at
         ``map_origin``) and the readings of ``frame`` taken at ``position`` (map frame); return the
         window with the remembered cells occupied."""
-        lo = np.rint((np.asarray(grid.origin) - np.asarray(map_origin)) / grid.resolution).astype(np.int64)
+        origin = grid.origin  # float64 (3,): OccupancyGrid makes it so
+        lo = np.rint((origin - np.asarray(map_origin)) / grid.resolution).astype(np.int64)
         look = self._look(frame, np.asarray(position, dtype=np.float64))
         if look is None:
-            look = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+            look = _NO_LOOK
         data = grid.data.copy()
+        p = self.particle
         self.cleared += _memory_kernels.apply(
             data,
-            self.kept_by_particle[self.particle],
-            self.last_by_particle[self.particle],
+            self.kept_by_particle[p],
+            self.last_by_particle[p],
             self.carved,
             lo,
             float(frame.t),
             self.horizon,
             *look,
-            np.asarray(grid.origin, dtype=np.float64),
-            float(grid.resolution),
+            origin,
+            grid.resolution,
         )
-        return OccupancyGrid(data, grid.origin, grid.resolution)
+        return OccupancyGrid(data, origin, grid.resolution)
+
+
+_NO_LOOK = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+"""What :meth:`ObstacleMemory._look` stands for when no reading sees past anything."""
 
 
 def apply_reference(
