@@ -43,6 +43,9 @@ from safeteleop_gym.occupancy_grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SonarStatus
 from shields import _memory_kernels
 
+# Plain ints: numpy compares an array with an IntEnum member several times slower.
+_NO_ECHO, _INVALID = int(SonarStatus.NO_ECHO), int(SonarStatus.INVALID)
+
 DEFAULT_CORE = 1.0
 """Share of a cone's half-angle within which a reading clears a remembered cell: the whole cone."""
 
@@ -137,8 +140,8 @@ class ObstacleMemory:
         if not all(map(math.isfinite, attitude)):
             return None
         st = frame.sonar_status
-        z = np.where(st == SonarStatus.NO_ECHO, self._max_range, frame.sonar_range)
-        use = (st != SonarStatus.INVALID) & np.isfinite(z)  # VALID or NO_ECHO, with a range
+        z = np.where(st == _NO_ECHO, self._max_range, frame.sonar_range)
+        use = (st != _INVALID) & np.isfinite(z)  # VALID or NO_ECHO, with a range
         if not use.any():
             return None
         r_t = rotation(*attitude).T

@@ -109,9 +109,11 @@ class VerticalGovernor:
         alt = float(frame.altitude)
         if math.isfinite(alt) and alt >= 0:
             down = alt + self.altimeter_offset
+        # Python ints and floats: a numpy scalar compared with an IntEnum member costs ~10 us.
+        status, ranges = frame.sonar_status.tolist(), frame.sonar_range.tolist()
         for s in self._down:
-            if frame.sonar_status[s] == SonarStatus.VALID and math.isfinite(frame.sonar_range[s]):
-                down = min(down, max(float(frame.sonar_range[s]), self._min[s]) - self._offset[s])
+            if status[s] == SonarStatus.VALID and math.isfinite(ranges[s]):
+                down = min(down, max(ranges[s], self._min[s]) - self._offset[s])
         if down < math.inf:
             self.floor, self._floor_t = down, t
         elif t - self._floor_t > self.hold:
@@ -119,9 +121,9 @@ class VerticalGovernor:
         up = math.inf
         seen = False
         for s in self._up:
-            st = frame.sonar_status[s]
-            if st == SonarStatus.VALID and math.isfinite(frame.sonar_range[s]):
-                up = min(up, max(float(frame.sonar_range[s]), self._min[s]) + self._offset[s])
+            st = status[s]
+            if st == SonarStatus.VALID and math.isfinite(ranges[s]):
+                up = min(up, max(ranges[s], self._min[s]) + self._offset[s])
                 seen = True
             elif st == SonarStatus.NO_ECHO:
                 seen = True
