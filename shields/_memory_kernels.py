@@ -17,36 +17,77 @@ FREE = int(classes.FREE)
 
 
 @numba.njit(cache=True)
-def apply(data, kept, last, carved, lo, t, horizon, origins, axes, free_to, cos_half, grid_origin, res):
+def apply(
+    data,
+    kept,
+    last,
+    carved,
+    kept_column,
+    carved_column,
+    lo,
+    t,
+    horizon,
+    origins,
+    axes,
+    free_to,
+    cos_half,
+    grid_origin,
+    res,
+):
     """One step of the memory over a window; see :func:`shields.obstacle_memory.apply_reference`.
 
     ``data`` (the window's int8 classes, modified in place) has its cell (0, 0, 0) at map cell
-    ``lo``; ``kept`` and ``last`` cover the whole map. Returns the number of cells cleared.
+    ``lo``; ``kept`` and ``last`` cover the whole map. ``kept_column[i, j]`` (kept cells of the z
+    column, kept up to date here) and ``carved_column[i, j]`` (any carved) let a column with
+    neither be passed by looking only for occupied cells. Returns the number of cells cleared.
     """
     nx, ny, nz = kept.shape
     wx, wy, wz = data.shape
+    # Flat 1-D views and indices: cheaper than a view per z column or 3-D indexing per cell.
+    kf = kept.reshape(kept.size)
+    lf = last.reshape(last.size)
+    cf = carved.reshape(carved.size)
+    df = data.reshape(data.size)
+    kc = kept_column.reshape(kept_column.size)
+    cc = carved_column.reshape(carved_column.size)
+    lo0, lo1, lo2 = lo[0], lo[1], lo[2]
+    k0, k1 = max(lo2, 0), min(lo2 + wz, nz)
     cleared = 0
-    k0, k1 = max(lo[2], 0), min(lo[2] + wz, nz)
-    for i in range(max(lo[0], 0), min(lo[0] + wx, nx)):
-        for j in range(max(lo[1], 0), min(lo[1] + wy, ny)):
-            # One z column at a time, through 1-D views: most cells are neither kept nor carved.
-            kept_z, last_z, carved_z = kept[i, j], last[i, j], carved[i, j]
-            data_z = data[i - lo[0], j - lo[1]]
+    for i in range(max(lo0, 0), min(lo0 + wx, nx)):
+        for j in range(max(lo1, 0), min(lo1 + wy, ny)):
+            col = i * ny + j
+            base = col * nz  # map cell (i, j, k) is kf[base + k]
+            wbase = ((i - lo0) * wy + (j - lo1)) * wz - lo2  # its window cell is df[wbase + k]
+            count = kc[col]
+            if count == 0 and not cc[col]:
+                # Most columns: nothing kept, nothing carved; only occupied cells join the memory.
+                n_occupied = 0
+                for k in range(k0, k1):  # branch-free, so vectorised
+                    n_occupied += df[wbase + k] == OCCUPIED
+                if n_occupied:
+                    for k in range(k0, k1):
+                        if df[wbase + k] == OCCUPIED:
+                            kf[base + k] = True
+                            lf[base + k] = t
+                    kc[col] = n_occupied
+                continue
             for k in range(k0, k1):
-                d = k - lo[2]
-                cell = data_z[d]
-                if not kept_z[k]:
+                m = base + k
+                w = wbase + k
+                cell = df[w]
+                if not kf[m]:
                     if cell == OCCUPIED:
-                        kept_z[k] = True
-                        last_z[k] = t
-                    elif cell == UNKNOWN and carved_z[k]:
-                        data_z[d] = FREE
+                        kf[m] = True
+                        lf[m] = t
+                        count += 1
+                    elif cell == UNKNOWN and cf[m]:
+                        df[w] = FREE
                     continue
-                keep = not t - last_z[k] > horizon
+                keep = not t - lf[m] > horizon
                 if keep:
-                    cx = grid_origin[0] + (i - lo[0] + 0.5) * res
-                    cy = grid_origin[1] + (j - lo[1] + 0.5) * res
-                    cz = grid_origin[2] + (k - lo[2] + 0.5) * res
+                    cx = grid_origin[0] + (i - lo0 + 0.5) * res
+                    cy = grid_origin[1] + (j - lo1 + 0.5) * res
+                    cz = grid_origin[2] + (k - lo2 + 0.5) * res
                     for s in range(origins.shape[0]):
                         w0 = cx - origins[s, 0]
                         w1 = cy - origins[s, 1]
@@ -59,18 +100,22 @@ def apply(data, kept, last, carved, lo, t, horizon, origins, axes, free_to, cos_
                             break
                 if cell == OCCUPIED:
                     keep = True
-                elif cell == UNKNOWN and carved_z[k]:
-                    data_z[d] = FREE
-                kept_z[k] = keep
+                elif cell == UNKNOWN and cf[m]:
+                    df[w] = FREE
+                kf[m] = keep
                 if keep:
-                    last_z[k] = t
-                    data_z[d] = OCCUPIED
+                    lf[m] = t
+                    df[w] = OCCUPIED
+                else:
+                    count -= 1
+            kc[col] = count
     return cleared
 
 
 @numba.njit(cache=True)
-def carve(carved, position, map_origin, resolution, radius):
-    """Mark the cells a ball overlaps; see :func:`shields.obstacle_memory.carve_reference`."""
+def carve(carved, carved_column, position, map_origin, resolution, radius):
+    """Mark the cells a ball overlaps (and their z columns in ``carved_column``); see
+    :func:`shields.obstacle_memory.carve_reference`."""
     p0 = position[0] - map_origin[0]
     p1 = position[1] - map_origin[1]
     p2 = position[2] - map_origin[2]
@@ -90,3 +135,4 @@ def carve(carved, position, map_origin, resolution, radius):
                 # The order of numpy's einsum over three terms, as the twin sums them.
                 if (n0 * n0 + n2 * n2) + n1 * n1 < r2:
                     carved[i, j, k] = True
+                    carved_column[i, j] = True

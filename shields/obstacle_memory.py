@@ -105,6 +105,10 @@ class ObstacleMemory:
         self.carved = np.zeros(cells, dtype=bool)
         """Cells the hull has been in: nothing stands there that no sonar has marked since."""
         self.last_by_particle = np.zeros(self.kept_by_particle.shape, dtype=np.float32)
+        # Per z column: how many cells a particle keeps, and whether the hull carved any. The
+        # kernel passes a column with neither by looking only for occupied cells in the window.
+        self._kept_column = np.zeros(self.kept_by_particle.shape[:3], dtype=np.int32)
+        self._carved_column = np.zeros(cells[:2], dtype=bool)
         self.cleared = 0
         """Remembered cells a reading has cleared since the last reset (a diagnostic)."""
 
@@ -117,6 +121,8 @@ class ObstacleMemory:
         """Forget every cell."""
         self.kept_by_particle.fill(False)
         self.carved.fill(False)
+        self._kept_column.fill(0)
+        self._carved_column.fill(False)
         self.particle = 0
         self.cleared = 0
 
@@ -132,6 +138,7 @@ class ObstacleMemory:
         # Survivors keep their own slot (resample_assignment), so copying in any order is safe.
         self.kept_by_particle[moved] = self.kept_by_particle[src[moved]]
         self.last_by_particle[moved] = self.last_by_particle[src[moved]]
+        self._kept_column[moved] = self._kept_column[src[moved]]
 
     def _look(self, frame: SensorFrame, position: np.ndarray):
         """Sonar origins, boresights and free ranges of the readings that see past something."""
@@ -153,6 +160,7 @@ class ObstacleMemory:
         """Mark the cells the hull (a ball of ``radius`` m about ``position``, map frame) overlaps."""
         _memory_kernels.carve(
             self.carved,
+            self._carved_column,
             np.asarray(position, dtype=np.float64),
             np.asarray(map_origin, dtype=np.float64),
             float(resolution),
@@ -175,6 +183,8 @@ class ObstacleMemory:
             self.kept_by_particle[p],
             self.last_by_particle[p],
             self.carved,
+            self._kept_column[p],
+            self._carved_column,
             lo,
             float(frame.t),
             self.horizon,

@@ -88,6 +88,8 @@ def test_kernel_equals_reference(seed):
     shape = (12, 10, 6)
     kept = rng.random(shape) < 0.2
     carved = rng.random(shape) < 0.3
+    kept[rng.random(shape[:2]) < 0.4] = False  # whole columns: the kernel's short cut
+    carved[rng.random(shape[:2]) < 0.4] = False
     last = rng.uniform(0.0, 10.0, shape).astype(np.float32)
     data = rng.choice(np.int8([FREE, FREE, UNKNOWN, OCCUPIED]), size=(7, 6, 5))
     lo = rng.integers(-3, 8, 3)
@@ -100,12 +102,16 @@ def test_kernel_equals_reference(seed):
     args = (10.0, 3.0, origins, axes, free_to, cos_half, origin, 0.5)
     k1, l1, d1 = kept.copy(), last.copy(), data.copy()
     k2, l2, d2 = kept.copy(), last.copy(), data.copy()
-    c1 = _memory_kernels.apply(d1, k1, l1, carved, lo, *args)
+    # The kernel's column summaries, as ObstacleMemory keeps them; some columns neither kept nor carved.
+    kept_column = kept.sum(axis=2, dtype=np.int32)
+    carved_column = carved.any(axis=2)
+    c1 = _memory_kernels.apply(d1, k1, l1, carved, kept_column, carved_column, lo, *args)
     c2 = apply_reference(d2, k2, l2, carved, lo, *args)
     assert c1 == c2
     np.testing.assert_array_equal(k1, k2)
     np.testing.assert_array_equal(l1, l2)
     np.testing.assert_array_equal(d1, d2)
+    np.testing.assert_array_equal(kept_column, k2.sum(axis=2))
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -123,9 +129,11 @@ def test_carve_kernel_equals_reference(seed):
         else:
             position, radius = rng.uniform(-4.0, 4.0, 3), float(rng.uniform(0.05, 1.5))
         got, want = np.zeros((12, 10, 6), dtype=bool), np.zeros((12, 10, 6), dtype=bool)
-        _memory_kernels.carve(got, position, origin, res, radius)
+        column = np.zeros((12, 10), dtype=bool)
+        _memory_kernels.carve(got, column, position, origin, res, radius)
         carve_reference(want, position, origin, res, radius)
         np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(column, want.any(axis=2))
         marked += int(want.any())
     assert marked >= 50  # the balls do reach the map: the marks compared are not all empty
 
@@ -197,3 +205,36 @@ def test_each_particle_remembers_its_own_map_and_resampling_copies_memories():
     assert out.data[a] == OCCUPIED and out.data[b] == FREE
     with pytest.raises(ValueError, match="source"):
         memory.resample([0, 1])
+
+
+def test_column_summaries_follow_the_cells_through_a_flight_and_resampling():
+    """The kernel's short cut is exact only while ``_kept_column`` counts each column's kept cells
+    and ``_carved_column`` marks the columns with a carved one: both hold after a guarded flight
+    among pillars and after memories are resampled."""
+    import gymnasium as gym
+
+    import safeteleop_gym
+    from agents import make_pilot
+
+    env = gym.make(safeteleop_gym.ENV_ID, world="forest", task="goal", shield="fastslam-guard")
+    pilot = make_pilot("straight", seed=0)
+    obs, info = env.reset(seed=0)
+    pilot.reset(seed=0)
+    memory = env.get_wrapper_attr("shield").memory
+    for _ in range(80):
+        obs, _, term, trunc, info = env.step(pilot.act(obs, info))
+        if term or trunc:
+            break
+    env.close()
+    assert memory.kept.any() and memory.carved.any()
+    np.testing.assert_array_equal(memory._kept_column, memory.kept_by_particle.sum(axis=3))
+    np.testing.assert_array_equal(memory._carved_column, memory.carved.any(axis=2))
+
+    many = ObstacleMemory(LAYOUT, (8, 8, 8), particles=3)
+    data = np.full((8, 8, 8), FREE, dtype=np.int8)
+    data[5, 5, 3] = OCCUPIED
+    many.particle = 1
+    many.apply(window(data), np.array([-2.0, -2.0, 0.0]), frame(0.0, [5.0] * LAYOUT.n, NO_ECHO), np.zeros(3))
+    many.resample([1, 1, 2])
+    np.testing.assert_array_equal(many._kept_column, many.kept_by_particle.sum(axis=3))
+    assert many._kept_column[0].sum() == 1
