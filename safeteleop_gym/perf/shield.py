@@ -148,17 +148,45 @@ def measure_env(
     }
 
 
+def step_ratios(rounds: list[dict]) -> dict:
+    """Per shield, its step's CPU time over the unshielded step's, paired by round.
+
+    ``rounds``: one dict per round, shield name (``"none"`` for the bare env) -> a
+    :func:`measure_env` result. A ratio compares two runs of the same round, minutes apart at most,
+    so the machine's drift between rounds does not enter it; the median and range are over rounds.
+    """
+    out = {}
+    for name in rounds[0]:
+        if name == "none":
+            continue
+        ratios = [r["none"]["rtf_cpu"] / r[name]["rtf_cpu"] for r in rounds]
+        out[name] = {
+            "rounds": len(ratios),
+            "median": float(np.median(ratios)),
+            "min": min(ratios),
+            "max": max(ratios),
+            "rtf_cpu_median": float(np.median([r[name]["rtf_cpu"] for r in rounds])),
+            "bare_rtf_cpu_median": float(np.median([r["none"]["rtf_cpu"] for r in rounds])),
+        }
+    return out
+
+
 # (label, file suffix, function): the parts of a shielded step, matched in the profile.
 PROFILE_PARTS = (
     ("ShieldWrapper.step (the whole shielded step)", "shields/wrapper.py", "step"),
     ("  QuadrotorEnv.step (the env)", "safeteleop_gym/envs/quadrotor.py", "step"),
     ("  Shield.step", None, "step"),
     ("    FloorEchoFilter", "shields/fastslam/floor_echo.py", "__call__"),
+    ("    VelocityEstimator.update", "shields/velocity_estimate.py", "update"),
     ("    FastSLAM.update", "shields/fastslam/filter.py", "update"),
+    ("      EchoHistory.update", "shields/fastslam/echo_history.py", "update"),
     ("      filter_step (numba kernel)", "shields/fastslam/_kernels.py", "filter_step"),
     ("    FastSLAM.mean_velocity", "shields/fastslam/filter.py", "mean_velocity"),
     ("    FastSLAM.map_classes", "shields/fastslam/filter.py", "map_classes"),
     ("      gather_classes (numba kernel)", "shields/fastslam/_kernels.py", "gather_classes"),
+    ("    ObstacleMemory.carve", "shields/obstacle_memory.py", "carve"),
+    ("    ObstacleMemory.apply", "shields/obstacle_memory.py", "apply"),
+    ("    VerticalGovernor.observe", "shields/decision/vertical.py", "observe"),
     ("    DecisionBlock.decide", "shields/decision/block.py", "decide"),
     ("      volume checks (numba kernel)", "shields/decision/_kernels.py", "sweep"),
     ("      finish (the Decision)", "shields/decision/block.py", "finish"),
@@ -225,6 +253,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--hold", type=float, default=1.0, help="seconds each random command is held (default 1)"
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the env, the shield and the commands")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="measure the unshielded env and each shield this many times, interleaved, and print "
+        "each shield's step time over the bare step's, by CPU, paired by round (default 1)",
+    )
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
     parser.add_argument(
         "--profile",
@@ -234,8 +269,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.iterations <= 0 or args.steps <= 0 or args.warmup < 0 or args.hold < 0:
-        print("perf shield: --iterations and --steps must be positive, --warmup and --hold non-negative")
+    if args.iterations <= 0 or args.steps <= 0 or args.warmup < 0 or args.hold < 0 or args.rounds <= 0:
+        print(
+            "perf shield: --iterations, --steps and --rounds must be positive, "
+            "--warmup and --hold non-negative"
+        )
         return 2
     block = measure_block(args.iterations, args.seed)
     print(
@@ -246,17 +284,33 @@ def run(args: argparse.Namespace) -> int:
     results = {"block": block, "env": []}
     ok = block["median_us"] <= TARGET_BLOCK_US
     names = [s.strip() for s in args.shields.split(",") if s.strip()]
-    for shield in [None] + names:
-        r = measure_env(shield, args.world, args.steps, args.warmup, args.hold, args.seed)
-        results["env"].append(r)
-        target = f" (target >= {TARGET_RTF:.0f}x)" if shield == "fastslam" else ""
-        print(
-            f"env {args.world} shield={r['shield']:<8} {r['rtf']:7.1f}x real time{target}, "
-            f"{r['us_per_step']:.0f} us/step wall, {r['rtf_cpu']:.1f}x by CPU time, "
-            f"{r['episodes']} episodes ended"
-        )
-        if shield == "fastslam":
-            ok = ok and r["rtf"] >= TARGET_RTF
+    rounds = []
+    for i in range(args.rounds):
+        this_round = {}
+        for shield in [None] + names:
+            r = measure_env(shield, args.world, args.steps, args.warmup, args.hold, args.seed)
+            r["round"] = i
+            results["env"].append(r)
+            this_round[r["shield"]] = r
+            target = f" (target >= {TARGET_RTF:.0f}x)" if shield == "fastslam" else ""
+            prefix = f"round {i + 1} " if args.rounds > 1 else ""
+            print(
+                f"{prefix}env {args.world} shield={r['shield']:<8} {r['rtf']:7.1f}x real time{target}, "
+                f"{r['us_per_step']:.0f} us/step wall, {r['rtf_cpu']:.1f}x by CPU time, "
+                f"{r['episodes']} episodes ended"
+            )
+            if shield == "fastslam":
+                ok = ok and r["rtf"] >= TARGET_RTF
+        rounds.append(this_round)
+    if names:
+        results["step_ratio"] = step_ratios(rounds)
+        print("shielded step over the bare step, by CPU time, paired by round: median (range)")
+        for name, q in results["step_ratio"].items():
+            print(
+                f"  {name:<16} {q['median']:.2f}x ({q['min']:.2f}-{q['max']:.2f}) over {q['rounds']} "
+                f"round(s); {q['rtf_cpu_median']:.1f}x real time by CPU "
+                f"(bare {q['bare_rtf_cpu_median']:.1f}x)"
+            )
     if args.profile:
         for shield in names:
             prof = profile_env(shield, args.world, min(args.steps, 2000), args.seed)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from safeteleop_gym.perf.shield import profile_env
+from safeteleop_gym.perf.shield import profile_env, step_ratios
 
 
 def test_profile_splits_the_shielded_step_into_env_shield_and_filter():
@@ -17,3 +17,30 @@ def test_profile_splits_the_shielded_step_into_env_shield_and_filter():
     assert 0 < parts["      filter_step (numba kernel)"] < update < shield
     assert 0 < parts["    DecisionBlock.decide"] < shield
     assert "filter_step" in r["text"]
+
+
+def test_profile_of_the_guard_shows_its_own_parts():
+    parts = profile_env("fastslam-guard", steps=30)["parts"]
+    shield = parts["  Shield.step"]
+    for label in (
+        "    VelocityEstimator.update",
+        "      EchoHistory.update",
+        "    ObstacleMemory.carve",
+        "    ObstacleMemory.apply",
+        "    VerticalGovernor.observe",
+    ):
+        assert 0 < parts[label] < shield, label
+    assert parts["      EchoHistory.update"] < parts["    FastSLAM.update"]
+
+
+def test_step_ratios_pair_each_shield_with_the_bare_env_of_its_own_round():
+    # The machine runs twice as fast in round 2: paired ratios stay 2 and 3, unpaired they would not.
+    rounds = [
+        {"none": {"rtf_cpu": 60.0}, "fastslam": {"rtf_cpu": 30.0}, "fastslam-guard": {"rtf_cpu": 20.0}},
+        {"none": {"rtf_cpu": 120.0}, "fastslam": {"rtf_cpu": 60.0}, "fastslam-guard": {"rtf_cpu": 40.0}},
+    ]
+    q = step_ratios(rounds)
+    assert set(q) == {"fastslam", "fastslam-guard"}
+    assert q["fastslam"]["median"] == q["fastslam"]["min"] == q["fastslam"]["max"] == 2.0
+    assert q["fastslam-guard"]["median"] == 3.0 and q["fastslam-guard"]["rounds"] == 2
+    assert q["fastslam"]["bare_rtf_cpu_median"] == 90.0
