@@ -189,6 +189,7 @@ PROFILE_PARTS = (
     ("    VerticalGovernor.observe", "shields/decision/vertical.py", "observe"),
     ("    DecisionBlock.decide", "shields/decision/block.py", "decide"),
     ("      volume checks (numba kernel)", "shields/decision/_kernels.py", "sweep"),
+    ("      hull volume checks (numba kernel)", "shields/decision/_kernels.py", "sweep_hull"),
     ("      finish (the Decision)", "shields/decision/block.py", "finish"),
     ("  Decision.as_info", "shields/base.py", "as_info"),
 )

@@ -28,6 +28,7 @@ def test_profile_of_the_guard_shows_its_own_parts():
         "    ObstacleMemory.carve",
         "    ObstacleMemory.apply",
         "    VerticalGovernor.observe",
+        "      hull volume checks (numba kernel)",
     ):
         assert 0 < parts[label] < shield, label
     assert parts["      EchoHistory.update"] < parts["    FastSLAM.update"]
