@@ -79,12 +79,22 @@ class EchoHistory:
         (a sonar slower than the frames holds its last reading), added to the tolerance.
         """
         z = np.asarray(sonar_range, dtype=np.float64)
+        status = np.asarray(sonar_status)
+        origins = np.ascontiguousarray(origins, dtype=np.float64)
+        dirs_w = np.ascontiguousarray(dirs_w, dtype=np.float64)
+        n, rays = self.refuted.shape
+        # The kernel reads by these shapes and does not check bounds: wrong ones raise here.
+        if z.shape != (n,) or status.shape != (n,) or origins.shape != (n, 3) or dirs_w.shape != (n, rays, 3):
+            raise ValueError(
+                f"echo history of {n} sonars x {rays} rays: got ranges {z.shape}, statuses {status.shape}, "
+                f"origins {origins.shape}, rays {dirs_w.shape}"
+            )
         tolerance = self.tolerance + np.broadcast_to(np.asarray(age, dtype=np.float64), z.shape)
         _echo_kernels.judge_and_record(
             z,
-            np.asarray(sonar_status),
-            np.ascontiguousarray(origins, dtype=np.float64),
-            np.ascontiguousarray(dirs_w, dtype=np.float64),
+            status,
+            origins,
+            dirs_w,
             tolerance,
             self._origin,
             self._dirs,

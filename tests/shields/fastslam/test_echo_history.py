@@ -158,3 +158,15 @@ def test_kernel_equals_reference_on_random_histories():
         refutations += int(out[1][0].any())
     assert disagreements == 0
     assert refutations >= 20
+
+
+def test_inputs_of_the_wrong_shape_are_one_clear_error():
+    layout = make_layout(AXES, fov_deg=30.0, max_range=5.0)
+    rays = layout_rays(layout, 2)
+    hist = _history(layout, rays)
+    z, status = np.full(layout.n, 2.0), np.zeros(layout.n, dtype=np.int8)
+    origins = np.zeros((layout.n, 3))
+    with pytest.raises(ValueError, match="rays"):
+        hist.update(z, status, origins, rays[:, :1])  # one ray per cone instead of 19
+    with pytest.raises(ValueError, match="ranges"):
+        hist.update(z[:-1], status, origins, rays)
