@@ -76,7 +76,9 @@ class EchoHistory:
 
         ``origins`` (S, 3) are the sonars' positions and ``dirs_w`` (S, R, 3) their rays, map frame.
         ``age`` (m, a number or (S,)): how far the vehicle may have moved since a reading was taken
-        (a sonar slower than the frames holds its last reading), added to the tolerance.
+        (a sonar slower than the frames holds its last reading), added to the tolerance. One numba
+        kernel does it (:func:`._echo_kernels.judge_and_record`); :func:`judge_and_record_reference`
+        is its numpy twin, with the rules spelled out.
         """
         z = np.asarray(sonar_range, dtype=np.float64)
         status = np.asarray(sonar_status)
