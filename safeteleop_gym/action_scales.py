@@ -12,6 +12,7 @@ choice of velocity as an action.
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -47,6 +48,12 @@ def check_action(action: Any) -> np.ndarray:
     if max(values) > 1.0 or min(values) < -1.0:
         np.clip(a, -1.0, 1.0, out=a)
     return a
+
+
+def float32_rounded(values: list[float]) -> list[float]:
+    """Python floats rounded to the nearest float32 (as ``np.float32``; finite values within
+    float32's range), without a numpy call per value: the step's actions are 4 numbers."""
+    return array("f", values).tolist()
 
 
 class PilotCommand(NamedTuple):
@@ -127,9 +134,7 @@ class ActionScales:
             fault = f"pilot_action: non-finite {', '.join(bad)}; hovering"
             return PilotCommand(given, [0.0, 0.0, 0.0, 0.0], (0.0, 0.0, 0.0, 0.0), fault)
         # Rounded through float32 as the env's action space holds it.
-        clipped = np.array(
-            [1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in (ax, ay, az, ar)], dtype=np.float32
-        ).tolist()
+        clipped = float32_rounded([1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in (ax, ay, az, ar)])
         ax, ay, az, ar = clipped
         vx, vy = ax * self.max_speed, ay * self.max_speed
         h = math.hypot(vx, vy)
@@ -146,10 +151,9 @@ class ActionScales:
             vz / self.max_vertical_speed,
             yaw_rate / self.max_yaw_rate,
         )
-        return [
-            float(np.float32(1.0 if x > 1.0 else -1.0 if x < -1.0 else x)) if math.isfinite(x) else 0.0
-            for x in vals
-        ]
+        return float32_rounded(
+            [(1.0 if x > 1.0 else -1.0 if x < -1.0 else x) if math.isfinite(x) else 0.0 for x in vals]
+        )
 
     def velocity_action(self, v: Any, yaw_rate: float = 0.0) -> np.ndarray:
         """A world-frame velocity (m/s) as an action, keeping its direction when it saturates.

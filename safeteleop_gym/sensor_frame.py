@@ -217,6 +217,30 @@ class SensorFrame:
         """Boolean mask of sonars with an echo."""
         return self.sonar_status == SonarStatus.VALID
 
+    def with_sonars(self, sonar_range: np.ndarray, sonar_status: np.ndarray) -> SensorFrame:
+        """This frame with other sonar readings, everything else shared.
+
+        For filters that edit a frame's readings every step: ``sonar_range`` (float64) and
+        ``sonar_status`` (int8 :class:`SonarStatus` values) must have this frame's shape and dtypes;
+        they are taken as they are (made read-only, not copied), the rest is not validated again.
+        """
+        n = self.layout.n
+        if sonar_range.shape != (n,) or sonar_range.dtype != np.float64:
+            raise ValueError(
+                f"sonar_range: expected float64 of shape ({n},), got {sonar_range.dtype} {sonar_range.shape}"
+            )
+        if sonar_status.shape != (n,) or sonar_status.dtype != np.int8:
+            raise ValueError(
+                f"sonar_status: expected int8 of shape ({n},), got {sonar_status.dtype} {sonar_status.shape}"
+            )
+        if n and max(sonar_status.tobytes()) > 2:
+            raise ValueError("sonar_status: values must be SonarStatus members (0, 1, 2)")
+        sonar_range.setflags(write=False)
+        sonar_status.setflags(write=False)
+        frame = object.__new__(SensorFrame)
+        frame.__dict__.update(self.__dict__, sonar_range=sonar_range, sonar_status=sonar_status)
+        return frame
+
 
 def _frame_from_pickle(t, altitude, sonar_range, sonar_status, attitude, velocity, layout) -> SensorFrame:
     """Rebuild a pickled, already validated frame; ``frombuffer`` arrays of bytes are read-only."""

@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from safeteleop_gym.action_scales import ActionScales, PilotCommand
+from safeteleop_gym.action_scales import ActionScales, PilotCommand, float32_rounded
 from safeteleop_gym.occupancy_grid import UNKNOWN, OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorLayout
 from safeteleop_gym.shield_info import THREAT_LEVELS
@@ -203,7 +203,7 @@ def finish(
         applied[3] = clipped[3]
     if perception.active:
         r = perception.yaw_rate / scales.max_yaw_rate
-        applied[3] = float(np.float32(1.0 if r > 1.0 else -1.0 if r < -1.0 else r))
+        applied[3] = float32_rounded([1.0 if r > 1.0 else -1.0 if r < -1.0 else r])[0]
     level = arb.level
     if fault is not None:  # a hover replaced the pilot's command: at least Stop
         level = max(level, ThreatLevel.STOP)

@@ -407,9 +407,15 @@ class FastSLAM:
         """Cells per axis of each particle's map."""
         return tuple(int(n) for n in self._shape)  # type: ignore[return-value]
 
-    def _window(self, window) -> tuple[np.ndarray, tuple[int, int, int]]:
+    def _window(self, window) -> tuple[list[int], tuple[int, int, int], np.ndarray]:
+        """``(lo, shape, origin)`` of the window cube: its first cell, cells per axis, and the world
+        position of its min corner (``grid_origin + lo * resolution``)."""
         center, half = window
-        c = np.asarray(center, dtype=np.float64).tolist()
+        c = (
+            center.tolist()
+            if isinstance(center, np.ndarray)
+            else np.asarray(center, dtype=np.float64).tolist()
+        )
         if not (isinstance(c, list) and len(c) == 3 and all(map(math.isfinite, c))):
             raise ValueError(f"window: center must be 3 finite numbers (m), got {center!r}")
         half = float(half)
@@ -417,10 +423,12 @@ class FastSLAM:
             raise ValueError(f"window: half_size_m must be a positive number, got {half!r}")
         res = self.resolution
         m = math.ceil(half / res - 1e-9)
-        # The same floor((c - origin) / res) as numpy's, on Python floats (bit-equal, IEEE doubles).
-        lo = np.array([math.floor((x - o) / res) - m for x, o in zip(c, self._origin_list, strict=True)])
+        # numpy's floor((c - origin) / res) and origin + lo * res, on Python floats: the same IEEE
+        # double operations, so bit-equal, without a numpy call per 3-vector.
+        lo = [math.floor((x - o) / res) - m for x, o in zip(c, self._origin_list, strict=True)]
+        corner = np.array([o + i * res for o, i in zip(self._origin_list, lo, strict=True)])
         n = 2 * m + 1
-        return lo, (n, n, n)
+        return lo, (n, n, n), corner
 
     def map_classes(self, window=None, particle: int | None = None) -> OccupancyGrid:
         """Free/Unknown/Occupied classes (int8 ``FREE``/``UNKNOWN``/``OCCUPIED``) of a map (eq. 6).
@@ -437,19 +445,17 @@ class FastSLAM:
         p = self._best[0] if particle is None else self._particle(particle)
         if window is None:
             return OccupancyGrid(self.maps.classes(p), self.grid_origin, self.resolution)
-        lo, shape = self._window(window)
+        lo, shape, corner = self._window(window)
         data = self.maps.classes(p, lo, shape)
-        return OccupancyGrid(data, self.grid_origin + lo * self.resolution, self.resolution)
+        return OccupancyGrid(data, corner, self.resolution)
 
     def best_log_odds(self, window=None, particle: int | None = None) -> OccupancyGrid:
         """Like :meth:`map_classes` but with the float32 log-odds (0 = unknown)."""
         p = self._best[0] if particle is None else self._particle(particle)
         if window is None:
             return OccupancyGrid(self.maps.log_odds(p), self.grid_origin, self.resolution)
-        lo, shape = self._window(window)
-        return OccupancyGrid(
-            self.maps.log_odds(p, lo, shape), self.grid_origin + lo * self.resolution, self.resolution
-        )
+        lo, shape, corner = self._window(window)
+        return OccupancyGrid(self.maps.log_odds(p, lo, shape), corner, self.resolution)
 
     def _particle(self, particle: int) -> int:
         p = int(particle)

@@ -24,6 +24,8 @@ import numpy as np
 from safeteleop_gym.geometry import world_z_row
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 
+_VALID = int(SonarStatus.VALID)  # a Python int: compared with list items every step
+
 
 class FloorEchoFilter:
     """Replace floor-explained sideways echoes by ``INVALID`` (see the module docstring).
@@ -79,7 +81,7 @@ class FloorEchoFilter:
     def __call__(self, frame: SensorFrame) -> SensorFrame:
         """``frame`` with its floor-explained echoes made ``INVALID`` (the same frame if there are none)."""
         status = frame.sonar_status.tolist()
-        echoes = [m for m, i in enumerate(self._index_list) if status[i] == SonarStatus.VALID]
+        echoes = [m for m, i in enumerate(self._index_list) if status[i] == _VALID]
         if not echoes:
             return frame
         floor = self.floor_ranges(frame, echoes)
@@ -94,12 +96,4 @@ class FloorEchoFilter:
         new_status[bad] = SonarStatus.INVALID
         new_range[bad] = math.nan
         self.rejected += len(bad)
-        return SensorFrame(
-            t=frame.t,
-            sonar_range=new_range,
-            sonar_status=new_status,
-            altitude=frame.altitude,
-            attitude=frame.attitude,
-            velocity=frame.velocity,
-            layout=frame.layout,
-        )
+        return frame.with_sonars(new_range, new_status)

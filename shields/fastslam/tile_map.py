@@ -124,7 +124,7 @@ class TileMap:
         if out is None:
             shape = self.shape if shape is None else tuple(int(n) for n in shape)
             out = np.empty(shape, dtype=np.int8)
-        lx, ly, lz = (int(v) for v in lo)
+        lx, ly, lz = int(lo[0]), int(lo[1]), int(lo[2])
         K.gather_classes(self.tables, int(particle), self.pool, self.tile_shape, lx, ly, lz, out)
         return out
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import safeteleop_gym
-from safeteleop_gym.action_scales import DEFAULT_SCALES, ActionScales
+from safeteleop_gym.action_scales import DEFAULT_SCALES, ActionScales, float32_rounded
 from safeteleop_gym.errors import ActionError, ConfigError
 
 
@@ -50,3 +50,14 @@ def test_velocity_action_keeps_the_direction():
 def test_bad_scales_are_config_errors(field):
     with pytest.raises(ConfigError, match=f"^{field}: must be a positive number"):
         ActionScales(**{field: 0.0})
+
+
+def test_float32_rounded_is_numpys_float32_bit_for_bit():
+    rng = np.random.default_rng(3)
+    values = np.concatenate(
+        [rng.uniform(-1.0, 1.0, 20_000), rng.uniform(-1.0, 1.0, 2_000) * 1e-41, [0.0, -0.0, 1.0, -1.0, 1 / 3]]
+    ).tolist()
+    got = np.array(float32_rounded(values))
+    want = np.array(values, dtype=np.float32).astype(np.float64)
+    assert got.tobytes() == want.tobytes()  # signs of zero and subnormals included
+    assert not np.array_equal(got, values)  # the rounding happened

@@ -71,6 +71,24 @@ def test_frame_rejects_wrong_shapes_and_statuses():
             SensorFrame(0, [1.0, 1.0], bad, np.nan, [0, 0, 0], [0, 0, 0], layout)
 
 
+def test_with_sonars_equals_a_rebuilt_frame_and_checks_what_it_takes():
+    layout = _layout()
+    frame = _frame(layout, altitude=1.5)
+    rng, status = np.array([np.nan, 3.0]), np.array([SonarStatus.INVALID, SonarStatus.VALID], dtype=np.int8)
+    edited = frame.with_sonars(rng, status)
+    rebuilt = SensorFrame(frame.t, rng, status, frame.altitude, frame.attitude, frame.velocity, layout)
+    assert edited == rebuilt and edited != frame
+    assert edited.sonar_range is rng and not rng.flags.writeable and not status.flags.writeable
+    assert edited.attitude is frame.attitude and edited.layout is layout and edited.t == frame.t
+    assert frame.sonar_status.tolist() == [SonarStatus.VALID, SonarStatus.INVALID]  # the source is untouched
+    with pytest.raises(ValueError, match="^sonar_range: expected float64 of shape"):
+        frame.with_sonars(np.zeros(3), np.zeros(2, dtype=np.int8))
+    with pytest.raises(ValueError, match="^sonar_status: expected int8 of shape"):
+        frame.with_sonars(np.zeros(2), np.zeros(2, dtype=np.int64))
+    with pytest.raises(ValueError, match="^sonar_status: values must be SonarStatus"):
+        frame.with_sonars(np.zeros(2), np.array([0, 5], dtype=np.int8))
+
+
 def test_a_frame_survives_pickling_with_its_values_and_read_only_arrays():
     import copy
     import pickle

@@ -324,7 +324,7 @@ def test_window_is_a_cube_of_the_full_map_and_unknown_outside():
     m = math.ceil(1.2 / 0.5)
     assert win.data.shape == (2 * m + 1,) * 3 and win.resolution == 0.5
     lo = np.floor((centre - full.origin) / 0.5).astype(int) - m
-    np.testing.assert_allclose(win.origin, full.origin + lo * 0.5)
+    np.testing.assert_array_equal(win.origin, full.origin + lo * 0.5)  # numpy's arithmetic, bit for bit
     np.testing.assert_array_equal(
         win.data, full.data[lo[0] : lo[0] + 2 * m + 1, lo[1] : lo[1] + 2 * m + 1, lo[2] : lo[2] + 2 * m + 1]
     )
