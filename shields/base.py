@@ -15,7 +15,7 @@ before every :meth:`Shield.reset` and :meth:`Shield.step`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -93,6 +93,22 @@ class Decision:
     velocity: np.ndarray = field(default_factory=lambda: np.array(_NAN3))
     yaw_error: float = 0.0
 
+    @classmethod
+    def of(cls, **fields: Any) -> Decision:
+        """A decision from every one of its fields by name, as a shield builds one each step.
+
+        The same object as ``Decision(**fields)``, built in one ``__dict__`` update: the frozen
+        dataclass's ``__init__`` sets its 18 fields one ``object.__setattr__`` at a time, about a
+        tenth of the decision block's Python per step. Raises TypeError unless exactly the
+        fields are given.
+        """
+        if fields.keys() != _FIELD_NAMES:
+            missing, extra = _FIELD_NAMES - fields.keys(), fields.keys() - _FIELD_NAMES
+            raise TypeError(f"Decision.of: missing {sorted(missing)}, unknown {sorted(extra)}")
+        decision = object.__new__(cls)
+        decision.__dict__.update(fields)
+        return decision
+
     def as_info(self) -> dict[str, Any]:
         """The decision as the ``info["shield"]`` dict (plain Python scalars, copied arrays)."""
         return {
@@ -115,6 +131,9 @@ class Decision:
             "velocity": np.array(self.velocity, dtype=np.float64),
             "yaw_error": float(self.yaw_error),
         }
+
+
+_FIELD_NAMES = frozenset(f.name for f in fields(Decision))
 
 
 @runtime_checkable

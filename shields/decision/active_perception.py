@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from safeteleop_gym.sensor_frame import SensorLayout
 
@@ -77,9 +78,8 @@ class SonarRing:
         return best, err
 
 
-@dataclass(frozen=True)
-class Perception:
-    """Outcome of active perception for one step.
+class Perception(NamedTuple):
+    """Outcome of active perception for one step (a named tuple: built every step).
 
     Attributes
     ----------

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -58,9 +58,8 @@ half a sonar's 30 deg cone up to 75 deg (90 would keep nothing of the command)."
 _NO_HIT = VolumeHit(math.inf, math.inf)
 
 
-@dataclass(frozen=True)
-class Arbitration:
-    """The multiplexer's outcome (physical units)."""
+class Arbitration(NamedTuple):
+    """The multiplexer's outcome (physical units); a named tuple: built several times per step."""
 
     level: ThreatLevel
     level_current: ThreatLevel
@@ -71,6 +70,13 @@ class Arbitration:
     speed_limit: float
     velocity: tuple[float, float, float]
     pilot_speed_kept: bool
+
+
+def _xyz(v) -> list[float]:
+    """3 numbers as Python floats (a float64 (3,) array without a conversion)."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (3,):
+        return v.tolist()
+    return np.asarray(v, dtype=np.float64).reshape(3).tolist()
 
 
 def _norm(v: tuple[float, float, float]) -> float:
@@ -207,7 +213,7 @@ def finish(
     level = arb.level
     if fault is not None:  # a hover replaced the pilot's command: at least Stop
         level = max(level, ThreatLevel.STOP)
-    return Decision(
+    return Decision.of(
         level=THREAT_LEVELS[level],
         overridden=fault is not None or applied != clipped,
         ttc=min(arb.ttc_current, arb.ttc_command),
@@ -509,8 +515,8 @@ class DecisionBlock:
         c = self.config
         command = self.scales.pilot(pilot_action)
         given, pilot = command.given, command.physical
-        px, py, pz = np.asarray(position, dtype=np.float64).reshape(3).tolist()
-        vcx, vcy, vcz = np.asarray(velocity, dtype=np.float64).reshape(3).tolist()
+        px, py, pz = _xyz(position)
+        vcx, vcy, vcz = _xyz(velocity)
         yaw = float(yaw)
         isf = math.isfinite
         if not (isf(px) and isf(py) and isf(pz) and isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)):
@@ -555,8 +561,8 @@ class DecisionBlock:
         def along(u: tuple[float, float, float]) -> float:
             return self.sweep(grid, outside, p, np.array(u)).obstacle(th)
 
-        vp_flown, hit_flown = vp, hit_p
-        d_p = hit_p.obstacle(th)
+        vp_flown = vp
+        d_p = d_flown = hit_p.obstacle(th)
         slid = None
         if (
             self.slide_angles
@@ -566,20 +572,20 @@ class DecisionBlock:
         ):
             slid = self.slide(grid, outside, p, vp, d_p)
             if slid is not None:
-                vp_flown, hit_flown = slid
+                vp_flown, d_flown = slid[0], slid[1].obstacle(th)
         arb = arbitrate(
             c.classifier,
             c.evasive_speed,
             vp_flown,
             vc,
-            hit_flown.obstacle(th),
+            d_flown,
             hit_c.obstacle(th),
             along,
             hit_c.occupied if self.evasive_needs_occupied else None,
             self.rest_speed,
         )
         if slid is not None:  # the pilot's direction was turned: an override, at least Slow
-            arb = replace(arb, level=max(arb.level, ThreatLevel.SLOW), pilot_speed_kept=False)
+            arb = arb._replace(level=max(arb.level, ThreatLevel.SLOW), pilot_speed_kept=False)
         if vertical is not None:
             arb = self._vertical(arb, vz_pilot, grid, outside, p, vertical)
         shown = hit_p if sp > MIN_SPEED else hit_c

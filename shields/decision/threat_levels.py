@@ -228,9 +228,10 @@ class ThreatClassifier:
         if not (v > 0.0) or d == math.inf:
             return ThreatLevel.NONE, 1.0, math.inf
         ttc = d / v
-        if d < self.evasive_distance(v):
+        braking = self.stopping.distance(v)  # D(v), once for both thresholds
+        if d < self.hull_radius + braking:  # evasive_distance(v)
             return ThreatLevel.EVASIVE, 0.0, ttc
-        d_stop = self.stop_distance(v)
+        d_stop = self.hull_radius + self.margin + braking  # stop_distance(v), the same sums
         if d < d_stop:
             return ThreatLevel.STOP, 0.0, ttc
         # TTC - T_stop = (d - d_stop) / v, so the comparisons stay in distances.

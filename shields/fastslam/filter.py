@@ -400,7 +400,8 @@ class FastSLAM:
     def mean_velocity(self) -> np.ndarray:
         """The weighted mean (3,) of the particles' predict-step velocities, m/s: ``weights @ velocities``."""
         w = np.exp(self._logw - self._logw.max())
-        return (w / w.sum()) @ self._vel
+        w /= w.sum()  # in place: the same quotients as w / w.sum(), one array fewer
+        return w @ self._vel
 
     @property
     def shape(self) -> tuple[int, int, int]:

@@ -97,3 +97,21 @@ def test_render_is_the_same_camera_for_every_shield():
         assert env.render() is None  # no render mode: nothing, as the env
     finally:
         env.close()
+
+
+def test_decision_of_builds_the_same_frozen_decision_as_its_constructor():
+    import dataclasses
+
+    from shields.base import Decision
+
+    values = {f.name: f"value of {f.name}" for f in dataclasses.fields(Decision)}
+    made = Decision.of(**values)
+    assert type(made) is Decision and made.__dict__ == Decision(**values).__dict__
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        made.level = "stop"
+    assert dataclasses.replace(made, level="stop").level == "stop"
+    del values["yaw_error"]
+    with pytest.raises(TypeError, match=r"^Decision.of: missing \['yaw_error'\], unknown \[\]"):
+        Decision.of(**values)
+    with pytest.raises(TypeError, match=r"unknown \['speed'\]"):
+        Decision.of(**values, yaw_error=0.0, speed=1.0)
