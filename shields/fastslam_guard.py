@@ -90,6 +90,11 @@ class FastSLAMGuard(FastSLAMShield):
         pose confirms once it refutes some (:mod:`shields.fastslam.echo_history`), so a wall flown
         along or met obliquely leaves no occupied cell in front of it. None: the paper's
         attribution.
+    no_echo_core : float or None
+        FastSLAM's ``no_echo_core`` and the memory's: a no-echo reading frees at full weight, and
+        clears a remembered cell, only within this share of each cone's half-angle; at the rim
+        (where a surface is met obliquely and reflects the pulse away) it leaves an occupied cell
+        occupied and frees others weakly. None: the paper's model.
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
     """
@@ -108,6 +113,7 @@ class FastSLAMGuard(FastSLAMShield):
         memory_horizon: float = DEFAULT_HORIZON,
         slide: bool = False,
         echo_consistency: float | None = GUARD_SLAM_DEFAULTS["echo_consistency"],
+        no_echo_core: float | None = None,
         **slam_params,
     ) -> None:
         config = DecisionConfig() if config is None else config
@@ -120,6 +126,7 @@ class FastSLAMGuard(FastSLAMShield):
             **GUARD_SLAM_DEFAULTS,
             "grid_offset": offset,
             "echo_consistency": echo_consistency,
+            "no_echo_core": no_echo_core,
             **slam_params,
         }
         super().__init__(
@@ -150,7 +157,14 @@ class FastSLAMGuard(FastSLAMShield):
         )
         self.estimator = VelocityEstimator(c.vehicle, self.dt)
         self._seen: SensorFrame | None = None
-        self.memory = ObstacleMemory(layout, self.slam.shape, self.slam.params.echo_margin, memory_horizon)
+        core = self.slam.params.no_echo_core
+        self.memory = ObstacleMemory(
+            layout,
+            self.slam.shape,
+            self.slam.params.echo_margin,
+            memory_horizon,
+            no_echo_core=1.0 if core is None else core,
+        )
         self.dead_reckoning = np.zeros(3)
         """Noise-free integration of the same velocity estimate from the start pose, m (the yardstick)."""
 

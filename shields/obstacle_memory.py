@@ -25,6 +25,9 @@ clear it; the cell's centre stands for the cell, as the occupancy of a grid cell
 edge, where the simulated cone's rays let a 0.2 m pillar slip between them); measured at 0.5, it
 kept the phantom cells that oblique walls leave ahead and stalled a flight along a wall 1.2 m off,
 so the default is the whole cone.
+``no_echo_core`` < 1 narrows it further for no-echo readings alone: a surface met near a cone's
+rim is met obliquely and reflects the pulse away (specular loss), so "no echo" there says
+nothing of the remembered cell; an echo farther than the cell does.
 Beyond ``detection_range`` a reading clears nothing: a cone sampled by rays a few degrees apart lets
 a thin pillar slip between them there, so "no echo" says nothing of the pillar's cell.
 A cell that has stayed out of the window the block reads (the visibility bound) for
@@ -70,6 +73,9 @@ class ObstacleMemory:
         Share of each cone's half-angle whose readings clear (1: the whole cone).
     detection_range : float
         m: a reading clears only cells whose centre lies nearer the sonar than this (inf: any).
+    no_echo_core : float
+        Share of each cone's half-angle whose no-echo readings clear (at most ``core``; 1: the
+        whole cone).
     particles : int
         Particles of the filter (one memory each).
     """
@@ -83,9 +89,12 @@ class ObstacleMemory:
         core: float = DEFAULT_CORE,
         detection_range: float = math.inf,
         particles: int = 1,
+        no_echo_core: float = DEFAULT_CORE,
     ) -> None:
         if not (isinstance(core, (int, float)) and 0 < core <= 1):
             raise ValueError(f"memory_core: must be in (0, 1], got {core!r}")
+        if not (isinstance(no_echo_core, (int, float)) and 0 <= no_echo_core <= 1):
+            raise ValueError(f"no_echo_core: must be in [0, 1], got {no_echo_core!r}")
         if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon >= 0):
             raise ValueError(f"memory_horizon: must be a number of seconds >= 0, got {horizon!r}")
         if not (isinstance(detection_range, (int, float)) and detection_range > 0):
@@ -95,7 +104,10 @@ class ObstacleMemory:
         self.echo_margin = float(echo_margin)
         self._dirs = np.asarray(layout.directions, dtype=np.float64)
         self._offs = np.asarray(layout.positions, dtype=np.float64)
-        self._cos_half = np.cos(core * 0.5 * np.asarray(layout.fov, dtype=np.float64))
+        half = 0.5 * np.asarray(layout.fov, dtype=np.float64)
+        self._cos_half = np.cos(core * half)
+        self._cos_half_no_echo = np.cos(min(core, no_echo_core) * half)
+        self._narrow_no_echo = no_echo_core < core
         self._max_range = np.asarray(layout.max_range, dtype=np.float64)
         cells = tuple(int(n) for n in shape)
         self.kept_by_particle = np.zeros((int(particles), *cells), dtype=bool)
@@ -154,7 +166,10 @@ class ObstacleMemory:
         r_t = rotation(*attitude).T
         origins = position + self._offs[use] @ r_t
         free_to = np.minimum(z[use] - self.echo_margin, self.detection_range)
-        return origins, self._dirs[use] @ r_t, free_to, self._cos_half[use]
+        cos_half = self._cos_half
+        if self._narrow_no_echo:
+            cos_half = np.where(st == _NO_ECHO, self._cos_half_no_echo, cos_half)
+        return origins, self._dirs[use] @ r_t, free_to, cos_half[use]
 
     def carve(self, map_origin, resolution: float, position, radius: float) -> None:
         """Mark the cells the hull (a ball of ``radius`` m about ``position``, map frame) overlaps."""

@@ -59,7 +59,8 @@ FP_CLEAR_COVERED = (
 )
 FP_COVER_HALF_ANGLE = 21  # rad, the cone half-angle that covering is judged with
 FP_DETECTION_RANGE = 22  # m: misses of cells whose centre lies farther only weakly free them (inf: off)
-FP_SIZE = 23
+FP_NO_ECHO_RINGS = 23  # rings of a cone whose no-echo rays free at full weight (inf: every ring)
+FP_SIZE = 24
 
 # Slots of the integer parameter vector ``ip``.
 IP_MOTION = 0
@@ -565,6 +566,13 @@ def observe_particle(
     the sonar surely echoes the thinnest obstacle, a reading without an echo there is weak
     evidence, so such a cell reads free but one echo makes it occupied again (a thin pillar the
     cone's rays slipped past from afar is not held free at full weight when it is met).
+
+    With a finite ``fp[FP_NO_ECHO_RINGS]`` (``J``), a no-echo reading is weak evidence along the
+    rays of the rings beyond ``J`` (the cone's rim, where the lobe is weakest and a surface met
+    obliquely returns no echo: specular loss at grazing incidence): a cell only such rays cross
+    keeps a positive log-odds as it is and is lowered at most to ``log_odds_miss`` otherwise (it
+    reads free; one echo makes it occupied again). A cell a ray of ring ``J`` or less crosses is
+    freed as before (rays are visited core first, so it is stamped by the core ray).
     """
     nx = shape[0]
     ny = shape[1]
@@ -655,6 +663,7 @@ def observe_particle(
     detect = fp[FP_DETECTION_RANGE]
     weak = math.isfinite(detect)
     detect2 = detect * detect
+    core_rings = fp[FP_NO_ECHO_RINGS]
     # The ball that stands for a cell: its half diagonal ("covered"), or its centre alone ("centre").
     ball = 0.5 * math.sqrt(3.0) * res if fp[FP_CLEAR_COVERED] == 1.0 else 0.0
     ty = ny >> TILE_BITS
@@ -758,6 +767,9 @@ def observe_particle(
                     stamps[slot, off] = cid
                     if phase == 1:
                         continue  # a candidate the echo is not attributed to
+                    rim = phase == 2 and code == NO_ECHO and _ring(k) > core_rings
+                    if rim and pool[slot, off] > 0.0:
+                        continue  # no echo at the rim says nothing of a surface met there
                     if phase == 2 and keep and pool[slot, off] > 0.0:
                         cx, cy, cz = cell_center(key, ty, tz, gx, gy, gz, res)
                         if not covers(
@@ -784,6 +796,8 @@ def observe_particle(
                         cx, cy, cz = cell_center(key, ty, tz, gx, gy, gz, res)
                         if (cx - ox) ** 2 + (cy - oy) ** 2 + (cz - oz) ** 2 > detect2:
                             v = max(v, min(pool[slot, off], miss))  # seen free from afar: weakly
+                    if rim:
+                        v = max(v, min(pool[slot, off], miss))  # seen free by the rim alone: weakly
                     pool[slot, off] = v
     return ll
 

@@ -99,6 +99,14 @@ class FastSLAMParams:
         cell or more away, this reading confirms within this much, once it refutes some ray's by
         more (:mod:`shields.fastslam.echo_history`): the boresight's cell in front of a wall met
         obliquely or flown along takes no echo. None (the paper's attribution): every ray competes.
+    no_echo_core : float or None
+        Share of a cone's half-angle within which a no-echo reading is full evidence of free space:
+        the rays of the rings farther out (ring ``j`` lies at ``j / cone_rings`` of the half-angle)
+        leave a cell of positive log-odds as it is and lower any other at most to
+        ``log_odds_miss``, unless a ray within the core crosses it too. A sonar's lobe is weakest
+        at its rim, and a surface met there is met obliquely, where it reflects the pulse away
+        (specular loss) and returns no echo: such a reading does not show the surface absent.
+        None (the paper's model): every ray of a no-echo reading frees at full weight.
     """
 
     motion_model: str = "command"
@@ -123,6 +131,7 @@ class FastSLAMParams:
     grid_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     detection_range: float | None = None
     echo_consistency: float | None = None
+    no_echo_core: float | None = None
 
     def __post_init__(self) -> None:
         """Validate every field; the first bad one raises :class:`ConfigError` naming it."""
@@ -150,6 +159,8 @@ class FastSLAMParams:
             v.positive("detection_range", self.detection_range)
         if self.echo_consistency is not None:
             v.non_negative("echo_consistency", self.echo_consistency)
+        if self.no_echo_core is not None:
+            v.in_range("no_echo_core", self.no_echo_core, 0.0, 1.0)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> FastSLAMParams:
@@ -189,6 +200,7 @@ def _coerce(name: str, value: Any) -> Any:
         "ground_z",
         "detection_range",
         "echo_consistency",
+        "no_echo_core",
     ):
         return None
     if isinstance(value, bool):

@@ -188,6 +188,9 @@ class FastSLAM:
         fp[K.FP_CLEAR_COVERED] = float(CLEARING_RULES.index(p.clear_occupied))
         fp[K.FP_COVER_HALF_ANGLE] = 0.5 * float(np.min(layout.fov)) if layout.n else 0.0
         fp[K.FP_DETECTION_RANGE] = math.inf if p.detection_range is None else p.detection_range
+        fp[K.FP_NO_ECHO_RINGS] = (
+            math.inf if p.no_echo_core is None else math.floor(p.no_echo_core * p.cone_rings + 1e-9)
+        )
         self._fp = fp
         ip = np.zeros(K.IP_SIZE, dtype=np.int64)
         ip[K.IP_MOTION] = K.COMMAND if p.motion_model == "command" else K.RANDOM_WALK

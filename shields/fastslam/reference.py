@@ -25,6 +25,7 @@ from shields.fastslam._kernels import (
     FP_HIT,
     FP_LO,
     FP_MISS,
+    FP_NO_ECHO_RINGS,
     FP_POS_NOISE,
     FP_RES,
     FP_RESAMPLE,
@@ -193,6 +194,7 @@ def observe_particle(
     lo, hi = np.float32(fp[FP_LO]), np.float32(fp[FP_HI])
     detect = float(fp[FP_DETECTION_RANGE])
     weak = math.isfinite(detect)
+    core_rings = float(fp[FP_NO_ECHO_RINGS])
     for s, item in enumerate(rays):
         if item is None:
             continue
@@ -201,6 +203,7 @@ def observe_particle(
         end = z + eps if echo else float(max_range[s])
         by_ray: dict[int, tuple[int, int, int]] = {}  # ray -> its candidate cell
         free: set[tuple[int, int, int]] = set()
+        rim: set[tuple[int, int, int]] = set()  # cells a no-echo reading's rim rays cross
         for k, (cells, t_enter, t_exit) in enumerate(traced):
             exits = np.append(t_enter[1:], t_exit)
             if echo:
@@ -209,8 +212,9 @@ def observe_particle(
                     by_ray[k] = tuple(int(v) for v in cells[inside][-1])
                 free.update(tuple(int(v) for v in c) for c in cells[exits <= z - margin])
             else:
-                free.update(tuple(int(v) for v in c) for c in cells)
+                (rim if ring_of(k) > core_rings else free).update(tuple(int(v) for v in c) for c in cells)
         free -= set(by_ray.values())
+        rim = {c for c in rim - free if dense[c] <= 0.0}  # an occupied cell the rim alone crosses stays
         open_rays = [k for k in by_ray if refuted is None or not refuted[s][k]]
         candidates: dict[tuple[int, int, int], tuple[float, int]] = {}  # cell -> (value, ring)
         for k in open_rays:
@@ -239,15 +243,18 @@ def observe_particle(
             ring = min(r for v, r in candidates.values() if v == top)
             best = [c for c, (v, r) in candidates.items() if v == top and r == ring]
         share = np.float32(hit / len(best)) if best else hit
-        for group, delta in ((best, share), (free, miss)):
+        for group, delta in ((best, share), (free, miss), (rim, miss)):
             if group:
                 i = np.array(sorted(group)).T
                 before = dense[i[0], i[1], i[2]]
                 after = np.clip(before + delta, lo, hi)
-                if weak and delta == miss:  # cells whose centre lies beyond R: down to one miss at most
+                floor = np.maximum(after, np.minimum(before, miss))  # down to one miss at most
+                if weak and delta == miss:  # cells whose centre lies beyond R
                     centres = np.asarray(grid_origin) + (i.T + 0.5) * res
                     far = np.sum((centres - (position + offs_w[s])) ** 2, axis=1) > detect * detect
-                    after = np.where(far & (after < miss), np.maximum(after, np.minimum(before, miss)), after)
+                    after = np.where(far, floor, after)
+                if group is rim:  # seen free by a no-echo reading's rim alone
+                    after = floor
                 dense[i[0], i[1], i[2]] = after
     return ll
 

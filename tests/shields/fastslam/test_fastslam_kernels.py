@@ -131,6 +131,7 @@ def _fp(**kw):
     fp[K.FP_CLEAR_COVERED] = float(kw.get("covered", False))
     fp[K.FP_COVER_HALF_ANGLE] = math.radians(15.0)
     fp[K.FP_DETECTION_RANGE] = kw.get("detection", math.inf)
+    fp[K.FP_NO_ECHO_RINGS] = kw.get("no_echo_rings", math.inf)
     return fp
 
 
@@ -143,10 +144,11 @@ def _random_dense(rng):
 
 
 @pytest.mark.parametrize("refute", [0.0, 0.5, 1.0], ids=["no-ray-refuted", "half-refuted", "all-refuted"])
+@pytest.mark.parametrize("no_echo_rings", [math.inf, 0.0], ids=["every-ring", "core-ring"])
 @pytest.mark.parametrize("detection", [math.inf, 1.5])
 @pytest.mark.parametrize("covered", [0, 1, 2], ids=["any", "covered", "centre"])
 @pytest.mark.parametrize("seed", range(6))
-def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, detection, refute):
+def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, detection, refute, no_echo_rings):
     rng = np.random.default_rng(seed)
     res = 0.25
     layout = make_layout(fov_deg=30.0, max_range=3.0)
@@ -167,6 +169,7 @@ def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, de
         margin=float(rng.choice([0.0, 0.05, 0.3])),
         covered=covered,
         detection=detection,
+        no_echo_rings=no_echo_rings,
     )
     altitude = float(rng.uniform(0.5, 2.0))
 
