@@ -114,6 +114,7 @@ class FastSLAMGuard(FastSLAMShield):
         slide: bool = False,
         echo_consistency: float | None = GUARD_SLAM_DEFAULTS["echo_consistency"],
         no_echo_core: float | None = None,
+        memory_no_echo_core: float = 1.0,
         **slam_params,
     ) -> None:
         config = DecisionConfig() if config is None else config
@@ -157,13 +158,12 @@ class FastSLAMGuard(FastSLAMShield):
         )
         self.estimator = VelocityEstimator(c.vehicle, self.dt)
         self._seen: SensorFrame | None = None
-        core = self.slam.params.no_echo_core
         self.memory = ObstacleMemory(
             layout,
             self.slam.shape,
             self.slam.params.echo_margin,
             memory_horizon,
-            no_echo_core=1.0 if core is None else core,
+            no_echo_core=memory_no_echo_core,
         )
         self.dead_reckoning = np.zeros(3)
         """Noise-free integration of the same velocity estimate from the start pose, m (the yardstick)."""

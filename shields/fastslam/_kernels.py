@@ -570,9 +570,9 @@ def observe_particle(
     With a finite ``fp[FP_NO_ECHO_RINGS]`` (``J``), a no-echo reading is weak evidence along the
     rays of the rings beyond ``J`` (the cone's rim, where the lobe is weakest and a surface met
     obliquely returns no echo: specular loss at grazing incidence): a cell only such rays cross
-    keeps a positive log-odds as it is and is lowered at most to ``log_odds_miss`` otherwise (it
-    reads free; one echo makes it occupied again). A cell a ray of ring ``J`` or less crosses is
-    freed as before (rays are visited core first, so it is stamped by the core ray).
+    is lowered at most to ``log_odds_miss`` (it may read free, but one echo makes it occupied
+    again). A cell a ray of ring ``J`` or less crosses is freed as before (rays are visited core
+    first, so it is stamped by the core ray).
     """
     nx = shape[0]
     ny = shape[1]
@@ -768,8 +768,6 @@ def observe_particle(
                     if phase == 1:
                         continue  # a candidate the echo is not attributed to
                     rim = phase == 2 and code == NO_ECHO and _ring(k) > core_rings
-                    if rim and pool[slot, off] > 0.0:
-                        continue  # no echo at the rim says nothing of a surface met there
                     if phase == 2 and keep and pool[slot, off] > 0.0:
                         cx, cy, cz = cell_center(key, ty, tz, gx, gy, gz, res)
                         if not covers(

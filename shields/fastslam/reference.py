@@ -214,29 +214,29 @@ def observe_particle(
             else:
                 (rim if ring_of(k) > core_rings else free).update(tuple(int(v) for v in c) for c in cells)
         free -= set(by_ray.values())
-        rim = {c for c in rim - free if dense[c] <= 0.0}  # an occupied cell the rim alone crosses stays
+        rim -= free  # cells the rim alone crosses
         open_rays = [k for k in by_ray if refuted is None or not refuted[s][k]]
         candidates: dict[tuple[int, int, int], tuple[float, int]] = {}  # cell -> (value, ring)
         for k in open_rays:
             c, ring = by_ray[k], ring_of(k)
             candidates[c] = (float(dense[c]), min(ring, candidates.get(c, (0.0, ring))[1]))
         if fp[FP_CLEAR_COVERED] != 0.0:  # occupied cells only where the cone saw all of them (or the centre)
-            origin = position + offs_w[s]
-            limit = min(z - margin if echo else float(max_range[s]), detect)
+            cone = (
+                position + offs_w[s],
+                dirs_w[s][0],
+                fp[FP_COVER_HALF_ANGLE],
+                min(z - margin if echo else float(max_range[s]), detect),
+            )
             ball = 0.5 * math.sqrt(3.0) * res if fp[FP_CLEAR_COVERED] == 1.0 else 0.0
-            free = {
-                c
-                for c in free
-                if dense[c] <= 0.0
-                or covers(
-                    origin,
-                    dirs_w[s][0],
-                    fp[FP_COVER_HALF_ANGLE],
-                    limit,
-                    [grid_origin[i] + (c[i] + 0.5) * res for i in range(3)],
-                    ball,
-                )
-            }
+            free, rim = (
+                {
+                    c
+                    for c in group
+                    if dense[c] <= 0.0
+                    or covers(*cone, [grid_origin[i] + (c[i] + 0.5) * res for i in range(3)], ball)
+                }
+                for group in (free, rim)
+            )
         best = []
         if candidates:
             top = max(v for v, _ in candidates.values())

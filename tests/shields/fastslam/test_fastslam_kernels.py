@@ -148,7 +148,9 @@ def _random_dense(rng):
 @pytest.mark.parametrize("detection", [math.inf, 1.5])
 @pytest.mark.parametrize("covered", [0, 1, 2], ids=["any", "covered", "centre"])
 @pytest.mark.parametrize("seed", range(6))
-def test_observe_particle_equals_reference_and_copies_on_write(seed, covered, detection, refute, no_echo_rings):
+def test_observe_particle_equals_reference_and_copies_on_write(
+    seed, covered, detection, refute, no_echo_rings
+):
     rng = np.random.default_rng(seed)
     res = 0.25
     layout = make_layout(fov_deg=30.0, max_range=3.0)
