@@ -26,6 +26,7 @@ argued from geometry or physics rather than fitted (``docs/shield.md`` has the m
 
 ``echo_consistency`` (on) attributes an echo across two poses, so that a wall met obliquely takes
 its echoes instead of the boresight's cell in front of it (:mod:`shields.fastslam.echo_history`).
+``no_echo_core`` (an option, off) makes a no-echo reading weak evidence at its cones' rims.
 ``slide`` (an option, off; measured in docs/shield.md) turns a command an occupied cell caps past
 the obstacle: a push at a pillar slightly off the line of flight keeps nothing in the paper's block.
 """
@@ -91,10 +92,13 @@ class FastSLAMGuard(FastSLAMShield):
         along or met obliquely leaves no occupied cell in front of it. None: the paper's
         attribution.
     no_echo_core : float or None
-        FastSLAM's ``no_echo_core`` and the memory's: a no-echo reading frees at full weight, and
-        clears a remembered cell, only within this share of each cone's half-angle; at the rim
-        (where a surface is met obliquely and reflects the pulse away) it leaves an occupied cell
-        occupied and frees others weakly. None: the paper's model.
+        FastSLAM's ``no_echo_core`` (None, the paper's model): a no-echo reading frees at full
+        weight only along the rays within this share of each cone's half-angle; at the rim, where
+        a surface is met obliquely and reflects the pulse away, it lowers a cell at most to one
+        miss. Off by default (docs/shield.md: on train seeds no fewer collisions, fewer goals).
+    memory_no_echo_core : float
+        The memory's ``no_echo_core`` (1: a no-echo reading clears a remembered cell anywhere in
+        its cone): the share of the half-angle within which it clears one.
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
     """

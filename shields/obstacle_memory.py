@@ -94,7 +94,7 @@ class ObstacleMemory:
         if not (isinstance(core, (int, float)) and 0 < core <= 1):
             raise ValueError(f"memory_core: must be in (0, 1], got {core!r}")
         if not (isinstance(no_echo_core, (int, float)) and 0 <= no_echo_core <= 1):
-            raise ValueError(f"no_echo_core: must be in [0, 1], got {no_echo_core!r}")
+            raise ValueError(f"memory_no_echo_core: must be in [0, 1], got {no_echo_core!r}")
         if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon >= 0):
             raise ValueError(f"memory_horizon: must be a number of seconds >= 0, got {horizon!r}")
         if not (isinstance(detection_range, (int, float)) and detection_range > 0):
