@@ -105,3 +105,14 @@ def test_the_memory_keeps_a_cell_a_no_echo_reading_meets_at_its_rim_only():
     assert run(1.0, SonarStatus.NO_ECHO, 5.0) == FREE  # the whole cone: cleared (the default)
     assert run(0.5, SonarStatus.NO_ECHO, 5.0) == OCCUPIED  # at the rim "no echo" says nothing
     assert run(0.5, SonarStatus.VALID, 4.0) == FREE  # an echo from beyond it does
+
+
+def test_a_bad_core_is_refused_by_name():
+    from safeteleop_gym.errors import ConfigError
+    from shields.fastslam.config import FastSLAMParams
+
+    with pytest.raises(ConfigError, match="no_echo_core"):
+        FastSLAMParams(no_echo_core=1.5)
+    with pytest.raises(ValueError, match="memory_no_echo_core"):
+        ObstacleMemory(make_layout(AXES), (4, 4, 4), no_echo_core=-0.1)
+    assert FastSLAMParams().no_echo_core is None  # the paper's model by default
