@@ -23,6 +23,8 @@ GAP = world(
 # by default, because on train seeds it collided more (a beam's underside flown along, a tree from
 # the blind wedge between cones).
 PASSING = {"slide": True}
+# The figures' options by name: the slide, and a no-echo reading weak at its cones' rims (off).
+OPTIONS = {"slide": PASSING, "rim": {"no_echo_core": 0.5}}
 
 
 def kept_speed(rows, x0=3.0, x1=14.0) -> float:
@@ -41,13 +43,15 @@ def test_keeps_80_percent_of_the_commanded_speed(spec):
 
 
 @pytest.mark.benchmark
-@pytest.mark.parametrize("shield", ["fastslam-guard", "fastslam-guard+slide", "fastslam", "oracle"])
+@pytest.mark.parametrize(
+    "shield", ["fastslam-guard", "fastslam-guard+slide", "fastslam-guard+rim", "fastslam", "oracle"]
+)
 @pytest.mark.parametrize("speed", [2.0, 5.0])
 @pytest.mark.parametrize("spec", [world(), WALL_ALONGSIDE, GAP], ids=["open", "wall-1.2m-off", "gap-2m"])
 def test_kept_speed_figures(shield, speed, spec):
     """The figures of docs/shield.md: share of the commanded speed kept, seeds 0 and 1."""
     name, _, option = shield.partition("+")
-    kwargs = PASSING if option else {}
+    kwargs = OPTIONS.get(option, {})
     for seed in (0, 1):
         rows = fly(name, spec, [speed / 5.0, 0.0, 0.0, 0.0], 300, seed, **kwargs)
         assert not any(r["collision"] for r in rows)
