@@ -45,6 +45,7 @@ PERF_TARGETS: dict[str, tuple[str, str]] = {
         "every class of bad input: no raw error, no hang, no leak",
     ),
     "teleop": ("safeteleop_gym.perf.teleop", "the teleop loop: live view, camera, real-time factor"),
+    "anchor": ("safeteleop_gym.perf.anchor", "real-time factors over gym-pybullet-drones', in one run"),
 }
 
 
