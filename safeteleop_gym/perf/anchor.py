@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import time
 import warnings
 from collections.abc import Callable
@@ -190,16 +191,20 @@ def run(args: argparse.Namespace) -> int:
     if args.rounds <= 0 or args.seconds <= 0 or args.hold < 0:
         print("perf anchor: --rounds and --seconds must be positive, --hold non-negative")
         return 2
-    load_anchor()  # before any timing: a missing anchor is one line, exit status 2
     from safeteleop_gym.perf.shield import measure_env
+    from shields.registry import resolve_shield
 
     shields = [s for s in args.shields.split(",") if s]
+    for name in shields:  # a misspelt shield fails now, not after the first round
+        resolve_shield(name)
+    load_anchor()  # before any timing: a missing anchor is one line, exit status 2
     names = ["none", *shields]
     steps = max(1, round(args.seconds / 0.05))
     print(
         f"by process CPU time, {args.rounds} rounds of {args.seconds:g} simulated s each: "
         f"{ANCHOR} CtrlAviary + DSLPIDControl ({PYB_FREQ} Hz physics, {CTRL_FREQ} Hz control); "
-        f"ours in {args.world} (paper-sim, 20 Hz), commands held {args.hold:g} s"
+        f"ours in {args.world} (paper-sim, 20 Hz), commands held {args.hold:g} s; "
+        f"load average {os.getloadavg()[0]:.1f}"
     )
     rounds = []
     for r in range(args.rounds):
@@ -211,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
         rounds.append(row)
         print(f"round {r + 1}: " + ", ".join(f"{k} {v:.1f}x" for k, v in row.items()), flush=True)
     anchor_rtf = float(np.median([row[ANCHOR] for row in rounds]))
-    print(f"{ANCHOR}: {anchor_rtf:.1f}x real time (median)")
+    print(f"{ANCHOR}: {anchor_rtf:.1f}x real time (median); load average {os.getloadavg()[0]:.1f}")
     met = True
     for name, q in paired_ratios(rounds).items():
         target = TARGETS.get(name)

@@ -37,6 +37,8 @@ TYPOS = [
     (["perf", "teleop", "--world", "roomm"], "did you mean 'room'"),
     (["perf", "vec", "--shields", "fastslm", "--steps", "10"], "did you mean 'fastslam'"),
     (["perf", "reliability", "--classes", "leak"], "did you mean 'leaks'"),
+    (["perf", "anchor", "--shields", "fastslm"], "did you mean 'fastslam'"),
+    (["perf", "anchor", "--world", "roomm"], "did you mean 'room'"),
     (["bnech"], "invalid choice: 'bnech'"),
     (["perf", "slma"], "invalid choice: 'slma'"),
 ]

@@ -121,7 +121,7 @@ def test_the_command_prints_each_ratio_and_its_verdict(monkeypatch, capsys):
     assert cli.main(["perf", "anchor", "--rounds", "2", "--seconds", "1"]) == 1  # the guard misses 3x
     out = capsys.readouterr().out
     base = (1 / 48) / 0.002
-    assert f"gym-pybullet-drones: {base:.1f}x real time" in out
+    assert f"gym-pybullet-drones: {base:.1f}x real time (median)" in out
     lines = {line.split()[0]: line for line in out.splitlines() if line.strip()}
     assert f"{70 / base:5.2f}x gym-pybullet-drones" in lines["none"] and "met" in lines["none"]
     assert f"{40 / base:5.2f}x" in lines["fastslam"] and "not met" not in lines["fastslam"]
