@@ -45,6 +45,7 @@ from shields.decision.block import SLIDE_ANGLES_DEG, hover_decision
 from shields.decision.config import DecisionConfig
 from shields.decision.vertical import VerticalGovernor
 from shields.fastslam_shield import FastSLAMShield
+from shields.echo_arcs import EchoArcs
 from shields.obstacle_memory import DEFAULT_HORIZON, ObstacleMemory
 from shields.registry import register_shield
 from shields.velocity_estimate import VelocityEstimator
@@ -99,6 +100,10 @@ class FastSLAMGuard(FastSLAMShield):
     memory_no_echo_core : float
         The memory's ``no_echo_core`` (1: a no-echo reading clears a remembered cell anywhere in
         its cone): the share of the half-angle within which it clears one.
+    explain_echoes : bool
+        No echo left unexplained (:mod:`shields.echo_arcs`): when none of the places a recent echo
+        of a sideways sonar can have come from is left in a cell the block sees as not free, those
+        places' cells join the obstacle memory. On by default; False is the guard before it.
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
     """
@@ -119,6 +124,7 @@ class FastSLAMGuard(FastSLAMShield):
         echo_consistency: float | None = GUARD_SLAM_DEFAULTS["echo_consistency"],
         no_echo_core: float | None = None,
         memory_no_echo_core: float = 1.0,
+        explain_echoes: bool = True,
         **slam_params,
     ) -> None:
         config = DecisionConfig() if config is None else config
@@ -169,6 +175,7 @@ class FastSLAMGuard(FastSLAMShield):
             memory_horizon,
             no_echo_core=memory_no_echo_core,
         )
+        self.arcs = EchoArcs(layout) if explain_echoes else None
         self.dead_reckoning = np.zeros(3)
         """Noise-free integration of the same velocity estimate from the start pose, m (the yardstick)."""
 
@@ -185,11 +192,14 @@ class FastSLAMGuard(FastSLAMShield):
         self.vertical.reset()
         self.estimator.reset()
         self.memory.reset()
+        if self.arcs is not None:
+            self.arcs.reset()
         self._seen = frame
         self.dead_reckoning = self.slam.pose()
 
     def step(self, frame: SensorFrame, pilot_action) -> Decision:
-        if self._last_t is None or frame.t > self._last_t:
+        new_frame = self._last_t is None or frame.t > self._last_t
+        if new_frame:
             v_mean = self.estimator.update(frame, self._control[:3])
             seen = self.floor_filter(frame) if self.floor_filter is not None else frame
             self._seen = seen
@@ -204,6 +214,8 @@ class FastSLAMGuard(FastSLAMShield):
         if grid is not None:
             self.memory.carve(self.slam.grid_origin, self.slam.resolution, pos, self.config.hull_radius)
             grid = self.memory.apply(grid, self.slam.grid_origin, self._seen, pos)
+            if self.arcs is not None and new_frame:
+                self._explain(grid, pos, float(frame.t))
         if grid is None:
             given = self.scales.pilot(pilot_action).given
             fault = "estimate: non-finite FastSLAM pose; hovering"
@@ -216,6 +228,17 @@ class FastSLAMGuard(FastSLAMShield):
         self.last_grid = grid
         self._control[:] = self.scales.flown(d.applied_action)
         return self._remember(frame, d)
+
+    def _explain(self, grid, pos, t: float) -> None:
+        """Rule out what this frame's readings see past, record its echoes, and hand the cells of
+        every echo left unexplained to the memory (:mod:`shields.echo_arcs`)."""
+        arcs = self.arcs
+        arcs.rule_out(self.memory.last_look, pos, self.config.hull_radius)
+        arcs.record(self._seen, pos)
+        cells = arcs.unexplained(grid.data, grid.origin, grid.resolution)
+        if len(cells):
+            self.memory.remember(grid, self.slam.grid_origin, cells, t)
+            arcs.marked += len(cells)
 
 
 register_shield(

@@ -123,6 +123,9 @@ class ObstacleMemory:
         self._carved_column = np.zeros(cells[:2], dtype=bool)
         self.cleared = 0
         """Remembered cells a reading has cleared since the last reset (a diagnostic)."""
+        self.last_look = _NO_LOOK
+        """The readings of the last :meth:`apply` that see past something (origins, axes, free
+        ranges, cosines of the half-angles), as its clearing rule used them."""
 
     @property
     def kept(self) -> np.ndarray:
@@ -182,6 +185,22 @@ class ObstacleMemory:
             float(radius),
         )
 
+    def remember(self, grid: OccupancyGrid, map_origin, cells, t: float) -> None:
+        """Keep the window cells ``cells`` (N, 3 indices into ``grid``, a window :meth:`apply` returned)
+        as if the map had shown them occupied at ``t``, and write them OCCUPIED into ``grid``."""
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
+        lo = np.rint((grid.origin - np.asarray(map_origin, dtype=np.float64)) / grid.resolution).astype(np.int64)
+        m = cells + lo
+        ok = np.all((m >= 0) & (m < np.array(self.carved.shape)), axis=1)
+        cells, m = cells[ok], m[ok]
+        p = self.particle
+        kept = self.kept_by_particle[p]
+        new = ~kept[m[:, 0], m[:, 1], m[:, 2]]
+        kept[m[:, 0], m[:, 1], m[:, 2]] = True
+        self.last_by_particle[p][m[:, 0], m[:, 1], m[:, 2]] = t
+        np.add.at(self._kept_column[p], (m[new, 0], m[new, 1]), 1)
+        grid.data[cells[:, 0], cells[:, 1], cells[:, 2]] = OCCUPIED
+
     def apply(self, grid: OccupancyGrid, map_origin, frame: SensorFrame, position) -> OccupancyGrid:
         """Update from the window ``grid`` (part of the map whose cell (0, 0, 0) has its min corner at
         ``map_origin``) and the readings of ``frame`` taken at ``position`` (map frame); return the
@@ -191,6 +210,7 @@ class ObstacleMemory:
         look = self._look(frame, np.asarray(position, dtype=np.float64))
         if look is None:
             look = _NO_LOOK
+        self.last_look = look
         data = grid.data.copy()
         p = self.particle
         self.cleared += _memory_kernels.apply(

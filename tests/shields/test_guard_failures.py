@@ -41,6 +41,15 @@ DOORWAY = world(
         {"center": [9.0, 4.3, 2.5], "half_extents": [0.1, 3.7, 2.5]},
     ],
 )
+# A box turned 121 deg (train clutter world 0's box 8) whose corner reaches 0.34 m beside the line of
+# flight at x = 5.79: the hull (0.38 m) cannot pass it. Met along the front boresight, the corner
+# echoes at the cone's rim, the echoes go to the boresight's cell, and the corner leaves the cone
+# 1.3 m before it: a reading that sees past the boresight's cell frees it, with the corner's own
+# cell freed by the rim rays (shields/echo_arcs.py).
+CORNER = world(
+    start={"position": [2.0, 0.0, 1.5], "yaw": 0.0},
+    boxes=[{"center": [5.85, 1.55, 1.19], "half_extents": [1.01, 0.68, 1.19], "yaw": 2.11}],
+)
 BEAM = world(boxes=[{"center": [9.0, 0.0, 2.05], "half_extents": [0.15, 8.0, 0.25]}])  # underside 1.8 m
 CEILING = world(boxes=[{"center": [10.0, 0.0, 3.2], "half_extents": [16.0, 8.0, 0.2]}])  # underside 3.0 m
 OPEN = world()
@@ -90,6 +99,14 @@ def test_thin_pillar_met_head_on_and_crept_past(shield, y, seed):
 def test_door_jamb_beside_the_gap(shield):
     rows = fly(shield, DOORWAY, [1.0, 0.0, 0.0, 0.0], 400)
     assert not any(r["collision"] for r in rows)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_box_corner_beside_the_path_is_not_passed(seed):
+    # The guard before echo explanation released the pilot into the corner at 1.5-2.5 m/s on every seed.
+    rows = fly("fastslam-guard", CORNER, [1.0, 0.0, 0.0, 0.0], 300, seed)
+    assert not any(r["collision"] for r in rows)
+    assert max(r["pos"][0] for r in rows) < 5.79 - HULL  # held before the corner
 
 
 @pytest.mark.parametrize("shield", paper_fails("the beam's cells are cleared from below"))

@@ -1,0 +1,144 @@
+"""No echo left unexplained: where a recent echo can have come from, the block never sees all free.
+
+An echo at range ``z`` says a surface lies somewhere on the cone's arc at ``z``; the map marks one
+candidate cell of the arc (:func:`shields.fastslam._kernels.observe_particle`), and the rest of the
+arc's cells stay as they were, often free: rays of other readings crossed their empty part. When
+the candidate was the wrong one, a later reading that sees past it frees it (and the obstacle
+memory lets it go, rightly: nothing stands there), and the map no longer holds anything where the
+echo came from. The case that collides: a box corner or a pillar 0.3-0.4 m beside the path, met
+at the front cone's rim. Flying along the boresight gives no bearing (every point of an arc closes
+at the same rate), so the echoes go to the boresight's cell, which holds the vehicle; when the
+corner leaves the narrowing cone (at ``l / tan(15 deg)``, 1.3 m for ``l`` = 0.35 m) the boresight
+reads the space beyond, its cell is freed, the pilot is released, and the hull meets the corner in
+the blind wedge between the front and the side cone, in a cell the rim rays had freed.
+
+:class:`EchoArcs` keeps the arcs of the last :data:`HISTORY` echoes of each sideways sonar as
+points (the cone's rays at the echo's range, map frame). A point is *ruled out* when a later reading
+sees past it (a cone holding it, nearer than that reading's free range: the obstacle memory's
+clearing rule, applied to a point instead of a cell's centre), when the hull has been there, or
+when it lies below the floor (the floor would have echoed first). An echo is *explained* while one
+of its remaining points lies in a cell the block does not see free (occupied, or unknown). An
+unexplained echo with points remaining is a contradiction between the sonar and the map; it is
+resolved toward safety: the cells of its remaining points join the obstacle memory, which keeps
+them as it keeps any cell it saw occupied (until a cone holding the cell's centre sees past it).
+
+Why this is not a phantom generator: the remaining points of an arc whose source left the cone
+through its rim lie on the cone's rim at the old range, a ring of radius ``l`` about the line of
+flight, the source's own offset: they reach the hull's path exactly when the source does (up to
+the cells' rounding). Echoes the map explains (a wall's cell occupied, or unknown arc cells, as
+``echo_consistency`` leaves them) mark nothing; head-on surfaces keep their own cells. The up
+and down sonars are left out: the floor and the ceiling are the vertical governor's, measured
+directly (:mod:`shields.decision.vertical`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safeteleop_gym.geometry import rotation
+from safeteleop_gym.occupancy_grid import FREE
+from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
+from shields.fastslam.cone import layout_rays
+
+HISTORY = 32
+"""Echoes kept per sonar (1.6 s at 20 Hz, as the echo history keeps): an echo's explanation is lost
+within the time its source takes to leave a cone and a reading to see past its cell."""
+
+RINGS = 2
+"""Rings of rays sampling each arc (19 points: the boresight, 7.5 deg and 15 deg for 30 deg cones)."""
+
+_VALID = int(SonarStatus.VALID)
+
+
+class EchoArcs:
+    """The arcs of recent echoes of the sideways sonars (module docstring).
+
+    Parameters
+    ----------
+    layout : SensorLayout
+    rings : int
+        Rings of points per arc (:func:`shields.fastslam.cone.cone_directions`).
+    history : int
+        Echoes kept per sonar.
+    """
+
+    def __init__(self, layout: SensorLayout, rings: int = RINGS, history: int = HISTORY) -> None:
+        dirs = np.asarray(layout.directions, dtype=np.float64)
+        self.sonars = np.flatnonzero(np.abs(dirs[:, 2]) < 0.5)
+        """Indices of the sideways sonars (boresight within 30 deg of the horizontal)."""
+        self._rays = layout_rays(layout, rings)[self.sonars]  # (S, K, 3) body frame
+        self._offs = np.asarray(layout.positions, dtype=np.float64)[self.sonars]
+        s, k = self._rays.shape[:2]
+        self.history = int(history)
+        self.points = np.zeros((s, self.history, k, 3))
+        """Per sonar and slot, the arc's points, map frame, m."""
+        self.alive = np.zeros((s, self.history, k), dtype=bool)
+        """Points not ruled out."""
+        self._count = np.zeros(s, dtype=np.int64)
+        self.marked = 0
+        """Cells handed to the memory since the last reset (a diagnostic)."""
+
+    def reset(self) -> None:
+        """Forget every echo."""
+        self.alive.fill(False)
+        self._count[:] = 0
+        self.marked = 0
+
+    def record(self, frame: SensorFrame, position) -> None:
+        """Add this frame's echoes (valid readings of the sideways sonars) taken at ``position`` (map frame)."""
+        attitude = frame.attitude.tolist()
+        if not all(np.isfinite(attitude)):
+            return
+        st = np.asarray(frame.sonar_status)[self.sonars]
+        z = np.asarray(frame.sonar_range, dtype=np.float64)[self.sonars]
+        use = np.flatnonzero((st == _VALID) & np.isfinite(z))
+        if len(use) == 0:
+            return
+        r_t = rotation(*attitude).T
+        origins = np.asarray(position, dtype=np.float64) + self._offs[use] @ r_t  # (U, 3)
+        pts = origins[:, None, :] + z[use, None, None] * (self._rays[use] @ r_t)  # (U, K, 3)
+        slots = self._count[use] % self.history
+        self.points[use, slots] = pts
+        self.alive[use, slots] = True
+        self._count[use] += 1
+
+    def rule_out(self, look, position, hull_radius: float) -> None:
+        """Rule out points a reading sees past (``look``: origins, axes, free ranges and cosines of the
+        half-angles, as :meth:`shields.obstacle_memory.ObstacleMemory._look` gives them), points
+        within the hull (ball of ``hull_radius`` about ``position``), and points below the floor."""
+        idx = np.nonzero(self.alive)
+        if len(idx[0]) == 0:
+            return
+        p = self.points[idx]  # (M, 3)
+        gone = p[:, 2] < 0.0  # the map's z is the height above the floor
+        d = p - np.asarray(position, dtype=np.float64)
+        gone |= np.einsum("ij,ij->i", d, d) < hull_radius * hull_radius
+        if look is not None and len(look[0]):
+            origins, axes, free_to, cos_half = look
+            w = p[:, None, :] - origins[None, :, :]  # (M, R, 3)
+            dist = np.sqrt(np.einsum("mrk,mrk->mr", w, w))
+            dot = np.einsum("mrk,rk->mr", w, axes)
+            gone |= np.any((dot >= cos_half * dist) & (dist < free_to), axis=1)
+        self.alive[tuple(i[gone] for i in idx)] = False
+
+    def unexplained(self, data: np.ndarray, origin, resolution: float) -> np.ndarray:
+        """Window cells (N, 3 indices into ``data``, the block's classes with the memory applied,
+        cell (0, 0, 0) with its min corner at ``origin``) holding the remaining points of echoes none
+        of whose remaining points lies in a cell that is not free; points outside the window
+        explain their echo (nothing is decided there)."""
+        s_idx, h_idx = np.nonzero(self.alive.any(axis=2))
+        if len(s_idx) == 0:
+            return np.zeros((0, 3), dtype=np.int64)
+        pts = self.points[s_idx, h_idx]  # (E, K, 3)
+        alive = self.alive[s_idx, h_idx]  # (E, K)
+        cell = np.floor((pts - np.asarray(origin, dtype=np.float64)) / resolution).astype(np.int64)
+        inside = np.all((cell >= 0) & (cell < np.array(data.shape)), axis=2)
+        cls = np.full(alive.shape, FREE + 1, dtype=np.int64)  # outside: not free
+        c = cell[inside]
+        cls[inside] = data[c[:, 0], c[:, 1], c[:, 2]]
+        free = cls == FREE
+        lost = np.all(free | ~alive, axis=1)  # every remaining point in a free cell
+        if not lost.any():
+            return np.zeros((0, 3), dtype=np.int64)
+        cells = cell[lost][alive[lost]]
+        return np.unique(cells, axis=0)
