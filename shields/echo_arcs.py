@@ -16,17 +16,21 @@ the blind wedge between the front and the side cone, in a cell the rim rays had 
 points (the cone's rays at the echo's range, map frame). A point is *ruled out* when a later reading
 sees past it (a cone holding it, nearer than that reading's free range: the obstacle memory's
 clearing rule, applied to a point instead of a cell's centre), when the hull has been there, or
-when it lies below the floor (the floor would have echoed first). An echo is *explained* while one
-of its remaining points lies in a cell the block does not see free (occupied, or unknown). An
-unexplained echo with points remaining is a contradiction between the sonar and the map; it is
-resolved toward safety: the cells of its remaining points join the obstacle memory, which keeps
-them as it keeps any cell it saw occupied (until a cone holding the cell's centre sees past it).
+when it lies below the floor (the floor would have echoed first). An echo is *explained* once an
+occupied cell of the block's view holds one of its remaining points (the cell the map gave it). If
+later every remaining point lies in a free cell (the explaining cell was cleared, the points left
+are elsewhere on the arc), the map contradicts the sonar; that is resolved toward safety: the
+cells of the remaining points join the obstacle memory, which keeps them as it keeps any cell it
+saw occupied (until a cone holding the cell's centre sees past it). Each echo hands its cells
+over once: the memory's evidence rule, not the arc, decides when they go (handing a cleared cell
+back while its point lies just outside every cone held a phantom for good when the vehicle yawed).
 
 Why this is not a phantom generator: the remaining points of an arc whose source left the cone
 through its rim lie on the cone's rim at the old range, a ring of radius ``l`` about the line of
 flight, the source's own offset: they reach the hull's path exactly when the source does (up to
-the cells' rounding). Echoes the map explains (a wall's cell occupied, or unknown arc cells, as
-``echo_consistency`` leaves them) mark nothing; head-on surfaces keep their own cells. The up
+the cells' rounding). Echoes the map never gave a cell (``echo_consistency`` leaves a wall's
+oblique echoes unattributed) and echoes whose points stay in an occupied or unknown cell mark
+nothing; head-on surfaces keep their own cells. The up
 and down sonars are left out: the floor and the ceiling are the vertical governor's, measured
 directly (:mod:`shields.decision.vertical`).
 """
@@ -36,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from safeteleop_gym.geometry import rotation
-from safeteleop_gym.occupancy_grid import FREE
+from safeteleop_gym.occupancy_grid import FREE, OCCUPIED
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 from shields.fastslam.cone import layout_rays
 
@@ -47,7 +51,12 @@ within the time its source takes to leave a cone and a reading to see past its c
 RINGS = 2
 """Rings of rays sampling each arc (19 points: the boresight, 7.5 deg and 15 deg for 30 deg cones)."""
 
+TOLERANCE = 0.15
+"""m: how far from a point a cell still explains its echo: the echo history's tolerance (five times
+the difference of two readings' range noise, and the pose's drift over a cell's baseline)."""
+
 _VALID = int(SonarStatus.VALID)
+_CORNERS = np.array([[i, j, k] for i in (-1.0, 1.0) for j in (-1.0, 1.0) for k in (-1.0, 1.0)])
 
 
 class EchoArcs:
@@ -60,9 +69,14 @@ class EchoArcs:
         Rings of points per arc (:func:`shields.fastslam.cone.cone_directions`).
     history : int
         Echoes kept per sonar.
+    tolerance : float
+        m: a cell within this of a point (per axis) explains the point's echo.
     """
 
-    def __init__(self, layout: SensorLayout, rings: int = RINGS, history: int = HISTORY) -> None:
+    def __init__(
+        self, layout: SensorLayout, rings: int = RINGS, history: int = HISTORY, tolerance: float = TOLERANCE
+    ) -> None:
+        self.tolerance = float(tolerance)
         dirs = np.asarray(layout.directions, dtype=np.float64)
         self.sonars = np.flatnonzero(np.abs(dirs[:, 2]) < 0.5)
         """Indices of the sideways sonars (boresight within 30 deg of the horizontal)."""
@@ -74,6 +88,10 @@ class EchoArcs:
         """Per sonar and slot, the arc's points, map frame, m."""
         self.alive = np.zeros((s, self.history, k), dtype=bool)
         """Points not ruled out."""
+        self.explained = np.zeros((s, self.history), dtype=bool)
+        """Echoes that some occupied cell of the block's view has explained (held a remaining point)."""
+        self.handed = np.zeros((s, self.history), dtype=bool)
+        """Echoes whose remaining points' cells were handed to the memory (once per echo)."""
         self._count = np.zeros(s, dtype=np.int64)
         self.marked = 0
         """Cells handed to the memory since the last reset (a diagnostic)."""
@@ -85,7 +103,8 @@ class EchoArcs:
         self.marked = 0
 
     def record(self, frame: SensorFrame, position) -> None:
-        """Add this frame's echoes (valid readings of the sideways sonars) taken at ``position`` (map frame)."""
+        """Add this frame's echoes (valid readings of the sideways sonars) taken at ``position``
+        (map frame)."""
         attitude = frame.attitude.tolist()
         if not all(np.isfinite(attitude)):
             return
@@ -100,6 +119,8 @@ class EchoArcs:
         slots = self._count[use] % self.history
         self.points[use, slots] = pts
         self.alive[use, slots] = True
+        self.explained[use, slots] = False
+        self.handed[use, slots] = False
         self._count[use] += 1
 
     def rule_out(self, look, position, hull_radius: float) -> None:
@@ -123,22 +144,40 @@ class EchoArcs:
 
     def unexplained(self, data: np.ndarray, origin, resolution: float) -> np.ndarray:
         """Window cells (N, 3 indices into ``data``, the block's classes with the memory applied,
-        cell (0, 0, 0) with its min corner at ``origin``) holding the remaining points of echoes none
-        of whose remaining points lies in a cell that is not free; points outside the window
-        explain their echo (nothing is decided there)."""
+        cell (0, 0, 0) with its min corner at ``origin``) holding the remaining points of echoes
+        whose explanation is lost: an occupied cell has held one of their remaining points, and
+        now every remaining point lies in a free cell (each echo once). Points outside the window
+        explain their echo (nothing is decided there).
+
+        Only a lost explanation counts: an arc's points lie at the echo's range, in cells its own
+        rays cross before it, which the inverse model frees; an echo the map never gave a cell (the
+        echo history leaves a wall's oblique echoes unattributed) says nothing the map contradicts.
+        """
         s_idx, h_idx = np.nonzero(self.alive.any(axis=2))
         if len(s_idx) == 0:
             return np.zeros((0, 3), dtype=np.int64)
         pts = self.points[s_idx, h_idx]  # (E, K, 3)
         alive = self.alive[s_idx, h_idx]  # (E, K)
-        cell = np.floor((pts - np.asarray(origin, dtype=np.float64)) / resolution).astype(np.int64)
-        inside = np.all((cell >= 0) & (cell < np.array(data.shape)), axis=2)
-        cls = np.full(alive.shape, FREE + 1, dtype=np.int64)  # outside: not free
-        c = cell[inside]
-        cls[inside] = data[c[:, 0], c[:, 1], c[:, 2]]
-        free = cls == FREE
-        lost = np.all(free | ~alive, axis=1)  # every remaining point in a free cell
+        lo = np.asarray(origin, dtype=np.float64)
+        shape = np.array(data.shape)
+        occupied = np.zeros(alive.shape, dtype=bool)
+        not_free = np.zeros(alive.shape, dtype=bool)
+        # A point stands for its neighbourhood of +-tolerance (range noise, the pose's drift): the
+        # cells its corners fall in. Outside the window: not free (nothing is decided there).
+        for off in _CORNERS * self.tolerance:
+            c = np.floor((pts + off - lo) / resolution).astype(np.int64)
+            inside = np.all((c >= 0) & (c < shape), axis=2)
+            cls = np.full(alive.shape, int(FREE) + 1, dtype=np.int64)
+            ci = c[inside]
+            cls[inside] = data[ci[:, 0], ci[:, 1], ci[:, 2]]
+            occupied |= cls == OCCUPIED
+            not_free |= cls != FREE
+        self.explained[s_idx, h_idx] |= np.any(alive & occupied, axis=1)
+        lost = self.explained[s_idx, h_idx] & ~self.handed[s_idx, h_idx]
+        lost &= ~np.any(alive & not_free, axis=1)
+        self.handed[s_idx[lost], h_idx[lost]] = True
         if not lost.any():
             return np.zeros((0, 3), dtype=np.int64)
+        cell = np.floor((pts - lo) / resolution).astype(np.int64)
         cells = cell[lost][alive[lost]]
         return np.unique(cells, axis=0)

@@ -44,8 +44,8 @@ from shields.base import Decision
 from shields.decision.block import SLIDE_ANGLES_DEG, hover_decision
 from shields.decision.config import DecisionConfig
 from shields.decision.vertical import VerticalGovernor
-from shields.fastslam_shield import FastSLAMShield
 from shields.echo_arcs import EchoArcs
+from shields.fastslam_shield import FastSLAMShield
 from shields.obstacle_memory import DEFAULT_HORIZON, ObstacleMemory
 from shields.registry import register_shield
 from shields.velocity_estimate import VelocityEstimator

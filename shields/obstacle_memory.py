@@ -189,7 +189,8 @@ class ObstacleMemory:
         """Keep the window cells ``cells`` (N, 3 indices into ``grid``, a window :meth:`apply` returned)
         as if the map had shown them occupied at ``t``, and write them OCCUPIED into ``grid``."""
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
-        lo = np.rint((grid.origin - np.asarray(map_origin, dtype=np.float64)) / grid.resolution).astype(np.int64)
+        corner = grid.origin - np.asarray(map_origin, dtype=np.float64)
+        lo = np.rint(corner / grid.resolution).astype(np.int64)
         m = cells + lo
         ok = np.all((m >= 0) & (m < np.array(self.carved.shape)), axis=1)
         cells, m = cells[ok], m[ok]
