@@ -24,6 +24,12 @@ argued from geometry or physics rather than fitted (``docs/shield.md`` has the m
    FastSLAM integrates that estimate (its motion model's control) and the block uses it as the
    current velocity. ``dead_reckoning`` integrates the same estimate without noise: the yardstick.
 
+5. **No echo left unexplained** (:class:`~shields.echo_arcs.EchoArcs`): the arcs of recent echoes
+   of the sideways sonars are kept as points; when the cell that explained an echo is cleared and
+   every place the echo can still have come from lies in a free cell, those cells join the obstacle
+   memory. Flying along a boresight gives no bearing: a corner met at a cone's rim gives its
+   echoes to the boresight's cell, and leaves the cone, 1.3 m before it, through the rim.
+
 ``echo_consistency`` (on) attributes an echo across two poses, so that a wall met obliquely takes
 its echoes instead of the boresight's cell in front of it (:mod:`shields.fastslam.echo_history`).
 ``no_echo_core`` (an option, off) makes a no-echo reading weak evidence at its cones' rims.
