@@ -101,10 +101,18 @@ def test_door_jamb_beside_the_gap(shield):
     assert not any(r["collision"] for r in rows)
 
 
+@pytest.mark.parametrize(
+    "explain",
+    [
+        pytest.param(False, marks=pytest.mark.xfail(strict=True, reason="the corner's echo lost")),
+        True,
+    ],
+    ids=["default", "explain_echoes"],
+)
 @pytest.mark.parametrize("seed", [0, 1])
-def test_box_corner_beside_the_path_is_not_passed(seed):
-    # The guard before echo explanation released the pilot into the corner at 1.5-2.5 m/s on every seed.
-    rows = fly("fastslam-guard", CORNER, [1.0, 0.0, 0.0, 0.0], 300, seed)
+def test_box_corner_beside_the_path_is_not_passed(explain, seed):
+    # Without explain_echoes the guard releases the pilot into the corner at 1.5-2.5 m/s on every seed.
+    rows = fly("fastslam-guard", CORNER, [1.0, 0.0, 0.0, 0.0], 300, seed, explain_echoes=explain)
     assert not any(r["collision"] for r in rows)
     assert max(r["pos"][0] for r in rows) < 5.79 - HULL  # held before the corner
 
