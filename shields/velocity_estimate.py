@@ -21,7 +21,29 @@ state per axis, world frame, m/s):
 * update with the command model's velocity ``v_cmd`` (its own first-order lag of the commands),
   ``R = sigma_command^2``: a weak anchor that keeps the tilt integral from wandering;
 * update with optical flow where the frame has it (finite ``frame.velocity``),
-  ``R = sigma_flow^2``.
+  ``R = sigma_flow^2``;
+* the contact rule: a sonar that reads within ``contact_margin`` of its minimum range has a
+  surface at (or inside) its blind zone, so the vehicle cannot be moving into it. With ``d`` the
+  sonar's boresight in the heading frame (``Rz(yaw) d_body``, unit, dimensionless) the estimate
+  must satisfy ``d . v <= 0`` (m/s). Where it does not, the state is projected onto the
+  constraint's boundary in the metric of its covariance (the constrained Kalman estimate, Simon &
+  Chia 2002)::
+
+      K  = P d / (d' P d)                 (s/m: d' P d is in m^2/s^2, P d in m^2/s^2)
+      v' = v - K (d . v)                  (m/s)
+      P' = P - P d d' P / (d' P d) = (I - K d') P      (m^2/s^2)
+
+  which is the Kalman update with a perfect measurement ``d . v = 0``: ``P'`` stays symmetric
+  and positive semi-definite, with no variance left along ``d``; the components the constraint
+  does not touch keep what the filter knew (weighted by their correlation with ``d . v``). The
+  command model's velocity is clamped the same way (``v_cmd -= d max(d . v_cmd, 0)``): it stands
+  for the vehicle's velocity too. Without the rule a vehicle pressed against a wall at full tilt
+  reads as accelerating at ``g tan(tilt)`` (the wall's push is invisible to the IMU), and the
+  estimate runs to metres per second while the vehicle stands still.
+
+  The heading frame, not the tilted body: the tilt (at most ``max_tilt``) is the velocity loop's
+  lean, and what a sideways sonar meets in its blind zone is a wall (normal horizontal), what the
+  up and down sonars meet is a ceiling or the floor.
 """
 
 from __future__ import annotations
@@ -31,7 +53,7 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from safeteleop_gym.sensor_frame import SensorFrame
+from safeteleop_gym.sensor_frame import SensorFrame, SonarStatus
 
 GRAVITY = 9.81
 
@@ -61,6 +83,11 @@ class VelocityEstimator:
         m/s, how far the vehicle's velocity may stray from the command model's.
     sigma_flow : float
         m/s, optical-flow noise.
+    contact_margin : float or None
+        m: a sonar reading at most this much above its ``min_range`` is a contact (the contact
+        rule of the module docstring). 0.05 m is 2.5 times paper-sim's range noise (0.02 m), so
+        that a surface inside the blind zone (which reads ``min_range``, or a few cm above it with
+        the noise clipped) is always caught. None: no contact rule.
     """
 
     def __init__(
@@ -70,6 +97,7 @@ class VelocityEstimator:
         sigma_accel: float = 0.3,
         sigma_command: float = 0.6,
         sigma_flow: float = 0.05,
+        contact_margin: float | None = 0.05,
     ) -> None:
         for name, value in (
             ("dt", dt),
@@ -88,6 +116,13 @@ class VelocityEstimator:
         self.sigma_accel = float(sigma_accel)
         self.sigma_command = float(sigma_command)
         self.sigma_flow = float(sigma_flow)
+        if contact_margin is not None and not (
+            isinstance(contact_margin, (int, float)) and math.isfinite(contact_margin) and contact_margin >= 0
+        ):
+            raise ValueError(f"contact_margin: must be a number >= 0 or None, got {contact_margin!r}")
+        self.contact_margin = None if contact_margin is None else float(contact_margin)
+        self.contacts = 0
+        """Sonars whose contact constraint bound the estimate at the last update."""
         kf = KalmanFilter(dim_x=3, dim_z=3, dim_u=3)
         a_z = math.exp(-self.dt / self.tau_z)
         kf.F = np.diag([1.0 - self.beta * self.dt, 1.0 - self.beta * self.dt, a_z])
@@ -146,4 +181,41 @@ class VelocityEstimator:
         flow = np.asarray(frame.velocity, dtype=np.float64)
         if flow.shape == (3,) and np.all(np.isfinite(flow)):
             self.kf.update(flow, R=self._r_flow)
+        self.contacts = self._contact(frame) if self.contact_margin is not None else 0
         return 0.5 * (v0 + self.kf.x)
+
+    def _contact(self, frame: SensorFrame) -> int:
+        """Apply the contact rule (module docstring) for every sonar at its minimum range; the count."""
+        layout = frame.layout
+        ranges = frame.sonar_range
+        status = frame.sonar_status
+        touching = (status == SonarStatus.VALID) & (ranges <= layout.min_range + self.contact_margin)
+        if not touching.any():
+            return 0
+        yaw = float(frame.attitude[2])
+        if not math.isfinite(yaw):
+            return 0
+        c, s = math.cos(yaw), math.sin(yaw)
+        bound = 0
+        x, P = self.kf.x, self.kf.P
+        vc = self.command_velocity
+        for i in np.flatnonzero(touching):
+            bx, by, bz = (float(b) for b in layout.directions[i])
+            d = np.array([c * bx - s * by, s * bx + c * by, bz])  # Rz(yaw) d_body
+            into = float(vc @ d)
+            if into > 0.0:
+                vc -= d * into
+            into = float(x @ d)
+            if into <= 0.0:
+                continue  # not moving into the surface: the inequality holds
+            Pd = P @ d
+            dPd = float(d @ Pd)
+            if dPd > 0.0:
+                x = x - Pd * (into / dPd)
+                P = P - np.outer(Pd, Pd) / dPd
+                P = 0.5 * (P + P.T)
+            else:  # no variance along d: remove the component directly
+                x = x - d * into
+            bound += 1
+        self.kf.x, self.kf.P = x, P
+        return bound

@@ -84,3 +84,74 @@ def test_bad_parameters_name_the_field():
         VelocityEstimator(QuadrotorParams(), 0.05, sigma_accel=-1.0)
     with pytest.raises(ValueError, match="dt"):
         VelocityEstimator(QuadrotorParams(), math.nan)
+    with pytest.raises(ValueError, match="contact_margin"):
+        VelocityEstimator(QuadrotorParams(), 0.05, contact_margin=-0.01)
+
+
+# A wall across the line of flight 3 m ahead (its face at x = 2.9), the vehicle flying at 1.5 m.
+WALL = {
+    "bounds": {"min": [-3.0, -6.0, 0.0], "max": [6.0, 6.0, 4.0]},
+    "start": {"position": [0.0, 0.0, 1.5], "yaw": 0.0},
+    "boxes": [{"center": [3.0, 0.0, 2.0], "half_extents": [0.1, 6.0, 2.0]}],
+}
+
+
+def _pressed(seconds=12.0, speed=2.0):
+    """Command ``speed`` m/s straight at WALL for ``seconds`` with no shield: frames, the
+    commands (m/s), true velocities and contact flags."""
+    env = gym.make(safeteleop_gym.ENV_ID, world=WALL, task="free", sensors="paper-sim", shield="none")
+    scales = env.unwrapped.action_scales
+    action = np.array([speed / scales.max_speed, 0.0, 0.0, 0.0], dtype=np.float32)
+    out = []
+    try:
+        env.reset(seed=0)
+        for _ in range(int(seconds / env.unwrapped.dt)):
+            _, _, terminated, truncated, info = env.step(action)
+            applied = np.asarray(info["shield"]["applied_action"], dtype=np.float64)
+            command = scales.command(applied)[:3]
+            out.append((info["sensors"], command, info["velocity"].copy(), bool(info["collision"])))
+            assert not (terminated or truncated)
+    finally:
+        env.close()
+    return out
+
+
+def test_pressed_against_a_wall_integrates_no_phantom_motion():
+    """2 m/s commanded into a wall: the vehicle stands pressed at full tilt, the tilt reads as an
+    acceleration the wall cancels. The front sonar reads its minimum range; the estimate's
+    velocity into that surface is pinned to <= 0 (the contact rule), so no phantom motion."""
+    flight = _pressed()
+    est = VelocityEstimator(QuadrotorParams(), 0.05)
+    pressed, phantom = [], 0.0
+    for frame, command, truth, contact in flight:
+        v_mean = est.update(frame, command)
+        if contact:
+            assert abs(truth[0]) < 0.3  # the wall holds the vehicle
+            pressed.append(est.velocity[0])
+            phantom += v_mean[0] * 0.05
+    assert len(pressed) > 150  # about 10 s in contact
+    assert np.max(np.abs(pressed)) < 0.05  # m/s
+    assert abs(phantom) < 0.1  # m integrated while pressed
+    # Without the rule the tilt's g tan(tilt) integrates against drag: metres per second.
+    free = VelocityEstimator(QuadrotorParams(), 0.05, contact_margin=None)
+    for frame, command, _, _ in flight:
+        free.update(frame, command)
+    assert free.velocity[0] > 3.0
+
+
+def test_contact_projection_keeps_the_covariance_consistent():
+    """The projection onto d.v = 0 leaves no variance along d and the rest of P symmetric, PSD."""
+    flight = _pressed(seconds=8.0)
+    est = VelocityEstimator(QuadrotorParams(), 0.05)
+    for frame, command, _, _ in flight:
+        est.update(frame, command)
+    assert flight[-1][3] and est.contacts == 1
+    yaw = frame.attitude[2]
+    d = np.array([math.cos(yaw), math.sin(yaw), 0.0])  # the front sonar's boresight, heading frame
+    P = est.kf.P
+    np.testing.assert_allclose(P, P.T, atol=1e-15)
+    assert np.all(np.linalg.eigvalsh(P) > -1e-12)
+    assert d @ P @ d < 1e-12  # m^2/s^2: nothing left along the surface's normal
+    side = np.array([-d[1], d[0], 0.0])
+    assert side @ P @ side > 1e-6  # along the wall the filter knows only what it knew
+    assert est.velocity @ d <= 1e-12
