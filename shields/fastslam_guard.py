@@ -23,7 +23,8 @@ argued from geometry or physics rather than fitted (``docs/shield.md`` has the m
    IMU tilt, optical flow where the suite has it, and the commands in filterpy's Kalman filter;
    a sonar at its minimum range pins the velocity into its surface to <= 0 (the contact rule: a
    vehicle pressed against a wall reads its tilt as acceleration); FastSLAM integrates that
-   estimate (its motion model's control) and the block uses it as the current velocity. ``dead_reckoning`` integrates the same estimate without noise: the yardstick.
+   estimate (its motion model's control) and the block uses it as the current velocity.
+   ``dead_reckoning`` integrates the same estimate without noise: the yardstick.
 
 5. *An option, off:* **no echo left unexplained** (:class:`~shields.echo_arcs.EchoArcs`): the arcs
    of recent echoes of the sideways sonars are kept as points; when the cell that explained an
