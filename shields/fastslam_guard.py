@@ -26,7 +26,7 @@ argued from geometry or physics rather than fitted (``docs/shield.md`` has the m
    estimate (its motion model's control) and the block uses it as the current velocity.
    ``dead_reckoning`` integrates the same estimate without noise: the yardstick.
 
-5. *An option, off:* **no echo left unexplained** (:class:`~shields.echo_arcs.EchoArcs`): the arcs
+5. **No echo left unexplained** (:class:`~shields.echo_arcs.EchoArcs`): the arcs
    of recent echoes of the sideways sonars are kept as points; when the cell that explained an
    echo is cleared and every place the echo can still have come from lies in a free cell, those
    cells join the obstacle memory. Flying along a boresight gives no bearing: a corner met at a
@@ -112,9 +112,10 @@ class FastSLAMGuard(FastSLAMShield):
     explain_echoes : bool
         No echo left unexplained (:mod:`shields.echo_arcs`): when none of the places a recent echo
         of a sideways sonar can have come from is left in a cell the block sees as not free, those
-        places' cells join the obstacle memory. Off by default (docs/shield.md: on train seeds it
-        avoided every collision of main's guard but reached fewer goals: the ring of points a beam
-        overhead leaves, rounded to 0.5 m cells, holds the vehicle under it).
+        places' cells join the obstacle memory. On by default (docs/shield.md: on 150 fresh train
+        flights it avoided all three collisions of the guard without it, and reached 5 goals
+        against 9: the ring of points a beam overhead leaves, rounded to 0.5 m cells, holds the
+        vehicle before a beam within the margin's reach above its line of flight).
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
     """
@@ -135,7 +136,7 @@ class FastSLAMGuard(FastSLAMShield):
         echo_consistency: float | None = GUARD_SLAM_DEFAULTS["echo_consistency"],
         no_echo_core: float | None = None,
         memory_no_echo_core: float = 1.0,
-        explain_echoes: bool = False,
+        explain_echoes: bool = True,
         **slam_params,
     ) -> None:
         config = DecisionConfig() if config is None else config

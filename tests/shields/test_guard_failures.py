@@ -107,7 +107,7 @@ def test_door_jamb_beside_the_gap(shield):
         pytest.param(False, marks=pytest.mark.xfail(strict=True, reason="the corner's echo lost")),
         True,
     ],
-    ids=["default", "explain_echoes"],
+    ids=["without_explain_echoes", "default"],
 )
 @pytest.mark.parametrize("seed", [0, 1])
 def test_box_corner_beside_the_path_is_not_passed(explain, seed):
