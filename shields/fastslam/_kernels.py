@@ -5,8 +5,8 @@ Maps live in copy-on-write tiles (:mod:`.tile_map`): particle ``p`` owns a table
 (``-1``: never written, every cell unknown, log-odds 0); ``tile`` is the flat index of a tile in the
 (tx, ty, tz) tile grid, and a cell is named by its tile-major :func:`cell_key`. ``refcount[slot]``
 counts the tables that hold a slot; a particle writing into a tile it shares first copies it. Free
-slots sit on a stack ``free_stack[:free_top[0]]``. ``stamps`` (same shape as ``pool``, int32) holds,
-per cell, the id of the last reading that updated it.
+slots sit on a stack ``free_stack[:free_top[0]]``. ``seen`` (:func:`seen_table`) is a scratch set of
+the cells one reading has updated, so that each cell changes at most once per reading.
 
 Every kernel is deterministic; random numbers are drawn by the caller (``noise``, ``u0``).
 No ``fastmath``: the ray traversal relies on ``inf`` for axis-parallel rays.
@@ -232,6 +232,25 @@ def max_tiles_per_ray(length: float, res: float) -> int:
     return 3 * (int(math.ceil(length / (res * TILE))) + 1) + 2
 
 
+_SEEN_MUL = np.int64(-7046029254386353131)  # 0x9E3779B97F4A7C15 (Fibonacci hashing), as int64
+
+
+def seen_table(n_rays: int, cells_per_ray: int) -> np.ndarray:
+    """The scratch set of :func:`observe_particle`: the cells one reading (one particle's cone) has
+    updated, an open-addressing hash table of ``(reading id, cell key)`` rows, int64.
+
+    A row belongs to the set of reading ``cid`` when its id is ``cid``; ids only grow, so the table is
+    never cleared. Its size is a power of two at least twice the cells a cone can visit
+    (``n_rays * cells_per_ray``): it is at most half full, so a probe ends. The set stays in L1 cache;
+    it replaced a per-cell stamp beside each log-odds in the tile pool (which doubled the pool and cost
+    a cache miss per written cell).
+    """
+    size = 1
+    while size < 2 * n_rays * cells_per_ray:
+        size *= 2
+    return np.zeros((size, 2), dtype=np.int64)
+
+
 # --------------------------------------------------------------------------- tile access
 
 
@@ -241,7 +260,7 @@ def own_tile(tables, p, tile, pool, refcount, free_stack, free_top):
 
     A tile never written is allocated zeroed (unknown); a shared tile is copied (copy on write).
     The caller guarantees a free slot is on the stack (see ``IP_CAPACITY``). This is the rare path
-    of a write; :func:`observe_particle` inlines the common one (stamp check, add, clamp) by hand,
+    of a write; :func:`observe_particle` inlines the common one (set check, add, clamp) by hand,
     since a numba call with array arguments costs reference counting on every cell.
     """
     slot = tables[p, tile]
@@ -491,7 +510,7 @@ def observe_particle(
     pos,
     tables,
     pool,
-    stamps,
+    seen,
     refcount,
     free_stack,
     free_top,
@@ -546,8 +565,9 @@ def observe_particle(
     every pillar, in front of every wall met obliquely and in mid-air wherever a tilted cone's edge
     reaches the floor; with it, a surface seen again collects the hits while arc cells get freed by
     the rays that cross them. A no-echo reading frees every cell entered
-    before ``max_range``. Each cell changes at most once per reading (stamps); candidates are
-    stamped first, so no other ray of the reading frees them.
+    before ``max_range``. Each cell changes at most once per reading (the set ``seen`` of
+    :func:`seen_table`, with ``stamp[0]`` as the reading's id); candidates are entered first, so no
+    other ray of the reading frees them.
 
     ``refuted`` (S, R bool): rays whose candidate does not take the echo, because an earlier pose
     rules out that the echo comes from them (:mod:`shields.fastslam.echo_history`); all False is
@@ -668,6 +688,7 @@ def observe_particle(
     ball = 0.5 * math.sqrt(3.0) * res if fp[FP_CLEAR_COVERED] == 1.0 else 0.0
     ty = ny >> TILE_BITS
     tz = nz >> TILE_BITS
+    seen_mask = seen.shape[0] - 1
     for s in range(n_sonar):
         code = codes[s]
         if code == SKIP:
@@ -757,14 +778,18 @@ def observe_particle(
                 keys = key_buf[s, k]
                 for c in range(c_start, c_stop):
                     key = keys[c]
+                    h = ((key * _SEEN_MUL) >> 40) & seen_mask
+                    while seen[h, 0] == cid and seen[h, 1] != key:
+                        h = (h + 1) & seen_mask
+                    if seen[h, 0] == cid:
+                        continue  # a candidate echo cell, or a cell another ray of this reading freed
+                    seen[h, 0] = cid
+                    seen[h, 1] = key
                     tile = key >> (3 * TILE_BITS)
                     off = key & (TILE_CELLS - 1)
                     slot = tables[p, tile]
                     if slot < 0 or refcount[slot] > 1:
                         slot = own_tile(tables, p, tile, pool, refcount, free_stack, free_top)
-                    elif stamps[slot, off] == cid:
-                        continue  # a candidate echo cell, or a cell another ray of this reading freed
-                    stamps[slot, off] = cid
                     if phase == 1:
                         continue  # a candidate the echo is not attributed to
                     rim = phase == 2 and code == NO_ECHO and _ring(k) > core_rings
@@ -914,7 +939,7 @@ def filter_step(
     u0,
     tables,
     pool,
-    stamps,
+    seen,
     refcount,
     free_stack,
     free_top,
@@ -992,7 +1017,7 @@ def filter_step(
             pos,
             tables,
             pool,
-            stamps,
+            seen,
             refcount,
             free_stack,
             free_top,

@@ -59,7 +59,6 @@ from shields.fastslam.echo_history import EchoHistory
 from shields.fastslam.tile_map import TileMap
 
 _MAX_TABLE_BYTES = 1 << 30
-_STAMP_LIMIT = 2**31 - 2**24  # int32 stamps: restart well before they wrap
 
 
 class FastSLAM:
@@ -158,7 +157,8 @@ class FastSLAM:
         self._t_buf = np.zeros((n_sonar, n_rays, m))
         self._count_buf = np.zeros((n_sonar, n_rays), dtype=np.int64)
         self._exit_buf = np.zeros((n_sonar, n_rays))
-        self._stamp = np.zeros(1, dtype=np.int64)
+        self._stamp = np.zeros(1, dtype=np.int64)  # id of the last reading (int64: never wraps)
+        self._seen = K.seen_table(n_rays, m)
         self._refuted = np.zeros((n_sonar, n_rays), dtype=np.bool_)
         self.echo_history = None
         """:class:`~shields.fastslam.echo_history.EchoHistory` with ``echo_consistency``; else None."""
@@ -202,7 +202,7 @@ class FastSLAM:
         capacity = 2 * self._per_particle_tiles + 8 * n
         memory_budget.check(
             "num_particles",
-            table_bytes + capacity * K.TILE_CELLS * 8,  # tables, the pool (float32 log-odds, int32 stamps)
+            table_bytes + capacity * K.TILE_CELLS * 4,  # tables, the pool (float32 log-odds)
             f"{n} particles at {resolution:g} m",
             "use fewer particles or coarser cells",
         )
@@ -287,9 +287,6 @@ class FastSLAM:
             set_ground, ground_altitude, altitude = True, altitude, math.nan
         noise = self._rng.standard_normal((self.num_particles, 6))
         u0 = self._rng.random() / self.num_particles
-        if self._stamp[0] > _STAMP_LIMIT:
-            self.maps.stamps.fill(0)
-            self._stamp[0] = 0
         if self.echo_history is not None:
             self._judge_echoes(frame, dt)
         ip = self._ip
@@ -310,7 +307,7 @@ class FastSLAM:
                 u0,
                 maps.tables,
                 maps.pool,
-                maps.stamps,
+                self._seen,
                 maps.refcount,
                 maps.free_stack,
                 maps.free_top,

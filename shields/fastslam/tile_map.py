@@ -6,9 +6,8 @@ slot numbers into one shared pool of tiles, with ``-1`` for a tile never written
 0, no memory). Resampling copies tables and bumps reference counts; the first write into a shared tile
 copies that tile (GMapping's scheme), so a resampling step never copies cells.
 
-Memory: ``N * prod(shape) / TILE**3 * 4`` bytes of tables plus 4 KiB per tile slot (2 KiB of
-log-odds, 2 KiB of the update stamps that let a reading touch each cell once). At 0.25 m on a
-64 x 64 x 16 m box, a table is 32 KiB.
+Memory: ``N * prod(shape) / TILE**3 * 4`` bytes of tables plus 2 KiB of log-odds per tile slot.
+At 0.25 m on a 64 x 64 x 16 m box, a table is 32 KiB.
 """
 
 from __future__ import annotations
@@ -56,7 +55,6 @@ class TileMap:
         self.tile_shape = np.array([n // TILE for n in self.shape], dtype=np.int64)
         self.tables = np.full((num_particles, int(np.prod(self.tile_shape))), -1, dtype=np.int32)
         self.pool = np.zeros((max(int(capacity), 1), TILE_CELLS), dtype=np.float32)
-        self.stamps = np.zeros(self.pool.shape, dtype=np.int32)
         self.refcount = np.zeros(len(self.pool), dtype=np.int32)
         self.free_stack = np.arange(len(self.pool) - 1, -1, -1, dtype=np.int32)
         self.free_top = np.array([len(self.pool)], dtype=np.int64)
@@ -74,18 +72,11 @@ class TileMap:
     @property
     def nbytes(self) -> int:
         """Bytes held by tables, pool and bookkeeping."""
-        return (
-            self.tables.nbytes
-            + self.pool.nbytes
-            + self.stamps.nbytes
-            + self.refcount.nbytes
-            + self.free_stack.nbytes
-        )
+        return self.tables.nbytes + self.pool.nbytes + self.refcount.nbytes + self.free_stack.nbytes
 
     def clear(self) -> None:
         """Forget every map (all cells unknown); keeps the pool's capacity."""
         self.tables.fill(-1)
-        self.stamps.fill(0)
         self.refcount.fill(0)
         self.free_stack[:] = np.arange(self.capacity - 1, -1, -1, dtype=np.int32)
         self.free_top[0] = self.capacity
@@ -100,15 +91,13 @@ class TileMap:
         # np.zeros maps fresh pages lazily: slots not yet used cost no resident memory.
         pool = np.zeros((new, TILE_CELLS), dtype=np.float32)
         pool[:old] = self.pool
-        stamps = np.zeros((new, TILE_CELLS), dtype=np.int32)
-        stamps[:old] = self.stamps
         refcount = np.zeros(new, dtype=np.int32)
         refcount[:old] = self.refcount
         stack = np.empty(new, dtype=np.int32)
         added = np.arange(new - 1, old - 1, -1, dtype=np.int32)
         stack[: len(added)] = added
         stack[len(added) : len(added) + free] = self.free_stack[:free]
-        self.pool, self.stamps, self.refcount, self.free_stack = pool, stamps, refcount, stack
+        self.pool, self.refcount, self.free_stack = pool, refcount, stack
         self.free_top[0] = free + len(added)
 
     def log_odds(self, particle: int, lo=(0, 0, 0), shape=None) -> np.ndarray:

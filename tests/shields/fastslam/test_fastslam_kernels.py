@@ -190,7 +190,7 @@ def test_observe_particle_equals_reference_and_copies_on_write(
         pos,
         maps.tables,
         maps.pool,
-        maps.stamps,
+        K.seen_table(n_rays, m),
         maps.refcount,
         maps.free_stack,
         maps.free_top,
