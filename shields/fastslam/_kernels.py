@@ -776,6 +776,11 @@ def observe_particle(
                     c_start = 0
                     c_stop = free_end[k]
                 keys = key_buf[s, k]
+                rim = phase == 2 and code == NO_ECHO and _ring(k) > core_rings
+                # The tile of the last cell looked up on this ray and its slot, which is this
+                # particle's own from then on (own_tile made it so, or it already was).
+                last_tile = np.int64(-1)
+                slot = np.int32(-1)
                 for c in range(c_start, c_stop):
                     key = keys[c]
                     h = ((key * _SEEN_MUL) >> 40) & seen_mask
@@ -787,12 +792,13 @@ def observe_particle(
                     seen[h, 1] = key
                     tile = key >> (3 * TILE_BITS)
                     off = key & (TILE_CELLS - 1)
-                    slot = tables[p, tile]
-                    if slot < 0 or refcount[slot] > 1:
-                        slot = own_tile(tables, p, tile, pool, refcount, free_stack, free_top)
+                    if tile != last_tile:
+                        last_tile = tile
+                        slot = tables[p, tile]
+                        if slot < 0 or refcount[slot] > 1:
+                            slot = own_tile(tables, p, tile, pool, refcount, free_stack, free_top)
                     if phase == 1:
                         continue  # a candidate the echo is not attributed to
-                    rim = phase == 2 and code == NO_ECHO and _ring(k) > core_rings
                     if phase == 2 and keep and pool[slot, off] > 0.0:
                         cx, cy, cz = cell_center(key, ty, tz, gx, gy, gz, res)
                         if not covers(
