@@ -709,15 +709,16 @@ def observe_particle(
             for k in range(n_rays):
                 cnt = count_buf[s, k]
                 ts = t_buf[s, k]
-                c_end = 0
-                while c_end < cnt and ts[c_end] < end:
-                    c_end += 1
-                c_free = 0  # cells left (t_exit) before free_to
-                while c_free < c_end:
-                    t_out = ts[c_free + 1] if c_free + 1 < cnt else exit_buf[s, k]
-                    if t_out > free_to:
-                        break
-                    c_free += 1
+                # Entry times never decrease along a ray (each axis's plane crossings are monotone in
+                # the plane index, rounding included), nor do exit times, so both counts are found
+                # from the far end: the first cell entered at or after `end` (none, unless retraced
+                # to max_range), and the cells left by free_to (all but the last one or two).
+                c_end = cnt
+                while c_end > 0 and ts[c_end - 1] >= end:
+                    c_end -= 1
+                c_free = c_end  # cells left (t_exit) by free_to
+                while c_free > 0 and (ts[c_free] if c_free < cnt else exit_buf[s, k]) > free_to:
+                    c_free -= 1
                 free_end[k] = c_free
                 cand[k] = -1
                 # Cell c_end-1 holds the echo point unless the ray left the grid before it.
