@@ -648,12 +648,17 @@ def observe_particle(
                 count_buf[s, k] = cnt
                 exit_buf[s, k] = t_exit
                 if do_likelihood:
+                    last_tile = np.int64(-1)
+                    slot = np.int32(-1)
                     for c in range(cnt):
                         t = ts[c]
                         if t >= far:
                             break
                         key = keys[c]
-                        slot = tables[p, key >> (3 * TILE_BITS)]
+                        tile = key >> (3 * TILE_BITS)
+                        if tile != last_tile:  # the ray's cells run through a tile at a time
+                            last_tile = tile
+                            slot = tables[p, tile]
                         v = pool[slot, key & (TILE_CELLS - 1)] if slot >= 0 else np.float32(0.0)
                         if v >= 0.0 and t < near:
                             near = t
