@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 import pytest
@@ -22,7 +23,13 @@ def _args(**kw) -> argparse.Namespace:
 def test_rss_reads_proc_and_sees_an_allocation():
     before = soak.rss_mb()
     block = np.ones(40 * 2**20 // 8)  # 40 MB, touched
-    after = soak.rss_mb()
+    # In loaded pytest-xdist workers the first read after the allocation has missed it (three
+    # suites on December 18; never alone, nor in 200 tries in one process): read it again.
+    for _ in range(20):
+        after = soak.rss_mb()
+        if after - before > 30:
+            break
+        time.sleep(0.05)
     assert 10 < before < 1e5 and after - before > 30
     del block
 
