@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import time
+import mmap
 
 import numpy as np
 import pytest
@@ -21,17 +21,15 @@ def _args(**kw) -> argparse.Namespace:
 
 
 def test_rss_reads_proc_and_sees_an_allocation():
+    # Fresh anonymous pages, each touched: a malloc'd block can come from memory the process
+    # already holds (in a pytest-xdist worker at 850 MB, RSS did not move for 40 MB of np.ones).
+    size = 40 * 2**20
     before = soak.rss_mb()
-    block = np.ones(40 * 2**20 // 8)  # 40 MB, touched
-    # In loaded pytest-xdist workers the first read after the allocation has missed it (three
-    # suites on December 18; never alone, nor in 200 tries in one process): read it again.
-    for _ in range(20):
+    with mmap.mmap(-1, size) as block:
+        for offset in range(0, size, mmap.PAGESIZE):
+            block[offset] = 1
         after = soak.rss_mb()
-        if after - before > 30:
-            break
-        time.sleep(0.05)
     assert 10 < before < 1e5 and after - before > 30
-    del block
 
 
 def _series(rss, cpu):
