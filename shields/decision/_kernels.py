@@ -414,3 +414,270 @@ def sweep_hull(data, origin, res, outside, p, u, radius, length):
                     else:
                         d_unk = t0
     return d_occ, d_unk
+
+
+# --------------------------------------------------------------------------- one step of the block
+
+# Fields of ``decide_square``'s parameter vector (``DecisionBlock._square_params``).
+DP_HALF_SIDE = 0
+DP_VISIBILITY = 1
+DP_TH = 2
+DP_COVER = 3
+DP_TAU = 4
+DP_MAX_YAW_RATE = 5
+DP_EVASIVE_SPEED = 6
+DP_REST_SPEED = 7
+DP_HULL = 8
+DP_MARGIN = 9
+DP_SLOW_HORIZON = 10
+DP_DV = 11
+DP_TOP_SPEED = 12
+DP_MIN_SPEED = 13
+DP_MIN_HORIZONTAL = 14
+DP_SIZE = 15
+
+_NONE, _SLOW, _STOP, _EVASIVE = 0, 1, 2, 3
+
+
+@numba.njit(cache=True)
+def _pmin(a, b):
+    """Python's ``min(a, b)``: ``a`` unless ``b < a``."""
+    return b if b < a else a
+
+
+@numba.njit(cache=True)
+def _pmax(a, b):
+    """Python's ``max(a, b)``: ``a`` unless ``b > a``."""
+    return b if b > a else a
+
+
+@numba.njit(cache=True)
+def _obstacle(d_occ, d_unk, th):
+    """``VolumeHit.obstacle``: the occupied distance, or the unknown one within ``th``."""
+    return _pmin(d_occ, d_unk if d_unk <= th else math.inf)
+
+
+@numba.njit(cache=True)
+def _braking(distances, dv, v):
+    """``StoppingModel.distance`` for ``v >= 0`` on the table; NaN beyond it (the caller falls back)."""
+    x = v / dv
+    i = int(x)
+    if i >= distances.shape[0] - 1:
+        return math.nan
+    return distances[i] + (distances[i + 1] - distances[i]) * (x - i)
+
+
+@numba.njit(cache=True)
+def _allowed(speeds, distances, fp, distance):
+    """``ThreatClassifier.allowed_speed`` (``StoppingModel.max_speed`` on ``d - r - m``)."""
+    if distance == math.inf:
+        return math.inf
+    d = distance - fp[DP_HULL] - fp[DP_MARGIN]
+    if not d > 0.0:
+        return 0.0
+    n = distances.shape[0]
+    if d >= distances[n - 1]:
+        return fp[DP_TOP_SPEED]
+    lo, hi = 0, n  # bisect.bisect_right
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if d < distances[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    i = lo
+    d0, d1 = distances[i - 1], distances[i]
+    v0, v1 = speeds[i - 1], speeds[i]
+    v = v0 + (v1 - v0) * (d - d0) / (d1 - d0) if d1 > d0 else v0
+    return _pmax(0.0, v - 1e-9)
+
+
+@numba.njit(cache=True)
+def _sweep_along(data, origin, res, outside, p, ux, uy, uz, fp, step):
+    u = np.empty(3)
+    u[0], u[1], u[2] = ux, uy, uz
+    return sweep(data, origin, res, outside, p, u, fp[DP_HALF_SIDE], fp[DP_VISIBILITY], step)
+
+
+@numba.njit(cache=True)
+def _governed(data, origin, res, outside, p, fp, step, speeds, distances, vx, vy, vz):
+    """``arbitrate``'s ``governed``: ``v`` capped by ``v_allow`` of the obstacle along itself."""
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if n <= fp[DP_MIN_SPEED]:
+        return 0.0, 0.0, 0.0
+    ux, uy, uz = vx / n, vy / n, vz / n
+    d_occ, d_unk = _sweep_along(data, origin, res, outside, p, ux, uy, uz, fp, step)
+    s = _pmin(n, _allowed(speeds, distances, fp, _obstacle(d_occ, d_unk, fp[DP_TH])))
+    return ux * s, uy * s, uz * s
+
+
+@numba.njit(cache=True)
+def decide_square(
+    data,
+    origin,
+    res,
+    outside,
+    p,
+    vcx,
+    vcy,
+    vcz,
+    yaw,
+    vpx,
+    vpy,
+    vpz,
+    hyp,
+    fp,
+    step,
+    speeds,
+    distances,
+    azimuth,
+    half_fov,
+):
+    """The decision block's step (``DecisionBlock.decide``) for the square volume with no options
+    (no vertical governor, slide, blocking-cell look or evasive filter), up to the multiplexer.
+
+    The same operations in the same order as the Python of :mod:`shields.decision.block`
+    (``decide``, ``active_perception``, ``arbitrate``, ``ThreatClassifier``), which is its twin.
+    ``p``: position (3,); ``(vcx, vcy, vcz)`` the current velocity, ``(vpx, vpy, vpz)`` the pilot's;
+    ``hyp``: ``math.hypot`` of the pilot direction's horizontal part (CPython's, computed by the
+    caller). Returns ``ok`` first: False when the braking table does not reach the current speed
+    (the caller then runs the Python), then the hits along the command and the current motion,
+    the perception (active, yaw rate, yaw error) and the arbitration (levels, k, TTCs, speed
+    limit, velocity, pilot speed kept).
+    """
+    inf = math.inf
+    min_speed = fp[DP_MIN_SPEED]
+    th = fp[DP_TH]
+    sp = math.sqrt(vpx * vpx + vpy * vpy + vpz * vpz)
+    po, pu = inf, inf
+    active, rate, yaw_error = False, 0.0, 0.0
+    if sp > min_speed:
+        ux, uy, uz = vpx / sp, vpy / sp, vpz / sp
+        po, pu = _sweep_along(data, origin, res, outside, p, ux, uy, uz, fp, step)
+        n_ring = azimuth.shape[0]
+        if not (hyp < fp[DP_MIN_HORIZONTAL] or n_ring == 0):
+            az = math.atan2(uy, ux)
+            best, err = -1, inf
+            for j in range(n_ring):
+                e = (az - yaw - azimuth[j] + math.pi) % (2.0 * math.pi) - math.pi
+                if abs(e) < abs(err):
+                    best, err = j, e
+            yaw_error = err
+            covered = abs(err) <= fp[DP_COVER] * half_fov[best]
+            if not (covered or not pu < po):
+                m = fp[DP_MAX_YAW_RATE]
+                active, rate = True, _pmax(-m, _pmin(m, err / fp[DP_TAU]))
+    sc = math.sqrt(vcx * vcx + vcy * vcy + vcz * vcz)
+    co, cu = inf, inf
+    if sc > min_speed:
+        co, cu = _sweep_along(data, origin, res, outside, p, vcx / sc, vcy / sc, vcz / sc, fp, step)
+    d_p = _obstacle(po, pu, th)
+    d_c = _obstacle(co, cu, th)
+
+    # arbitrate(...), evasive_distance None
+    hull = fp[DP_HULL]
+    if sc > fp[DP_REST_SPEED]:
+        # ThreatClassifier.classify(d_c, sc)
+        if not (sc > 0.0) or d_c == inf:
+            level_c, k, ttc_c = _NONE, 1.0, inf
+        else:
+            ttc_c = d_c / sc
+            braking = _braking(distances, fp[DP_DV], sc)
+            if math.isnan(braking):
+                return (
+                    False,
+                    po,
+                    pu,
+                    co,
+                    cu,
+                    active,
+                    rate,
+                    yaw_error,
+                    0,
+                    0,
+                    0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    False,
+                )
+            if d_c < hull + braking:
+                level_c, k = _EVASIVE, 0.0
+            else:
+                d_stop = hull + fp[DP_MARGIN] + braking
+                if d_c < d_stop:
+                    level_c, k = _STOP, 0.0
+                else:
+                    excess = d_c - d_stop
+                    band = sc * fp[DP_SLOW_HORIZON]
+                    if excess < band:
+                        level_c, k = _SLOW, excess / band
+                    else:
+                        level_c, k = _NONE, 1.0
+    else:
+        level_c, k, ttc_c = _NONE, 1.0, inf
+    if sp > min_speed:
+        allow = _allowed(speeds, distances, fp, d_p)
+        ttc_p = d_p / sp
+        if sp <= allow:
+            level_p = _NONE
+        else:
+            level_p = _SLOW if allow > 0.0 else _STOP
+    else:
+        allow, ttc_p, level_p = inf, inf, _NONE
+    level = _pmax(level_c, level_p)
+
+    if level_c == _EVASIVE:
+        es = fp[DP_EVASIVE_SPEED]
+        vx, vy, vz = _governed(
+            data, origin, res, outside, p, fp, step, speeds, distances,
+            -vcx / sc * es, -vcy / sc * es, -vcz / sc * es,
+        )  # fmt: skip
+        kept = False
+    elif sp <= min_speed:
+        vx, vy, vz, kept = 0.0, 0.0, 0.0, True
+    else:
+        cut_done = False
+        vx, vy, vz, kept = 0.0, 0.0, 0.0, False
+        if level_c != _NONE:
+            ucx, ucy, ucz = vcx / sc, vcy / sc, vcz / sc
+            along = vpx * ucx + vpy * ucy + vpz * ucz
+            keep = 0.0 if level_c == _STOP else k * sc
+            if along > keep:
+                cut = along - keep
+                vx, vy, vz = _governed(
+                    data, origin, res, outside, p, fp, step, speeds, distances,
+                    vpx - cut * ucx, vpy - cut * ucy, vpz - cut * ucz,
+                )  # fmt: skip
+                cut_done = True
+        if not cut_done:
+            if sp <= allow:
+                vx, vy, vz, kept = vpx, vpy, vpz, True
+            else:
+                s = _pmax(0.0, allow) / sp
+                vx, vy, vz = vpx * s, vpy * s, vpz * s
+    return (
+        True,
+        po,
+        pu,
+        co,
+        cu,
+        active,
+        rate,
+        yaw_error,
+        level,
+        level_c,
+        level_p,
+        k,
+        ttc_c,
+        ttc_p,
+        allow,
+        vx,
+        vy,
+        vz,
+        kept,
+    )

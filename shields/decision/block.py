@@ -45,7 +45,7 @@ from shields.base import Decision
 from shields.decision import _kernels
 from shields.decision.active_perception import INACTIVE, Perception, SonarRing, active_perception
 from shields.decision.config import DecisionConfig
-from shields.decision.threat_levels import ThreatClassifier, ThreatLevel
+from shields.decision.threat_levels import StoppingModel, ThreatClassifier, ThreatLevel
 from shields.decision.volume_check import VolumeHit
 
 MIN_SPEED = 1e-3
@@ -56,6 +56,8 @@ half a sonar's 30 deg cone up to 75 deg (90 would keep nothing of the command)."
 """Speeds below this (m/s) count as no motion: no direction to check."""
 
 _NO_HIT = VolumeHit(math.inf, math.inf)
+_LEVELS = tuple(ThreatLevel)
+_MIN_HORIZONTAL = math.sqrt(0.5)  # active perception's bound (shields.decision.active_perception)
 
 
 class Arbitration(NamedTuple):
@@ -294,6 +296,41 @@ class DecisionBlock:
         """Deflections (rad, tried on either side) of a command an occupied cell caps (:meth:`slide`)."""
         self.last_command_hit: VolumeHit = _NO_HIT
         self.last_current_hit: VolumeHit = _NO_HIT
+        self.use_kernel = True
+        """Run a step without options in one kernel (:func:`._kernels.decide_square`; the same
+        decision as the Python, which runs otherwise and is its twin in the tests)."""
+        self._square = self._square_args()
+
+    def _square_args(self):
+        """The fixed arguments of :func:`._kernels.decide_square`, or None if this configuration
+        is not one it covers (the square volume, the package's classifier and braking model)."""
+        c = self.config
+        classifier = c.classifier
+        if self._hull or type(classifier) is not ThreatClassifier:
+            return None
+        stopping = classifier.stopping
+        if type(stopping) is not StoppingModel:
+            return None
+        fp = np.zeros(_kernels.DP_SIZE)
+        fp[_kernels.DP_HALF_SIDE] = self._half_side
+        fp[_kernels.DP_VISIBILITY] = self._visibility
+        fp[_kernels.DP_TH] = c.unknown_threshold
+        fp[_kernels.DP_COVER] = c.cover_fraction
+        fp[_kernels.DP_TAU] = c.perception_time_constant
+        fp[_kernels.DP_MAX_YAW_RATE] = c.max_yaw_rate
+        fp[_kernels.DP_EVASIVE_SPEED] = c.evasive_speed
+        fp[_kernels.DP_HULL] = classifier.hull_radius
+        fp[_kernels.DP_MARGIN] = classifier.margin
+        fp[_kernels.DP_SLOW_HORIZON] = classifier.slow_horizon
+        fp[_kernels.DP_DV] = stopping._dv
+        fp[_kernels.DP_TOP_SPEED] = stopping.top_speed
+        fp[_kernels.DP_MIN_SPEED] = MIN_SPEED
+        fp[_kernels.DP_MIN_HORIZONTAL] = _MIN_HORIZONTAL
+        speeds = np.array(stopping._speeds, dtype=np.float64)
+        distances = np.array(stopping._distances, dtype=np.float64)
+        azimuth = np.array(self.ring.azimuth, dtype=np.float64)
+        half_fov = np.array(self.ring.half_fov, dtype=np.float64)
+        return fp, speeds, distances, azimuth, half_fov
 
     def sweep(
         self,
@@ -535,6 +572,17 @@ class DecisionBlock:
             vc = (vc[0], vc[1], 0.0)
             vcz = 0.0
             sp = _norm(vp)
+        if (
+            vertical is None
+            and self.use_kernel
+            and self._square is not None
+            and not self.slide_angles
+            and not self.look_at_blocking_cell
+            and not self.evasive_needs_occupied
+        ):
+            d = self._decide_square(grid, outside, p, vp, sp, vc, yaw, command)
+            if d is not None:
+                return d
         hit_p = _NO_HIT
         perception = INACTIVE
         if sp > MIN_SPEED:
@@ -588,6 +636,45 @@ class DecisionBlock:
             arb = arb._replace(level=max(arb.level, ThreatLevel.SLOW), pilot_speed_kept=False)
         if vertical is not None:
             arb = self._vertical(arb, vz_pilot, grid, outside, p, vertical)
+        shown = hit_p if sp > MIN_SPEED else hit_c
+        return finish(
+            self.name,
+            self.scales,
+            command,
+            arb,
+            perception=perception,
+            distance=shown.distance,
+            cell=shown.cell,
+            position=p,
+            velocity=vc,
+        )
+
+    def _decide_square(
+        self, grid: OccupancyGrid, outside: int, p: np.ndarray, vp, sp: float, vc, yaw, command
+    ):
+        """:meth:`decide` without options through :func:`._kernels.decide_square`; None when the
+        kernel leaves the step to the Python (a current speed beyond the braking table)."""
+        fp, speeds, distances, azimuth, half_fov = self._square
+        fp[_kernels.DP_REST_SPEED] = self.rest_speed
+        # CPython's hypot is not the C library's (the kernel's): the one call it needs is made here.
+        hyp = math.hypot(vp[0] / sp, vp[1] / sp) if sp > MIN_SPEED else 0.0
+        step = self._step or 0.25 * grid.resolution
+        (ok, po, pu, co, cu, active, rate, yaw_error, level, level_c, level_p, k, ttc_c, ttc_p, allow,
+         vx, vy, vz, kept) = _kernels.decide_square(
+            grid.data, grid.origin, grid.resolution, outside, p, vc[0], vc[1], vc[2], yaw,
+            vp[0], vp[1], vp[2], hyp, fp, step, speeds, distances, azimuth, half_fov,
+        )  # fmt: skip
+        if not ok:
+            return None
+        hit_p = VolumeHit(po, pu) if sp > MIN_SPEED else _NO_HIT
+        hit_c = VolumeHit(co, cu) if _norm(vc) > MIN_SPEED else _NO_HIT
+        self.last_command_hit, self.last_current_hit = hit_p, hit_c
+        perception = (
+            Perception(True, rate, -1, yaw_error, False) if active else Perception(yaw_error=yaw_error)
+        )
+        arb = Arbitration(
+            _LEVELS[level], _LEVELS[level_c], _LEVELS[level_p], k, ttc_c, ttc_p, allow, (vx, vy, vz), kept
+        )
         shown = hit_p if sp > MIN_SPEED else hit_c
         return finish(
             self.name,
