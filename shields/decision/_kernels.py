@@ -434,7 +434,9 @@ DP_DV = 11
 DP_TOP_SPEED = 12
 DP_MIN_SPEED = 13
 DP_MIN_HORIZONTAL = 14
-DP_SIZE = 15
+DP_MAX_SPEED = 15
+DP_MAX_VERTICAL_SPEED = 16
+DP_SIZE = 17
 
 _NONE, _SLOW, _STOP, _EVASIVE = 0, 1, 2, 3
 
@@ -512,20 +514,109 @@ def _governed(data, origin, res, outside, p, fp, step, speeds, distances, vx, vy
 
 
 @numba.njit(cache=True)
+def _f32(x):
+    """``x`` rounded to the nearest float32 (``ActionScales.float32_rounded`` of one value)."""
+    return float(np.float32(x))
+
+
+@numba.njit(cache=True)
+def _clip1(x):
+    return 1.0 if x > 1.0 else -1.0 if x < -1.0 else x
+
+
+_T27 = 134217729.0  # 2**27 + 1: Veltkamp's split of a double into two halves
+_DBL_MIN = 2.2250738585072014e-308
+
+
+@numba.njit(cache=True)
+def _hypot_scaled(a, b, largest):
+    _, e = math.frexp(largest)
+    scale = math.ldexp(1.0, -e)
+    csum, f1, f2, f3 = 1.0, 0.0, 0.0, 0.0
+    for x in (a * scale, b * scale):
+        t = x * _T27
+        hi = t - (t - x)
+        lo = x - hi
+        y = hi * hi
+        old = csum
+        csum += y
+        f1 += (old - csum) + y
+        y = 2.0 * hi * lo
+        old = csum
+        csum += y
+        f2 += (old - csum) + y
+        f3 += lo * lo
+    h = math.sqrt(csum - 1.0 + (f1 + f2 + f3))
+    t = h * _T27
+    hi = t - (t - h)
+    lo = h - hi
+    y = -hi * hi
+    old = csum
+    csum += y
+    f1 += (old - csum) + y
+    y = -2.0 * hi * lo
+    old = csum
+    csum += y
+    f2 += (old - csum) + y
+    y = -lo * lo
+    old = csum
+    csum += y
+    f3 += (old - csum) + y
+    y = csum - 1.0 + (f1 + f2 + f3)
+    return (h + y / (2.0 * h)) / scale
+
+
+@numba.njit(cache=True)
+def hypot(a, b):
+    """``math.hypot(a, b)`` as CPython 3.8-3.11 computes it (not the C library's ``hypot``, which
+    differs in the last bit on ~0.6 % of pairs): the squares summed exactly in pieces, then one
+    correction of the square root. :func:`hypot_is_python`'s check guards its use."""
+    a, b = abs(a), abs(b)
+    if a == math.inf or b == math.inf:
+        return math.inf
+    if a != a or b != b:
+        return math.nan
+    largest = b if b > a else a
+    if largest == 0.0:
+        return largest
+    _, e = math.frexp(largest)
+    if e < -1023:
+        return _DBL_MIN * _hypot_scaled(a / _DBL_MIN, b / _DBL_MIN, largest / _DBL_MIN)
+    return _hypot_scaled(a, b, largest)
+
+
+_HYPOT_CHECKED: list = []
+
+
+def hypot_is_python() -> bool:
+    """Whether :func:`hypot` equals this interpreter's ``math.hypot`` on a fixed sample of 20 000
+    pairs over 1e-6..1e6 (checked once; another interpreter may compute it otherwise)."""
+    if not _HYPOT_CHECKED:
+        rng = np.random.default_rng(20261218)
+        pairs = rng.standard_normal((20000, 2)) * 10.0 ** rng.uniform(-6.0, 6.0, (20000, 1))
+        pairs[:50, 1] = 0.0
+        ok = all(hypot(a, b) == math.hypot(a, b) for a, b in pairs.tolist())
+        _HYPOT_CHECKED.append(ok)
+    return _HYPOT_CHECKED[0]
+
+
+@numba.njit(cache=True)
 def decide_square(
     data,
     origin,
     res,
     outside,
-    p,
+    px,
+    py,
+    pz,
     vcx,
     vcy,
     vcz,
     yaw,
-    vpx,
-    vpy,
-    vpz,
-    hyp,
+    ax,
+    ay,
+    az,
+    ar,
     fp,
     step,
     speeds,
@@ -534,20 +625,38 @@ def decide_square(
     half_fov,
 ):
     """The decision block's step (``DecisionBlock.decide``) for the square volume with no options
-    (no vertical governor, slide, blocking-cell look or evasive filter), up to the multiplexer.
+    (no vertical governor, slide, blocking-cell look or evasive filter) and a finite pilot action.
 
-    The same operations in the same order as the Python of :mod:`shields.decision.block`
-    (``decide``, ``active_perception``, ``arbitrate``, ``ThreatClassifier``), which is its twin.
-    ``p``: position (3,); ``(vcx, vcy, vcz)`` the current velocity, ``(vpx, vpy, vpz)`` the pilot's;
-    ``hyp``: ``math.hypot`` of the pilot direction's horizontal part (CPython's, computed by the
-    caller). Returns ``ok`` first: False when the braking table does not reach the current speed
-    (the caller then runs the Python), then the hits along the command and the current motion,
-    the perception (active, yaw rate, yaw error) and the arbitration (levels, k, TTCs, speed
-    limit, velocity, pilot speed kept).
+    The same operations in the same order as the Python of :mod:`shields.decision.block` and
+    :meth:`ActionScales.pilot <safeteleop_gym.action_scales.ActionScales.pilot>` (``decide``,
+    ``active_perception``, ``arbitrate``, ``ThreatClassifier``, ``finish``), its twin; ``math.hypot``
+    is CPython's (:func:`hypot`). ``(px, py, pz)``: position, ``(vcx, vcy, vcz)``: current
+    velocity, ``(ax, ay, az, ar)``: the pilot's action as given.
+
+    Returns ``(ok, p, v, applied, overridden, level, level_c, level_p, ttc, distance, cell,
+    active, ttc_c, ttc_p, speed_limit, yaw_error, po, pu, co, cu)``: ``ok`` False when the braking
+    table does not reach the current speed (the caller then runs the Python); ``p``, ``v`` the
+    position and velocity as new arrays, ``applied`` the action (float32 (4,)); ``cell`` 0 free,
+    1 occupied, 2 unknown; the hits along the command (``po``, ``pu``) and the current motion.
     """
     inf = math.inf
     min_speed = fp[DP_MIN_SPEED]
     th = fp[DP_TH]
+    ms, mvs, myr = fp[DP_MAX_SPEED], fp[DP_MAX_VERTICAL_SPEED], fp[DP_MAX_YAW_RATE]
+    p = np.empty(3)
+    p[0], p[1], p[2] = px, py, pz
+    v_out = np.empty(3)
+    v_out[0], v_out[1], v_out[2] = vcx, vcy, vcz
+    applied = np.zeros(4, dtype=np.float32)
+
+    # ActionScales.pilot: clipped into the box, rounded through float32, the horizontal norm capped.
+    c0, c1, c2, c3 = _f32(_clip1(ax)), _f32(_clip1(ay)), _f32(_clip1(az)), _f32(_clip1(ar))
+    vpx, vpy = c0 * ms, c1 * ms
+    h = hypot(vpx, vpy)
+    if h > ms:
+        vpx, vpy = vpx * ms / h, vpy * ms / h
+    vpz = c2 * mvs
+
     sp = math.sqrt(vpx * vpx + vpy * vpy + vpz * vpz)
     po, pu = inf, inf
     active, rate, yaw_error = False, 0.0, 0.0
@@ -555,18 +664,17 @@ def decide_square(
         ux, uy, uz = vpx / sp, vpy / sp, vpz / sp
         po, pu = _sweep_along(data, origin, res, outside, p, ux, uy, uz, fp, step)
         n_ring = azimuth.shape[0]
-        if not (hyp < fp[DP_MIN_HORIZONTAL] or n_ring == 0):
-            az = math.atan2(uy, ux)
+        if not (hypot(ux, uy) < fp[DP_MIN_HORIZONTAL] or n_ring == 0):
+            azu = math.atan2(uy, ux)
             best, err = -1, inf
             for j in range(n_ring):
-                e = (az - yaw - azimuth[j] + math.pi) % (2.0 * math.pi) - math.pi
+                e = (azu - yaw - azimuth[j] + math.pi) % (2.0 * math.pi) - math.pi
                 if abs(e) < abs(err):
                     best, err = j, e
             yaw_error = err
             covered = abs(err) <= fp[DP_COVER] * half_fov[best]
             if not (covered or not pu < po):
-                m = fp[DP_MAX_YAW_RATE]
-                active, rate = True, _pmax(-m, _pmin(m, err / fp[DP_TAU]))
+                active, rate = True, _pmax(-myr, _pmin(myr, err / fp[DP_TAU]))
     sc = math.sqrt(vcx * vcx + vcy * vcy + vcz * vcz)
     co, cu = inf, inf
     if sc > min_speed:
@@ -585,26 +693,9 @@ def decide_square(
             braking = _braking(distances, fp[DP_DV], sc)
             if math.isnan(braking):
                 return (
-                    False,
-                    po,
-                    pu,
-                    co,
-                    cu,
-                    active,
-                    rate,
-                    yaw_error,
-                    0,
-                    0,
-                    0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    False,
-                )
+                    False, p, v_out, applied, False, 0, 0, 0, 0.0, 0.0, 0, False, 0.0, 0.0, 0.0, 0.0,
+                    po, pu, co, cu,
+                )  # fmt: skip
             if d_c < hull + braking:
                 level_c, k = _EVASIVE, 0.0
             else:
@@ -660,24 +751,37 @@ def decide_square(
             else:
                 s = _pmax(0.0, allow) / sp
                 vx, vy, vz = vpx * s, vpy * s, vpz * s
+
+    # finish(...): the outcome as an action.
+    if kept:
+        a0, a1, a2, a3 = c0, c1, c2, c3
+    else:
+        # fit_to_limits, then ActionScales.action(vx, vy, vz, 0.0) with the pilot's yaw rate
+        h = hypot(vx, vy)
+        scale = 1.0
+        if h > ms:
+            scale = ms / h
+        if abs(vz) * scale > mvs:
+            scale = mvs / abs(vz)
+        vx, vy, vz = vx * scale, vy * scale, vz * scale
+        a0, a1, a2 = vx / ms, vy / ms, vz / mvs
+        a0 = _f32(_clip1(a0)) if math.isfinite(a0) else 0.0
+        a1 = _f32(_clip1(a1)) if math.isfinite(a1) else 0.0
+        a2 = _f32(_clip1(a2)) if math.isfinite(a2) else 0.0
+        a3 = c3
+    if active:
+        a3 = _f32(_clip1(rate / myr))
+    applied[0], applied[1], applied[2], applied[3] = a0, a1, a2, a3
+    overridden = not (a0 == c0 and a1 == c1 and a2 == c2 and a3 == c3)
+    if sp > min_speed:
+        so, su = po, pu
+    else:
+        so, su = co, cu
+    if so == inf and su == inf:
+        cell = 0
+    else:
+        cell = 1 if so <= su else 2
     return (
-        True,
-        po,
-        pu,
-        co,
-        cu,
-        active,
-        rate,
-        yaw_error,
-        level,
-        level_c,
-        level_p,
-        k,
-        ttc_c,
-        ttc_p,
-        allow,
-        vx,
-        vy,
-        vz,
-        kept,
-    )
+        True, p, v_out, applied, overridden, level, level_c, level_p, _pmin(ttc_c, ttc_p),
+        _pmin(so, su), cell, active, ttc_c, ttc_p, allow, yaw_error, po, pu, co, cu,
+    )  # fmt: skip

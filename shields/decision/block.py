@@ -56,7 +56,7 @@ half a sonar's 30 deg cone up to 75 deg (90 would keep nothing of the command)."
 """Speeds below this (m/s) count as no motion: no direction to check."""
 
 _NO_HIT = VolumeHit(math.inf, math.inf)
-_LEVELS = tuple(ThreatLevel)
+_CELLS = ("F", "O", "U")  # decide_square's cell codes
 _MIN_HORIZONTAL = math.sqrt(0.5)  # active perception's bound (shields.decision.active_perception)
 
 
@@ -306,7 +306,13 @@ class DecisionBlock:
         is not one it covers (the square volume, the package's classifier and braking model)."""
         c = self.config
         classifier = c.classifier
-        if self._hull or type(classifier) is not ThreatClassifier:
+        scales = self.scales
+        if (
+            self._hull
+            or type(classifier) is not ThreatClassifier
+            or scales.max_yaw_rate != c.max_yaw_rate
+            or not _kernels.hypot_is_python()
+        ):
             return None
         stopping = classifier.stopping
         if type(stopping) is not StoppingModel:
@@ -326,6 +332,8 @@ class DecisionBlock:
         fp[_kernels.DP_TOP_SPEED] = stopping.top_speed
         fp[_kernels.DP_MIN_SPEED] = MIN_SPEED
         fp[_kernels.DP_MIN_HORIZONTAL] = _MIN_HORIZONTAL
+        fp[_kernels.DP_MAX_SPEED] = scales.max_speed
+        fp[_kernels.DP_MAX_VERTICAL_SPEED] = scales.max_vertical_speed
         speeds = np.array(stopping._speeds, dtype=np.float64)
         distances = np.array(stopping._distances, dtype=np.float64)
         azimuth = np.array(self.ring.azimuth, dtype=np.float64)
@@ -549,6 +557,17 @@ class DecisionBlock:
         -------
         Decision
         """
+        if (
+            vertical is None
+            and self.use_kernel
+            and self._square is not None
+            and not self.slide_angles
+            and not self.look_at_blocking_cell
+            and not self.evasive_needs_occupied
+        ):
+            d = self._decide_square(grid, position, velocity, yaw, pilot_action, outside)
+            if d is not None:
+                return d
         c = self.config
         command = self.scales.pilot(pilot_action)
         given, pilot = command.given, command.physical
@@ -572,17 +591,6 @@ class DecisionBlock:
             vc = (vc[0], vc[1], 0.0)
             vcz = 0.0
             sp = _norm(vp)
-        if (
-            vertical is None
-            and self.use_kernel
-            and self._square is not None
-            and not self.slide_angles
-            and not self.look_at_blocking_cell
-            and not self.evasive_needs_occupied
-        ):
-            d = self._decide_square(grid, outside, p, vp, sp, vc, yaw, command)
-            if d is not None:
-                return d
         hit_p = _NO_HIT
         perception = INACTIVE
         if sp > MIN_SPEED:
@@ -649,41 +657,57 @@ class DecisionBlock:
             velocity=vc,
         )
 
-    def _decide_square(
-        self, grid: OccupancyGrid, outside: int, p: np.ndarray, vp, sp: float, vc, yaw, command
-    ):
-        """:meth:`decide` without options through :func:`._kernels.decide_square`; None when the
-        kernel leaves the step to the Python (a current speed beyond the braking table)."""
+    def _decide_square(self, grid: OccupancyGrid, position, velocity, yaw, pilot_action, outside: int):
+        """:meth:`decide` without options in :func:`._kernels.decide_square`; None leaves the step
+        to the Python: an input it rejects or turns into a hover (shape, non-finite values, the
+        grid's type) or a current speed beyond the braking table."""
+        try:
+            given = np.array(pilot_action, dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        if given.shape != (4,):
+            return None
+        ax, ay, az, ar = given.tolist()
+        px, py, pz = _xyz(position)
+        vcx, vcy, vcz = _xyz(velocity)
+        yaw = float(yaw)
+        isf = math.isfinite
+        if not (
+            isf(ax) and isf(ay) and isf(az) and isf(ar) and isf(px) and isf(py) and isf(pz)
+            and isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)
+        ):  # fmt: skip
+            return None
+        data = grid.data
+        if data.dtype != np.int8 or not data.flags.c_contiguous:
+            return None
         fp, speeds, distances, azimuth, half_fov = self._square
         fp[_kernels.DP_REST_SPEED] = self.rest_speed
-        # CPython's hypot is not the C library's (the kernel's): the one call it needs is made here.
-        hyp = math.hypot(vp[0] / sp, vp[1] / sp) if sp > MIN_SPEED else 0.0
-        step = self._step or 0.25 * grid.resolution
-        (ok, po, pu, co, cu, active, rate, yaw_error, level, level_c, level_p, k, ttc_c, ttc_p, allow,
-         vx, vy, vz, kept) = _kernels.decide_square(
-            grid.data, grid.origin, grid.resolution, outside, p, vc[0], vc[1], vc[2], yaw,
-            vp[0], vp[1], vp[2], hyp, fp, step, speeds, distances, azimuth, half_fov,
+        (ok, p, v, applied, overridden, level, level_c, level_p, ttc, distance, cell, active,
+         ttc_c, ttc_p, allow, yaw_error, po, pu, co, cu) = _kernels.decide_square(
+            data, grid.origin, grid.resolution, outside, px, py, pz, vcx, vcy, vcz, yaw,
+            ax, ay, az, ar, fp, self._step or 0.25 * grid.resolution, speeds, distances, azimuth, half_fov,
         )  # fmt: skip
         if not ok:
             return None
-        hit_p = VolumeHit(po, pu) if sp > MIN_SPEED else _NO_HIT
-        hit_c = VolumeHit(co, cu) if _norm(vc) > MIN_SPEED else _NO_HIT
-        self.last_command_hit, self.last_current_hit = hit_p, hit_c
-        perception = (
-            Perception(True, rate, -1, yaw_error, False) if active else Perception(yaw_error=yaw_error)
-        )
-        arb = Arbitration(
-            _LEVELS[level], _LEVELS[level_c], _LEVELS[level_p], k, ttc_c, ttc_p, allow, (vx, vy, vz), kept
-        )
-        shown = hit_p if sp > MIN_SPEED else hit_c
-        return finish(
-            self.name,
-            self.scales,
-            command,
-            arb,
-            perception=perception,
-            distance=shown.distance,
-            cell=shown.cell,
+        self.last_command_hit = VolumeHit(po, pu) if po != math.inf or pu != math.inf else _NO_HIT
+        self.last_current_hit = VolumeHit(co, cu) if co != math.inf or cu != math.inf else _NO_HIT
+        return Decision.of(
+            level=THREAT_LEVELS[level],
+            overridden=overridden,
+            ttc=ttc,
+            distance=distance,
+            cell=_CELLS[cell],
+            pilot_action=given,
+            applied_action=applied,
+            active_perception=active,
+            fault=None,
+            shield=self.name,
+            level_current=THREAT_LEVELS[level_c],
+            level_command=THREAT_LEVELS[level_p],
+            ttc_current=ttc_c,
+            ttc_command=ttc_p,
+            speed_limit=allow,
             position=p,
-            velocity=vc,
+            velocity=v,
+            yaw_error=yaw_error,
         )

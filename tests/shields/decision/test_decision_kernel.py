@@ -56,7 +56,13 @@ def test_kernel_step_equals_the_python_step(resolution):
     assert fast._square is not None
     ran = []
     square = fast._decide_square
-    fast._decide_square = lambda *a: ran.append(1) or square(*a)
+
+    def counted(*args):
+        d = square(*args)
+        ran.append(d is not None)
+        return d
+
+    fast._decide_square = counted
     levels = set()
     active = 0
     for _ in range(1500):
@@ -86,7 +92,7 @@ def test_kernel_step_equals_the_python_step(resolution):
         levels.add(a.level)
         active += a.active_perception
     assert levels == {"none", "slow", "stop", "evasive"}
-    assert active > 0 and len(ran) == 1500
+    assert active > 0 and len(ran) == 1500 and sum(ran) > 1400
 
 
 def test_a_speed_beyond_the_braking_table_runs_the_python():
@@ -119,3 +125,26 @@ def test_helpers_equal_the_classifier():
         assert _kernels._allowed(speeds, distances, fp, float(d)) == cls.allowed_speed(float(d))
     for v in rng.uniform(0.0, 9.99, 3000):
         assert _kernels._braking(distances, fp[_kernels.DP_DV], float(v)) == cls.stopping.distance(float(v))
+
+
+def test_hypot_is_cpythons():
+    rng = np.random.default_rng(11)
+    pairs = rng.standard_normal((200_000, 2)) * 10.0 ** rng.uniform(-8.0, 8.0, (200_000, 1))
+    got = [_kernels.hypot(a, b) for a, b in pairs.tolist()]
+    assert got == [math.hypot(a, b) for a, b in pairs.tolist()]
+    edge = [(0.0, 0.0), (-0.0, 3.0), (3.0, 4.0), (1e-310, 3e-310), (5e-324, 0.0), (1e308, 1e308), (-2.0, 0.0)]
+    for a, b in edge:
+        assert _kernels.hypot(a, b) == math.hypot(a, b)
+    assert _kernels.hypot(math.inf, math.nan) == math.inf and math.isnan(_kernels.hypot(1.0, math.nan))
+    assert _kernels.hypot_is_python()
+
+
+def test_a_faulty_action_or_estimate_runs_the_python():
+    fast, slow = _blocks()
+    grid = _grid(np.random.default_rng(2), 1.0)
+    for pos, vel, action in [
+        ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (math.nan, 0.0, 0.0, 0.0)),
+        ((0.0, 0.0, 1.0), (math.inf, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)),
+        ((0.0, math.nan, 1.0), (1.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)),
+    ]:
+        _same(fast.decide(grid, pos, vel, 0.0, action), slow.decide(grid, pos, vel, 0.0, action))
