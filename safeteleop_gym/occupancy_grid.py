@@ -48,6 +48,15 @@ class OccupancyGrid:
         if not self.resolution > 0:
             raise ValueError(f"resolution: must be positive, got {self.resolution}")
 
+    @classmethod
+    def trusted(cls, data: np.ndarray, origin: np.ndarray, resolution: float) -> OccupancyGrid:
+        """A grid of arrays already in form (``data`` 3D, ``origin`` float64 (3,), ``resolution`` a
+        positive float): the same object as the constructor's, without its conversions and checks
+        (a map window is built every control step)."""
+        grid = object.__new__(cls)
+        grid.data, grid.origin, grid.resolution = data, origin, resolution
+        return grid
+
     @property
     def shape(self) -> tuple[int, int, int]:
         return self.data.shape  # type: ignore[return-value]

@@ -360,6 +360,24 @@ def gather_classes(tables, p, pool, tile_shape, lo_x, lo_y, lo_z, out):
     _gather(tables, p, pool, tile_shape, lo_x, lo_y, lo_z, out, True)
 
 
+@numba.njit(cache=True)
+def window_classes(tables, p, pool, tile_shape, origin, res, cx, cy, cz, m):
+    """The int8 classes of particle ``p``'s cube of ``2 m + 1`` cells per axis centred on the cell
+    holding ``(cx, cy, cz)``, and the world position of its min corner (``FastSLAM._window``'s
+    arithmetic, then :func:`gather_classes`): returns ``(classes, corner)``."""
+    lo_x = math.floor((cx - origin[0]) / res) - m
+    lo_y = math.floor((cy - origin[1]) / res) - m
+    lo_z = math.floor((cz - origin[2]) / res) - m
+    corner = np.empty(3)
+    corner[0] = origin[0] + lo_x * res
+    corner[1] = origin[1] + lo_y * res
+    corner[2] = origin[2] + lo_z * res
+    n = 2 * m + 1
+    out = np.empty((n, n, n), dtype=np.int8)
+    _gather(tables, p, pool, tile_shape, lo_x, lo_y, lo_z, out, True)
+    return out, corner
+
+
 # --------------------------------------------------------------------------- motion models
 
 

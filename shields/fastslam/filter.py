@@ -408,9 +408,9 @@ class FastSLAM:
         """Cells per axis of each particle's map."""
         return tuple(int(n) for n in self._shape)  # type: ignore[return-value]
 
-    def _window(self, window) -> tuple[list[int], tuple[int, int, int], np.ndarray]:
-        """``(lo, shape, origin)`` of the window cube: its first cell, cells per axis, and the world
-        position of its min corner (``grid_origin + lo * resolution``)."""
+    @staticmethod
+    def _window_center(window) -> tuple[list[float], float]:
+        """A window's centre as 3 finite Python floats and its half size (> 0), or ValueError."""
         center, half = window
         c = (
             center.tolist()
@@ -422,6 +422,12 @@ class FastSLAM:
         half = float(half)
         if not (math.isfinite(half) and half > 0):
             raise ValueError(f"window: half_size_m must be a positive number, got {half!r}")
+        return c, half
+
+    def _window(self, window) -> tuple[list[int], tuple[int, int, int], np.ndarray]:
+        """``(lo, shape, origin)`` of the window cube: its first cell, cells per axis, and the world
+        position of its min corner (``grid_origin + lo * resolution``)."""
+        c, half = self._window_center(window)
         res = self.resolution
         m = math.ceil(half / res - 1e-9)
         # numpy's floor((c - origin) / res) and origin + lo * res, on Python floats: the same IEEE
@@ -446,9 +452,15 @@ class FastSLAM:
         p = self._best[0] if particle is None else self._particle(particle)
         if window is None:
             return OccupancyGrid(self.maps.classes(p), self.grid_origin, self.resolution)
-        lo, shape, corner = self._window(window)
-        data = self.maps.classes(p, lo, shape)
-        return OccupancyGrid(data, corner, self.resolution)
+        # _window's arithmetic and maps.classes in one kernel (a test holds the two equal).
+        c, half = self._window_center(window)
+        res = self.resolution
+        maps = self.maps
+        data, corner = K.window_classes(
+            maps.tables, p, maps.pool, maps.tile_shape, self.grid_origin, res, c[0], c[1], c[2],
+            math.ceil(half / res - 1e-9),
+        )  # fmt: skip
+        return OccupancyGrid.trusted(data, corner, res)
 
     def best_log_odds(self, window=None, particle: int | None = None) -> OccupancyGrid:
         """Like :meth:`map_classes` but with the float32 log-odds (0 = unknown)."""

@@ -335,6 +335,24 @@ def test_window_is_a_cube_of_the_full_map_and_unknown_outside():
     np.testing.assert_array_equal(np.sign(lo_odds.data).astype(np.int8), win.data)
 
 
+def test_window_kernel_equals_the_python_window():
+    """``map_classes(window=...)`` (one kernel) against ``_window`` + ``maps.classes``, its twin."""
+    slam = run(11)
+    rng = np.random.default_rng(4)
+    centres = [slam.pose(), *(slam.pose() + rng.uniform(-40.0, 40.0, (300, 3)))]
+    for centre in centres:
+        for half in (0.3, 1.2, 2.6, 7.5):
+            for particle in (None, 3):
+                win = slam.map_classes(window=(centre, half), particle=particle)
+                lo, shape, corner = slam._window((centre, half))
+                p = slam.best_index if particle is None else particle
+                assert win.origin.dtype == np.float64 and win.origin.tobytes() == corner.tobytes()
+                assert win.data.dtype == np.int8 and win.resolution == slam.resolution
+                np.testing.assert_array_equal(win.data, slam.maps.classes(p, lo, shape))
+                assert win.data.shape == shape and win.data.flags.c_contiguous
+    assert type(slam.map_classes(window=(slam.pose(), 1.0)).resolution) is float
+
+
 def test_reset_forgets_the_map_and_places_particles():
     slam = run(12)
     slam.reset((1.0, -2.0, 0.5), yaw=0.3)
