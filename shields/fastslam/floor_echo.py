@@ -23,6 +23,7 @@ import numpy as np
 
 from safeteleop_gym.geometry import world_z_row
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
+from shields.fastslam._floor_kernels import floor_echoes
 
 _VALID = int(SonarStatus.VALID)  # a Python int: compared with list items every step
 
@@ -54,6 +55,11 @@ class FloorEchoFilter:
         self._index_list = self._index.tolist()
         self.rejected = 0
         """Readings rejected since construction (a diagnostic)."""
+        self.use_kernel = True
+        """Judge the echoes in one kernel (:func:`._floor_kernels.floor_echoes`); False: the Python,
+        its twin (a test holds them equal)."""
+        self._half = np.ascontiguousarray(self._half)
+        self._bad = np.zeros(len(self._index), dtype=np.int64)
 
     def floor_ranges(self, frame: SensorFrame, only=None) -> list[float]:
         """Range at which each checked sonar's cone first meets the floor, m (inf: never).
@@ -80,6 +86,12 @@ class FloorEchoFilter:
 
     def __call__(self, frame: SensorFrame) -> SensorFrame:
         """``frame`` with its floor-explained echoes made ``INVALID`` (the same frame if there are none)."""
+        if self.use_kernel:
+            n = floor_echoes(
+                frame.sonar_status, frame.sonar_range, frame.attitude, float(frame.altitude),
+                self._dirs, self._pos, self._half, self._index, self.tolerance, self._bad,
+            )  # fmt: skip
+            return frame if n == 0 else self._reject(frame, self._bad[:n].tolist())
         status = frame.sonar_status.tolist()
         echoes = [m for m, i in enumerate(self._index_list) if status[i] == _VALID]
         if not echoes:
@@ -91,6 +103,9 @@ class FloorEchoFilter:
         ]
         if not bad:
             return frame
+        return self._reject(frame, bad)
+
+    def _reject(self, frame: SensorFrame, bad: list[int]) -> SensorFrame:
         new_status = frame.sonar_status.copy()
         new_range = frame.sonar_range.copy()
         new_status[bad] = SonarStatus.INVALID
