@@ -112,7 +112,12 @@ class ActionScales:
     def flown(self, action: Any) -> np.ndarray:
         """The command the vehicle flies for ``action``: clipped into the box, then the horizontal
         part clipped by its norm to ``max_speed`` as the vehicle does; m/s and rad/s."""
-        ax, ay, az, ar = (1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in np.asarray(action).tolist())
+        ax, ay, az, ar = np.asarray(action).tolist()
+        # Clipped into the box (no generator: this runs every step).
+        ax = 1.0 if ax > 1.0 else -1.0 if ax < -1.0 else ax
+        ay = 1.0 if ay > 1.0 else -1.0 if ay < -1.0 else ay
+        az = 1.0 if az > 1.0 else -1.0 if az < -1.0 else az
+        ar = 1.0 if ar > 1.0 else -1.0 if ar < -1.0 else ar
         vx, vy = ax * self.max_speed, ay * self.max_speed
         h = math.hypot(vx, vy)
         if h > self.max_speed:
