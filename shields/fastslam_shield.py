@@ -28,9 +28,11 @@ import numpy as np
 
 from safeteleop_gym import validation
 from safeteleop_gym.errors import ConfigError
-from safeteleop_gym.occupancy_grid import UNKNOWN
+from safeteleop_gym.occupancy_grid import UNKNOWN, OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
+from shields._fastslam_kernels import window_and_decide
 from shields.base import Decision, ShieldBase
+from shields.decision import _kernels as _dk
 from shields.decision.block import DecisionBlock, hover_decision
 from shields.decision.config import DecisionConfig
 from shields.fastslam import FastSLAM
@@ -94,6 +96,9 @@ class FastSLAMShield(ShieldBase):
         self._control = np.zeros(4)
         self._last_t: float | None = None
         self.last_grid = None
+        self.use_kernel = True
+        """Run the step after the filter update in one kernel when the block can (see
+        :meth:`_kernel_step`); False: the Python, its twin."""
 
     def _make_slam(self, seed) -> FastSLAM:
         accepted = self.parameters()
@@ -145,6 +150,10 @@ class FastSLAMShield(ShieldBase):
             seen = self.floor_filter(frame) if self.floor_filter is not None else frame
             self.slam.update(seen, self._control, self.dt)
             self._last_t = frame.t
+        if self.use_kernel and self.velocity_estimate == "mean" and self.block.square_kernel:
+            d = self._kernel_step(frame, pilot_action)
+            if d is not None:
+                return self._remember(frame, d)
         pos = self.slam.pose()
         if self.velocity_estimate == "best":
             vel = self.slam.velocity()
@@ -164,6 +173,43 @@ class FastSLAMShield(ShieldBase):
         self.last_grid = grid
         self._control[:] = self.scales.flown(d.applied_action)
         return self._remember(frame, d)
+
+    def _kernel_step(self, frame: SensorFrame, pilot_action) -> Decision | None:
+        """The step after the update in one kernel (:func:`shields._fastslam_kernels.window_and_decide`:
+        the map window and the decision block); None leaves it to the Python, its twin (an input
+        the block rejects or hovers on, a non-finite pose, a speed beyond the braking table)."""
+        block = self.block
+        if self.scales is not block.scales:
+            return None
+        try:
+            given = np.array(pilot_action, dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        if given.shape != (4,):
+            return None
+        ax, ay, az, ar = given.tolist()
+        vcx, vcy, vcz = self.slam.mean_velocity().tolist()
+        yaw = float(frame.attitude[2])
+        isf = math.isfinite
+        if not (
+            isf(ax) and isf(ay) and isf(az) and isf(ar) and isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)
+        ):
+            return None
+        slam = self.slam
+        maps = slam.maps
+        res = slam.resolution
+        half = float(self.map_window)
+        fp, speeds, distances, azimuth, half_fov = block._square
+        fp[_dk.DP_REST_SPEED] = block.rest_speed
+        ok, data, corner, result = window_and_decide(
+            maps.tables, slam.best_index, maps.pool, maps.tile_shape, slam.grid_origin, res, slam._pos,
+            math.ceil(half / res - 1e-9), int(UNKNOWN), vcx, vcy, vcz, yaw, ax, ay, az, ar,
+            fp, block._step or 0.25 * res, speeds, distances, azimuth, half_fov, self._control,
+        )  # fmt: skip
+        if not ok:
+            return None
+        self.last_grid = OccupancyGrid.trusted(data, corner, res)
+        return block.kernel_decision(given, result)
 
     def view_map(self):
         return (self.last_grid, int(UNKNOWN)) if self.last_grid is not None else None

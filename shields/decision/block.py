@@ -557,14 +557,7 @@ class DecisionBlock:
         -------
         Decision
         """
-        if (
-            vertical is None
-            and self.use_kernel
-            and self._square is not None
-            and not self.slide_angles
-            and not self.look_at_blocking_cell
-            and not self.evasive_needs_occupied
-        ):
+        if vertical is None and self.square_kernel:
             d = self._decide_square(grid, position, velocity, yaw, pilot_action, outside)
             if d is not None:
                 return d
@@ -682,13 +675,28 @@ class DecisionBlock:
             return None
         fp, speeds, distances, azimuth, half_fov = self._square
         fp[_kernels.DP_REST_SPEED] = self.rest_speed
-        (ok, p, v, applied, overridden, level, level_c, level_p, ttc, distance, cell, active,
-         ttc_c, ttc_p, allow, yaw_error, po, pu, co, cu) = _kernels.decide_square(
+        result = _kernels.decide_square(
             data, grid.origin, grid.resolution, outside, px, py, pz, vcx, vcy, vcz, yaw,
             ax, ay, az, ar, fp, self._step or 0.25 * grid.resolution, speeds, distances, azimuth, half_fov,
         )  # fmt: skip
-        if not ok:
-            return None
+        return self.kernel_decision(given, result) if result[0] else None
+
+    @property
+    def square_kernel(self) -> bool:
+        """Whether :meth:`decide` without a vertical governor runs :func:`._kernels.decide_square`."""
+        return (
+            self.use_kernel
+            and self._square is not None
+            and not self.slide_angles
+            and not self.look_at_blocking_cell
+            and not self.evasive_needs_occupied
+        )
+
+    def kernel_decision(self, given: np.ndarray, result: tuple) -> Decision:
+        """The :class:`Decision` of a :func:`._kernels.decide_square` result (``ok`` True) for the
+        pilot's action ``given`` (float64 (4,)); records the step's volume hits."""
+        (_, p, v, applied, overridden, level, level_c, level_p, ttc, distance, cell, active,
+         ttc_c, ttc_p, allow, yaw_error, po, pu, co, cu) = result  # fmt: skip
         self.last_command_hit = VolumeHit(po, pu) if po != math.inf or pu != math.inf else _NO_HIT
         self.last_current_hit = VolumeHit(co, cu) if co != math.inf or cu != math.inf else _NO_HIT
         return Decision.of(
