@@ -187,6 +187,8 @@ PROFILE_PARTS = (
     ("    ObstacleMemory.carve", "shields/obstacle_memory.py", "carve"),
     ("    ObstacleMemory.apply", "shields/obstacle_memory.py", "apply"),
     ("    VerticalGovernor.observe", "shields/decision/vertical.py", "observe"),
+    ("    after the update, one kernel call (window, block)", "shields/fastslam_shield.py", "_kernel_step"),
+    ("      window_and_decide (numba kernel)", "shields/_fastslam_kernels.py", "window_and_decide"),
     ("    DecisionBlock.decide", "shields/decision/block.py", "decide"),
     ("      volume checks (numba kernel)", "shields/decision/_kernels.py", "sweep"),
     ("      hull volume checks (numba kernel)", "shields/decision/_kernels.py", "sweep_hull"),

@@ -15,7 +15,10 @@ def test_profile_splits_the_shielded_step_into_env_shield_and_filter():
     assert 0 < env < whole and 0 < shield < whole
     assert env + shield <= whole * 1.001
     assert 0 < parts["      filter_step (numba kernel)"] < update < shield
-    assert 0 < parts["    DecisionBlock.decide"] < shield
+    # The window and the decision block after the update: one kernel call (the Python path, with
+    # DecisionBlock.decide, runs only for inputs the kernel leaves to it).
+    after = parts["    after the update, one kernel call (window, block)"]
+    assert 0 < parts["      window_and_decide (numba kernel)"] < after < shield
     assert "filter_step" in r["text"]
 
 
