@@ -4,7 +4,8 @@ One ``SafeTeleop/Quadrotor-v0`` with the ``fastslam`` shield (by default; ``--sh
 the ``random`` pilot (smooth wandering commands) in ``room`` with ``task="free"`` and no time limit
 short of the soak itself, so the whole hour is one episode with one growing map unless the vehicle
 crashes or leaves the volume (then the env is reset with the next seed; resets are counted).
-``--faults`` adds a fault profile.
+``--faults`` adds a fault profile; ``--sensors`` picks the sensor suite (``paper-sim`` by default;
+``multiranger`` carries an optical-flow velocity, noise 0.05 m/s).
 
 Every simulated minute (``--sample-every``) it records:
 
@@ -81,6 +82,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shield", default="fastslam", help="shield (default fastslam)")
     parser.add_argument("--pilot", default="random", help="pilot (default random)")
     parser.add_argument("--faults", default=None, help="fault profile (default none)")
+    parser.add_argument(
+        "--sensors",
+        default="paper-sim",
+        help="sensor suite, a registered preset: paper-sim, paper-real, multiranger (default paper-sim)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the env and pilot (default 0)")
     parser.add_argument(
         "--out", default="runs/soak", metavar="DIR", help="output directory (default runs/soak)"
@@ -182,6 +188,7 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
         task="free",
         shield=args.shield,
         faults=args.faults,
+        sensors=args.sensors,
         time_limit=duration + 1.0,
     )
     dt = float(env.unwrapped.dt)
@@ -201,7 +208,7 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
     gc.collect()
     echo(
         f"soak: {args.hours:g} h simulated ({total} steps of {dt:g} s), shield {args.shield}, "
-        f"pilot {args.pilot}, world {args.world}, faults {args.faults or 'none'}; "
+        f"pilot {args.pilot}, world {args.world}, sensors {args.sensors}, faults {args.faults or 'none'}; "
         f"a sample every {per_sample * dt:g} s simulated"
     )
     echo(
@@ -267,7 +274,7 @@ def soak(args: argparse.Namespace, echo=print) -> dict[str, Any]:
     finally:
         env.close()
     wall = time.perf_counter() - t_start
-    keys = ("hours", "sample_every", "world", "shield", "pilot", "faults", "seed")
+    keys = ("hours", "sample_every", "world", "shield", "pilot", "faults", "sensors", "seed")
     settings = {k: getattr(args, k) for k in keys}
     return {
         "settings": settings,
@@ -298,7 +305,8 @@ def _plot(result: dict[str, Any], path: Path) -> None:
     ax[1].legend()
     st = result["settings"]
     fig.suptitle(
-        f"soak: {st['hours']:g} h simulated, {st['shield']} shield, {st['pilot']} pilot, {st['world']}"
+        f"soak: {st['hours']:g} h simulated, {st['shield']} shield, {st['pilot']} pilot, {st['world']}, "
+        f"{st.get('sensors', 'paper-sim')}"
     )
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -57,6 +57,20 @@ def test_a_short_soak_writes_its_series(tmp_path):
     assert (tmp_path / "soak.csv").read_text().count("\n") == 5
 
 
+def test_soak_flies_the_sensor_suite_it_is_given(monkeypatch, tmp_path):
+    import gymnasium as gym
+
+    made = []
+    real_make = gym.make
+    monkeypatch.setattr(gym, "make", lambda *a, **kw: made.append(kw) or real_make(*a, **kw))
+    args = _args(hours=5.0 / 3600, sample_every=5.0, sensors="multiranger", shield="fastslam-guard")
+    result = soak.soak(args, echo=lambda *a: None)
+    assert made[0]["sensors"] == "multiranger"
+    assert result["settings"]["sensors"] == "multiranger"
+    assert result["series"][0]["dead_reckoning_drift_m"] is not None
+    assert _args().sensors == "paper-sim"
+
+
 @pytest.mark.benchmark
 def test_soak_one_simulated_hour_memory_and_step_time_flat(tmp_path):
     """One simulated hour of fastslam-shielded flight (``safeteleop perf soak``): a few minutes."""
