@@ -32,8 +32,7 @@ from safeteleop_gym.occupancy_grid import UNKNOWN, OccupancyGrid
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout
 from shields._fastslam_kernels import window_and_decide
 from shields.base import Decision, ShieldBase
-from shields.decision import _kernels as _dk
-from shields.decision.block import DecisionBlock, hover_decision
+from shields.decision.block import DecisionBlock, hover_decision, kernel_action
 from shields.decision.config import DecisionConfig
 from shields.fastslam import FastSLAM
 from shields.fastslam.config import FastSLAMParams
@@ -181,30 +180,23 @@ class FastSLAMShield(ShieldBase):
         block = self.block
         if self.scales is not block.scales:
             return None
-        try:
-            given = np.array(pilot_action, dtype=np.float64)
-        except (TypeError, ValueError):
+        action = kernel_action(pilot_action)
+        if action is None:
             return None
-        if given.shape != (4,):
-            return None
-        ax, ay, az, ar = given.tolist()
+        given, (ax, ay, az, ar) = action
         vcx, vcy, vcz = self.slam.mean_velocity().tolist()
         yaw = float(frame.attitude[2])
         isf = math.isfinite
-        if not (
-            isf(ax) and isf(ay) and isf(az) and isf(ar) and isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)
-        ):
+        if not (isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)):
             return None
         slam = self.slam
         maps = slam.maps
         res = slam.resolution
         half = float(self.map_window)
-        fp, speeds, distances, azimuth, half_fov = block._square
-        fp[_dk.DP_REST_SPEED] = block.rest_speed
         ok, data, corner, result = window_and_decide(
             maps.tables, slam.best_index, maps.pool, maps.tile_shape, slam.grid_origin, res, slam._pos,
             math.ceil(half / res - 1e-9), int(UNKNOWN), vcx, vcy, vcz, yaw, ax, ay, az, ar,
-            fp, block._step or 0.25 * res, speeds, distances, azimuth, half_fov, self._control,
+            *block.square_arguments(res), self._control,
         )  # fmt: skip
         if not ok:
             return None

@@ -81,6 +81,21 @@ def _xyz(v) -> list[float]:
     return np.asarray(v, dtype=np.float64).reshape(3).tolist()
 
 
+def kernel_action(pilot_action) -> tuple[np.ndarray, list[float]] | None:
+    """The pilot's action as the kernels take it: ``(float64 (4,) array, its four Python floats)``;
+    None for one they leave to the Python (not numeric, another shape, a non-finite value)."""
+    try:
+        given = np.array(pilot_action, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if given.shape != (4,):
+        return None
+    values = given.tolist()
+    if not all(map(math.isfinite, values)):
+        return None
+    return given, values
+
+
 def _norm(v: tuple[float, float, float]) -> float:
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
@@ -654,32 +669,31 @@ class DecisionBlock:
         """:meth:`decide` without options in :func:`._kernels.decide_square`; None leaves the step
         to the Python: an input it rejects or turns into a hover (shape, non-finite values, the
         grid's type) or a current speed beyond the braking table."""
-        try:
-            given = np.array(pilot_action, dtype=np.float64)
-        except (TypeError, ValueError):
+        action = kernel_action(pilot_action)
+        if action is None:
             return None
-        if given.shape != (4,):
-            return None
-        ax, ay, az, ar = given.tolist()
+        given, (ax, ay, az, ar) = action
         px, py, pz = _xyz(position)
         vcx, vcy, vcz = _xyz(velocity)
         yaw = float(yaw)
         isf = math.isfinite
-        if not (
-            isf(ax) and isf(ay) and isf(az) and isf(ar) and isf(px) and isf(py) and isf(pz)
-            and isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)
-        ):  # fmt: skip
+        if not (isf(px) and isf(py) and isf(pz) and isf(vcx) and isf(vcy) and isf(vcz) and isf(yaw)):
             return None
         data = grid.data
         if data.dtype != np.int8 or not data.flags.c_contiguous:
             return None
-        fp, speeds, distances, azimuth, half_fov = self._square
-        fp[_kernels.DP_REST_SPEED] = self.rest_speed
         result = _kernels.decide_square(
             data, grid.origin, grid.resolution, outside, px, py, pz, vcx, vcy, vcz, yaw,
-            ax, ay, az, ar, fp, self._step or 0.25 * grid.resolution, speeds, distances, azimuth, half_fov,
+            ax, ay, az, ar, *self.square_arguments(grid.resolution),
         )  # fmt: skip
         return self.kernel_decision(given, result) if result[0] else None
+
+    def square_arguments(self, resolution: float) -> tuple:
+        """The arguments of :func:`._kernels.decide_square` after the pilot's action, for a map of
+        ``resolution`` (m): ``(fp, step, speeds, distances, azimuth, half_fov)``."""
+        fp, speeds, distances, azimuth, half_fov = self._square
+        fp[_kernels.DP_REST_SPEED] = self.rest_speed
+        return fp, self._step or 0.25 * resolution, speeds, distances, azimuth, half_fov
 
     @property
     def square_kernel(self) -> bool:
