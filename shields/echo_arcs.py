@@ -42,6 +42,7 @@ import numpy as np
 from safeteleop_gym.geometry import rotation
 from safeteleop_gym.occupancy_grid import FREE, OCCUPIED
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
+from shields import _echo_arcs_kernels
 from shields.fastslam.cone import layout_rays
 
 HISTORY = 32
@@ -77,6 +78,7 @@ class EchoArcs:
         self, layout: SensorLayout, rings: int = RINGS, history: int = HISTORY, tolerance: float = TOLERANCE
     ) -> None:
         self.tolerance = float(tolerance)
+        self._corners = _CORNERS * self.tolerance
         dirs = np.asarray(layout.directions, dtype=np.float64)
         self.sonars = np.flatnonzero(np.abs(dirs[:, 2]) < 0.5)
         """Indices of the sideways sonars (boresight within 30 deg of the horizontal)."""
@@ -127,20 +129,17 @@ class EchoArcs:
         """Rule out points a reading sees past (``look``: origins, axes, free ranges and cosines of the
         half-angles, as :meth:`shields.obstacle_memory.ObstacleMemory._look` gives them), points
         within the hull (ball of ``hull_radius`` about ``position``), and points below the floor."""
-        idx = np.nonzero(self.alive)
-        if len(idx[0]) == 0:
-            return
-        p = self.points[idx]  # (M, 3)
-        gone = p[:, 2] < 0.0  # the map's z is the height above the floor
-        d = p - np.asarray(position, dtype=np.float64)
-        gone |= np.einsum("ij,ij->i", d, d) < hull_radius * hull_radius
-        if look is not None and len(look[0]):
-            origins, axes, free_to, cos_half = look
-            w = p[:, None, :] - origins[None, :, :]  # (M, R, 3)
-            dist = np.sqrt(np.einsum("mrk,mrk->mr", w, w))
-            dot = np.einsum("mrk,rk->mr", w, axes)
-            gone |= np.any((dot >= cos_half * dist) & (dist < free_to), axis=1)
-        self.alive[tuple(i[gone] for i in idx)] = False
+        origins, axes, free_to, cos_half = _NO_LOOK if look is None else look
+        _echo_arcs_kernels.rule_out(
+            self.points,
+            self.alive,
+            np.asarray(position, dtype=np.float64),
+            float(hull_radius) * float(hull_radius),
+            np.ascontiguousarray(origins, dtype=np.float64),
+            np.ascontiguousarray(axes, dtype=np.float64),
+            np.ascontiguousarray(free_to, dtype=np.float64),
+            np.ascontiguousarray(cos_half, dtype=np.float64),
+        )
 
     def unexplained(self, data: np.ndarray, origin, resolution: float) -> np.ndarray:
         """Window cells (N, 3 indices into ``data``, the block's classes with the memory applied,
@@ -153,31 +152,81 @@ class EchoArcs:
         rays cross before it, which the inverse model frees; an echo the map never gave a cell (the
         echo history leaves a wall's oblique echoes unattributed) says nothing the map contradicts.
         """
-        s_idx, h_idx = np.nonzero(self.alive.any(axis=2))
-        if len(s_idx) == 0:
-            return np.zeros((0, 3), dtype=np.int64)
-        pts = self.points[s_idx, h_idx]  # (E, K, 3)
-        alive = self.alive[s_idx, h_idx]  # (E, K)
         lo = np.asarray(origin, dtype=np.float64)
-        shape = np.array(data.shape)
-        occupied = np.zeros(alive.shape, dtype=bool)
-        not_free = np.zeros(alive.shape, dtype=bool)
-        # A point stands for its neighbourhood of +-tolerance (range noise, the pose's drift): the
-        # cells its corners fall in. Outside the window: not free (nothing is decided there).
-        for off in _CORNERS * self.tolerance:
-            c = np.floor((pts + off - lo) / resolution).astype(np.int64)
-            inside = np.all((c >= 0) & (c < shape), axis=2)
-            cls = np.full(alive.shape, int(FREE) + 1, dtype=np.int64)
-            ci = c[inside]
-            cls[inside] = data[ci[:, 0], ci[:, 1], ci[:, 2]]
-            occupied |= cls == OCCUPIED
-            not_free |= cls != FREE
-        self.explained[s_idx, h_idx] |= np.any(alive & occupied, axis=1)
-        lost = self.explained[s_idx, h_idx] & ~self.handed[s_idx, h_idx]
-        lost &= ~np.any(alive & not_free, axis=1)
-        self.handed[s_idx[lost], h_idx[lost]] = True
-        if not lost.any():
-            return np.zeros((0, 3), dtype=np.int64)
-        cell = np.floor((pts - lo) / resolution).astype(np.int64)
-        cells = cell[lost][alive[lost]]
-        return np.unique(cells, axis=0)
+        lost = _echo_arcs_kernels.lost_echoes(
+            self.points,
+            self.alive,
+            self.explained,
+            self.handed,
+            data,
+            lo,
+            float(resolution),
+            self._corners,
+        )
+        return lost_cells(self.points, self.alive, lost, lo, resolution)
+
+
+_NO_LOOK = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+
+
+def lost_cells(points, alive, lost, origin, resolution: float) -> np.ndarray:
+    """The distinct cells (N, 3, sorted) of the remaining points of the ``lost`` (S, H) echoes."""
+    if not lost.any():
+        return np.zeros((0, 3), dtype=np.int64)
+    cell = np.floor((points[lost] - origin) / resolution).astype(np.int64)  # (L, K, 3)
+    return np.unique(cell[alive[lost]], axis=0)
+
+
+# --- numpy twins of the kernels (shields/_echo_arcs_kernels.py), held equal by the tests ---------
+
+
+def rule_out_reference(points, alive, position, hull_radius: float, look) -> None:
+    """Plain-numpy twin of :func:`shields._echo_arcs_kernels.rule_out` (``alive`` in place): a point
+    goes below the floor (z < 0: the map's z is the height above the floor), inside the hull
+    (``|p - position| < hull_radius``), or inside a reading's cone nearer than its free range
+    (``axis . w >= cos_half |w|`` and ``|w| < free_to``, ``w = p - origin``)."""
+    idx = np.nonzero(alive)
+    if len(idx[0]) == 0:
+        return
+    p = points[idx]  # (M, 3)
+    gone = p[:, 2] < 0.0
+    d = p - np.asarray(position, dtype=np.float64)
+    gone |= np.einsum("ij,ij->i", d, d) < hull_radius * hull_radius
+    if look is not None and len(look[0]):
+        origins, axes, free_to, cos_half = look
+        w = p[:, None, :] - origins[None, :, :]  # (M, R, 3)
+        dist = np.sqrt(np.einsum("mrk,mrk->mr", w, w))
+        dot = np.einsum("mrk,rk->mr", w, axes)
+        gone |= np.any((dot >= cos_half * dist) & (dist < free_to), axis=1)
+    alive[tuple(i[gone] for i in idx)] = False
+
+
+def lost_echoes_reference(points, alive, explained, handed, data, origin, resolution, tolerance):
+    """Plain-numpy twin of :func:`shields._echo_arcs_kernels.lost_echoes`: ``explained`` and
+    ``handed`` (S, H) in place, returns the (S, H) mask of echoes lost now. A point stands for its
+    neighbourhood of +-``tolerance`` per axis (range noise, the pose's drift): the cells its eight
+    corners fall in; outside the window a corner is not free (nothing is decided there)."""
+    lost_all = np.zeros(explained.shape, dtype=bool)
+    s_idx, h_idx = np.nonzero(alive.any(axis=2))
+    if len(s_idx) == 0:
+        return lost_all
+    pts = points[s_idx, h_idx]  # (E, K, 3)
+    live = alive[s_idx, h_idx]  # (E, K)
+    lo = np.asarray(origin, dtype=np.float64)
+    shape = np.array(data.shape)
+    occupied = np.zeros(live.shape, dtype=bool)
+    not_free = np.zeros(live.shape, dtype=bool)
+    for off in _CORNERS * tolerance:
+        c = np.floor((pts + off - lo) / resolution).astype(np.int64)
+        inside = np.all((c >= 0) & (c < shape), axis=2)
+        cls = np.full(live.shape, int(FREE) + 1, dtype=np.int64)
+        ci = c[inside]
+        cls[inside] = data[ci[:, 0], ci[:, 1], ci[:, 2]]
+        occupied |= cls == OCCUPIED
+        not_free |= cls != FREE
+    explained[s_idx, h_idx] |= np.any(live & occupied, axis=1)
+    lost = explained[s_idx, h_idx] & ~handed[s_idx, h_idx]
+    lost &= ~np.any(live & not_free, axis=1)
+    handed[s_idx[lost], h_idx[lost]] = True
+    lost_all[s_idx[lost], h_idx[lost]] = True
+    return lost_all
