@@ -15,7 +15,9 @@ argued from geometry or physics rather than fitted (``docs/shield.md`` has the m
    19-ray cones that leave no cell beside the hull unvisited.
 3. **The vertical** (:class:`~shields.decision.vertical.VerticalGovernor`): the altimeter and the
    up/down sonars bound the vertical command by the vertical stopping distance, whatever the
-   level; Slow, Stop and Evasive hold height instead of passing the pilot's descent through; an
+   level; Slow, Stop and Evasive hold height instead of passing the pilot's descent through (with
+   no threat on the current motion, a slowed or stopped command brings the centre to the nearest
+   horizontal cell face, where the hull lies in the two layers the sideways cones see); an
    Evasive reverse needs an occupied cell (a vehicle among unknown cells right after take-off has
    nothing to evade), and a current speed under 0.1 m/s is rest (its stopping distance is under
    5 cm: the estimate's noise, not a motion).
@@ -116,6 +118,12 @@ class FastSLAMGuard(FastSLAMShield):
         flights it avoided all three collisions of the guard without it, and reached 5 goals
         against 9: the ring of points a beam overhead leaves, rounded to 0.5 m cells, holds the
         vehicle before a beam within the margin's reach above its line of flight).
+    hold_at_rest : {"recentre", "hold", None}
+        With no threat on the current motion and the horizontal command slowed or stopped, the
+        pilot's vertical is not flown: "recentre" (default) brings the centre to the nearer
+        horizontal cell face the vertical governor lets it approach (a ball of radius under one
+        cell there lies in the two layers the sideways cones cross from their first metre), "hold"
+        commands no vertical speed, None passes the pilot's vertical (the guard before; docs/shield.md).
     **slam_params
         Passed to :class:`~shields.fastslam.FastSLAM`; :data:`GUARD_SLAM_DEFAULTS` unless given.
     """
@@ -137,6 +145,7 @@ class FastSLAMGuard(FastSLAMShield):
         no_echo_core: float | None = None,
         memory_no_echo_core: float = 1.0,
         explain_echoes: bool = True,
+        hold_at_rest: str | None = "recentre",
         **slam_params,
     ) -> None:
         config = DecisionConfig() if config is None else config
@@ -166,6 +175,10 @@ class FastSLAMGuard(FastSLAMShield):
         c = self.config
         self.block.evasive_needs_occupied = True
         self.block.hold_height = True
+        if hold_at_rest not in ("recentre", "hold", None):
+            raise ValueError(f"hold_at_rest: expected 'recentre', 'hold' or None, got {hold_at_rest!r}")
+        self.block.hold_height_at_rest = hold_at_rest is not None
+        self.block.recentre_time = None if hold_at_rest in (None, "hold") else 1.0
         # Below this the stopping distance (about v * 0.5 s) is under 5 cm: the estimate's noise,
         # not a motion to classify.
         self.block.rest_speed = 0.1

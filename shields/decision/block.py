@@ -303,6 +303,13 @@ class DecisionBlock:
         """Evasive only for an occupied cell within the evasive distance (unknown cells: Stop at most)."""
         self.hold_height = False
         """Slow, Stop and Evasive on the current motion command no vertical speed."""
+        self.hold_height_at_rest = False
+        """At rest, a horizontal command slowed or stopped flies none of the pilot's vertical: the
+        centre is brought to the nearest horizontal cell face (see :meth:`_vertical`)."""
+        self.recentre_time: float | None = 1.0
+        """s: the time constant of that approach to the face (None: hold the height)."""
+        self.recentre_deadband = 0.02
+        """m: closer to the face than this, no vertical command."""
         self.rest_speed = MIN_SPEED
         """m/s: a current speed up to this is rest (no level from the current check)."""
         self.look_at_blocking_cell = False
@@ -508,17 +515,55 @@ class DecisionBlock:
         """Add the vertical command to the horizontal outcome: held under an override, bounded by
         the measured floor and ceiling and by the first occupied cell above or below."""
         pilot_vz = vz
-        if self.hold_height and arb.level_current != ThreatLevel.NONE:
-            vz = 0.0
-        wanted = vz
-        if vz != 0.0:
+
+        def governed(vz: float) -> float:
+            if vz == 0.0:
+                return 0.0
             up = vz > 0.0
             d_occ = self.sweep(grid, outside, p, np.array((0.0, 0.0, 1.0 if up else -1.0))).occupied
             limit = min(
                 vertical.allowed_speed(d_occ),
                 vertical.allowed_speed(vertical.ceiling if up else vertical.floor),
             )
-            vz = min(vz, limit) if up else max(vz, -limit)
+            return min(vz, limit) if up else max(vz, -limit)
+
+        if self.hold_height and arb.level_current != ThreatLevel.NONE:
+            vz = 0.0
+        elif self.hold_height_at_rest and arb.level_command != ThreatLevel.NONE:
+            # At rest, the horizontal command slowed or stopped: active perception turns the cones
+            # to what holds it. A climb or a descent meanwhile takes the hull into a layer whose
+            # cells beside it no sideways cone reaches (a 15 deg half-angle drops 0.5 m only 1.9 m
+            # out): unknown within the hull's reach, held for good. The pilot's vertical is not
+            # flown; the centre is brought to a horizontal cell face instead, the nearer one the
+            # governor lets it approach: a ball of radius under one cell centred there lies in the
+            # two layers either side of it, the layers the cones' lower and upper halves cross from
+            # their first metre; on the way the ball stays within the layers it already reaches.
+            # Any slowing cell, occupied too: a vertical command passed on some steps and not on
+            # others chatters, and the command model, without the vehicle's delay and acceleration
+            # limit, integrates the short descents the vehicle does not fly (est. z 1.4 m while the
+            # vehicle climbed from 1.6 to 3.2 m on a train corridor flight).
+            res = float(grid.resolution)
+            z0 = float(grid.origin[2])
+            below = z0 + math.floor((float(p[2]) - z0) / res) * res
+            vz = 0.0
+            for face in (
+                ()
+                if self.recentre_time is None
+                else sorted((below, below + res), key=lambda f: abs(f - float(p[2])))
+            ):
+                off = face - float(p[2])
+                if abs(off) <= self.recentre_deadband:
+                    break
+                vz = governed(off / self.recentre_time)
+                if vz != 0.0:
+                    break
+            return self._with_vz(arb, vz, pilot_vz, vz)
+        wanted = vz
+        vz = governed(vz)
+        return self._with_vz(arb, vz, pilot_vz, wanted)
+
+    def _with_vz(self, arb: Arbitration, vz: float, pilot_vz: float, wanted: float) -> Arbitration:
+        """``arb`` with the vertical speed ``vz`` (``wanted`` before the governor's bounds)."""
         v = arb.velocity
         if arb.pilot_speed_kept and vz == pilot_vz:
             return arb
