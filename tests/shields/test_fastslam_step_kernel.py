@@ -3,46 +3,23 @@ Python twin (``use_kernel = False``: ``map_classes`` then ``DecisionBlock.decide
 
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import safeteleop_gym
-from shields.base import _FIELD_NAMES
 from shields.fastslam_shield import FastSLAMShield
 
 
-def _same(a, b) -> None:
-    for name in _FIELD_NAMES:
-        x, y = getattr(a, name), getattr(b, name)
-        if isinstance(x, np.ndarray):
-            assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), name
-        elif isinstance(x, float):
-            same_sign = math.copysign(1, x) == math.copysign(1, y)
-            assert (math.isnan(x) and math.isnan(y)) or (x == y and same_sign), name
-        else:
-            assert x == y, name
-
-
 @pytest.mark.parametrize(("world", "seed"), [("room", 3), ("forest", 4), ("clutter", 5)])
-def test_kernel_step_equals_the_python_step(world, seed):
+def test_kernel_step_equals_the_python_step(world, seed, same_decision, kernel_calls):
     env = gym.make(safeteleop_gym.ENV_ID, world=world, task="goal", shield="fastslam", split="train")
     try:
         wrapper = env
         while not hasattr(wrapper, "shield"):
             wrapper = wrapper.env
         fast = wrapper.shield
-        ran = []
-        kernel_step = fast._kernel_step
-
-        def counted(*args):
-            d = kernel_step(*args)
-            ran.append(d is not None)
-            return d
-
-        fast._kernel_step = counted
+        ran = kernel_calls(fast, "_kernel_step")
         twin = FastSLAMShield(fast.layout, fast.config)
         twin.use_kernel = False
         twin.block.use_kernel = False
@@ -58,7 +35,7 @@ def test_kernel_step_equals_the_python_step(world, seed):
             frame = wrapper._frame
             b = twin.step(frame, action)
             _, _, term, trunc, _ = env.step(action)
-            _same(fast.last_decision, b)
+            same_decision(fast.last_decision, b)
             fast_grid = fast.last_grid
             assert fast_grid.data.tobytes() == twin.last_grid.data.tobytes()
             assert fast_grid.origin.tobytes() == twin.last_grid.origin.tobytes()

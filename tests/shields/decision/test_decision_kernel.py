@@ -15,7 +15,6 @@ import pytest
 
 from safeteleop_gym.occupancy_grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from safeteleop_gym.sensors.presets import load_sensors
-from shields.base import _FIELD_NAMES
 from shields.decision import DecisionBlock, DecisionConfig, _kernels
 
 LAYOUT = load_sensors("paper-sim")[0]
@@ -36,33 +35,12 @@ def _grid(rng, resolution):
     return OccupancyGrid(np.ascontiguousarray(data), origin, resolution)
 
 
-def _same(a, b) -> None:
-    for name in _FIELD_NAMES:
-        x, y = getattr(a, name), getattr(b, name)
-        if isinstance(x, np.ndarray):
-            assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), name
-        elif isinstance(x, float):
-            assert (math.isnan(x) and math.isnan(y)) or (
-                x == y and math.copysign(1, x) == math.copysign(1, y)
-            ), name
-        else:
-            assert x == y, name
-
-
 @pytest.mark.parametrize("resolution", [1.0, 0.5])
-def test_kernel_step_equals_the_python_step(resolution):
+def test_kernel_step_equals_the_python_step(resolution, same_decision, kernel_calls):
     rng = np.random.default_rng(int(resolution * 100))
     fast, slow = _blocks()
     assert fast._square is not None
-    ran = []
-    square = fast._decide_square
-
-    def counted(*args):
-        d = square(*args)
-        ran.append(d is not None)
-        return d
-
-    fast._decide_square = counted
+    ran = kernel_calls(fast, "_decide_square")
     levels = set()
     active = 0
     for _ in range(1500):
@@ -84,7 +62,7 @@ def test_kernel_step_equals_the_python_step(resolution):
         yaw = float(rng.uniform(-4.0, 4.0))
         a = fast.decide(grid, pos, vel, yaw, action, outside=outside)
         b = slow.decide(grid, pos, vel, yaw, action, outside=outside)
-        _same(a, b)
+        same_decision(a, b)
         assert fast.last_command_hit == slow.last_command_hit or (
             (fast.last_command_hit.occupied, fast.last_command_hit.unknown)
             == (slow.last_command_hit.occupied, slow.last_command_hit.unknown)
@@ -95,17 +73,17 @@ def test_kernel_step_equals_the_python_step(resolution):
     assert active > 0 and len(ran) == 1500 and sum(ran) > 1400
 
 
-def test_a_speed_beyond_the_braking_table_runs_the_python():
+def test_a_speed_beyond_the_braking_table_runs_the_python(same_decision):
     fast, slow = _blocks()
     grid = _grid(np.random.default_rng(1), 1.0)
     vel = (30.0, 0.0, 0.0)  # beyond the table's top speed (2 max_speed)
-    _same(
+    same_decision(
         fast.decide(grid, (0.0, 0.0, 1.0), vel, 0.0, (1, 0, 0, 0)),
         slow.decide(grid, (0.0, 0.0, 1.0), vel, 0.0, (1, 0, 0, 0)),
     )
 
 
-def test_options_and_the_hull_volume_run_the_python():
+def test_options_and_the_hull_volume_run_the_python(same_decision):
     assert DecisionBlock(LAYOUT, DecisionConfig(volume="hull"))._square is None
     fast, slow = _blocks()
     fast.rest_speed = slow.rest_speed = 0.3
@@ -113,7 +91,7 @@ def test_options_and_the_hull_volume_run_the_python():
     for _ in range(200):
         grid = _grid(rng, 1.0)
         pos, vel, action = rng.uniform(-2, 2, 3), rng.normal(0, 1.0, 3), rng.uniform(-1, 1, 4)
-        _same(fast.decide(grid, pos, vel, 0.3, action), slow.decide(grid, pos, vel, 0.3, action))
+        same_decision(fast.decide(grid, pos, vel, 0.3, action), slow.decide(grid, pos, vel, 0.3, action))
 
 
 def test_helpers_equal_the_classifier():
@@ -139,7 +117,7 @@ def test_hypot_is_cpythons():
     assert _kernels.hypot_is_python()
 
 
-def test_a_faulty_action_or_estimate_runs_the_python():
+def test_a_faulty_action_or_estimate_runs_the_python(same_decision):
     fast, slow = _blocks()
     grid = _grid(np.random.default_rng(2), 1.0)
     for pos, vel, action in [
@@ -147,4 +125,4 @@ def test_a_faulty_action_or_estimate_runs_the_python():
         ((0.0, 0.0, 1.0), (math.inf, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)),
         ((0.0, math.nan, 1.0), (1.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)),
     ]:
-        _same(fast.decide(grid, pos, vel, 0.0, action), slow.decide(grid, pos, vel, 0.0, action))
+        same_decision(fast.decide(grid, pos, vel, 0.0, action), slow.decide(grid, pos, vel, 0.0, action))
