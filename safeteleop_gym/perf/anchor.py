@@ -36,6 +36,7 @@ from collections.abc import Callable
 import numpy as np
 
 from safeteleop_gym.errors import DependencyNotInstalled
+from safeteleop_gym.perf import paired
 
 #: The upstream commit whose ``CtrlAviary`` / ``DSLPIDControl`` step path the figures were taken on.
 UPSTREAM_COMMIT = "00ca90a9d3ee4ae83f5654965c25c71481181e9d"
@@ -148,25 +149,14 @@ def measure_anchor(
 
 
 def paired_ratios(rounds: list[dict[str, float]]) -> dict[str, dict[str, float]]:
-    """Per env of ours, its real-time factor over the anchor's, paired by round.
+    """Per env of ours, its real-time factor over the anchor's, paired by round
+    (:func:`safeteleop_gym.perf.paired.paired_ratios`), and ``rtf``, its median real-time factor.
 
     ``rounds``: one dict per round, name -> real-time factor by CPU time, holding :data:`ANCHOR`.
-    Returns, per name other than the anchor: ``median``, ``min`` and ``max`` of the per-round
-    ratios and ``rtf``, the median real-time factor.
     """
-    if not rounds or any(ANCHOR not in r for r in rounds):
-        raise ValueError(f"rounds: every round needs the {ANCHOR} figure")
-    out = {}
-    for name in rounds[0]:
-        if name == ANCHOR:
-            continue
-        ratios = [r[name] / r[ANCHOR] for r in rounds]
-        out[name] = {
-            "median": float(np.median(ratios)),
-            "min": float(min(ratios)),
-            "max": float(max(ratios)),
-            "rtf": float(np.median([r[name] for r in rounds])),
-        }
+    out = paired.paired_ratios(rounds, ANCHOR)
+    for name, q in out.items():
+        q["rtf"] = float(np.median([r[name] for r in rounds]))
     return out
 
 

@@ -27,6 +27,8 @@ import time
 
 import numpy as np
 
+from safeteleop_gym.perf import paired
+
 TARGET_BLOCK_US = 50.0
 TARGET_RTF = 120.0
 
@@ -149,25 +151,17 @@ def measure_env(
 
 
 def step_ratios(rounds: list[dict]) -> dict:
-    """Per shield, its step's CPU time over the unshielded step's, paired by round.
+    """Per shield, its step's CPU time over the unshielded step's, paired by round
+    (:func:`safeteleop_gym.perf.paired.paired_ratios`), with the median real-time factors.
 
     ``rounds``: one dict per round, shield name (``"none"`` for the bare env) -> a
-    :func:`measure_env` result. A ratio compares two runs of the same round, minutes apart at most,
-    so the machine's drift between rounds does not enter it; the median and range are over rounds.
+    :func:`measure_env` result.
     """
-    out = {}
-    for name in rounds[0]:
-        if name == "none":
-            continue
-        ratios = [r["none"]["rtf_cpu"] / r[name]["rtf_cpu"] for r in rounds]
-        out[name] = {
-            "rounds": len(ratios),
-            "median": float(np.median(ratios)),
-            "min": min(ratios),
-            "max": max(ratios),
-            "rtf_cpu_median": float(np.median([r[name]["rtf_cpu"] for r in rounds])),
-            "bare_rtf_cpu_median": float(np.median([r["none"]["rtf_cpu"] for r in rounds])),
-        }
+    rtf = [{name: m["rtf_cpu"] for name, m in r.items()} for r in rounds]
+    out = paired.paired_ratios(rtf, "none", inverse=True)
+    for name, q in out.items():
+        q["rtf_cpu_median"] = float(np.median([r[name] for r in rtf]))
+        q["bare_rtf_cpu_median"] = float(np.median([r["none"] for r in rtf]))
     return out
 
 

@@ -98,8 +98,8 @@ def test_ratios_are_paired_by_round():
     ]
     q = anchor.paired_ratios(rounds)
     assert set(q) == {"none", "fastslam"}
-    assert q["none"] == pytest.approx({"median": 6.5, "min": 6.0, "max": 7.0, "rtf": 52.0})
-    assert q["fastslam"] == pytest.approx({"median": 3.75, "min": 3.0, "max": 4.0, "rtf": 30.0})
+    assert q["none"] == pytest.approx({"rounds": 3, "median": 6.5, "min": 6.0, "max": 7.0, "rtf": 52.0})
+    assert q["fastslam"] == pytest.approx({"rounds": 3, "median": 3.75, "min": 3.0, "max": 4.0, "rtf": 30.0})
     with pytest.raises(ValueError, match="gym-pybullet-drones"):
         anchor.paired_ratios([{"none": 1.0}])
 
