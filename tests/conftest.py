@@ -1,4 +1,5 @@
-"""Fixtures shared by the test suite: the paper's sensor layout and sensor frames built on it.
+"""Fixtures shared by the test suite: the paper's sensor layout and sensor frames built on it,
+and the comparison of a kernel path with its Python twin.
 
 The suite mirrors the packages (``tests/safeteleop_gym/...``, ``tests/shields/...``,
 ``tests/agents/...``); test modules have unique names, so no directory needs an ``__init__``.
@@ -17,6 +18,7 @@ import pytest
 
 from safeteleop_gym.sensor_frame import SensorFrame, SensorLayout, SonarStatus
 from safeteleop_gym.sensors import load_sensors
+from shields.base import _FIELD_NAMES
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -88,3 +90,45 @@ def make_frame(paper_layout: SensorLayout) -> Callable[..., SensorFrame]:
 def rng() -> np.random.Generator:
     """A generator seeded the same for every test."""
     return np.random.default_rng(0)
+
+
+# --- a kernel path against its Python twin ---------------------------------------------------
+
+
+def _assert_same_decision(a, b) -> None:
+    """Every field of two decisions equal, bit for bit (arrays by bytes, floats by sign too)."""
+    for name in _FIELD_NAMES:
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), name
+        elif isinstance(x, float):
+            same_sign = math.copysign(1, x) == math.copysign(1, y)
+            assert (math.isnan(x) and math.isnan(y)) or (x == y and same_sign), name
+        else:
+            assert x == y, name
+
+
+@pytest.fixture
+def same_decision() -> Callable:
+    """``same_decision(a, b)`` asserts two decisions equal field for field, bit for bit."""
+    return _assert_same_decision
+
+
+@pytest.fixture
+def kernel_calls(monkeypatch) -> Callable[[object, str], list[bool]]:
+    """``kernel_calls(obj, name)`` wraps ``obj.name`` (a kernel path that returns None to hand over
+    to the Python) and returns the list of its calls: True where the kernel gave the answer."""
+
+    def wrap(obj: object, name: str) -> list[bool]:
+        ran: list[bool] = []
+        inner = getattr(obj, name)
+
+        def counted(*args):
+            out = inner(*args)
+            ran.append(out is not None)
+            return out
+
+        monkeypatch.setattr(obj, name, counted)
+        return ran
+
+    return wrap

@@ -10,9 +10,10 @@ from safeteleop_gym.perf.vec import format_table, measure, message_costs, summar
 
 @pytest.mark.parametrize("mode", ["single", "apart", "native", "native-nospin", "sync", "async", "sb3"])
 def test_measure_counts_env_steps_of_every_worker(mode):
-    r = measure(mode, workers=2, shield=None, steps=20, warmup=2)
+    # 80 steps: a worker's CPU time is read from /proc in 10 ms ticks (20 steps of ~0.35 ms read 0).
+    r = measure(mode, workers=2, shield=None, steps=80, warmup=2)
     workers = 1 if mode == "single" else 2
-    assert r["workers"] == workers and r["steps"] == 20 * workers
+    assert r["workers"] == workers and r["steps"] == 80 * workers
     assert r["env_steps_per_s"] == pytest.approx(r["steps"] / r["wall_s"])
     if mode in (
         "apart",
