@@ -62,8 +62,10 @@ HEADLINE: dict = {
     "faults": ("none",),
     "split": "test",
     # Seeds per cell: enough that each shield, pooled over worlds and pilots, has a Wilson 95 %
-    # upper bound of at most 3 % when it never collides (125 episodes).
-    "ci_high_at_zero": 0.03,
+    # upper bound of at most 3 % when it collides in at most 1 % of them (239 episodes): the
+    # target of issue 12. 125 would show the bound only for a shield that never collides.
+    "ci_high": 0.03,
+    "target_rate": 0.01,
 }
 #: Episode time limit, simulated s. Long enough to reach every family's goal at a cautious
 #: pace; short enough that the headline matrix fits 15 minutes on 2 cores (docs/benchmark.md).
@@ -91,7 +93,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + " (those registered); worlds "
         + ",".join(HEADLINE["worlds"])
         + f"; {HEADLINE['split']} seeds; enough per shield for a Wilson upper bound of "
-        + f"{100 * HEADLINE['ci_high_at_zero']:g} % at 0 collisions). Trust: --episode-fn and a "
+        + f"{100 * HEADLINE['ci_high']:g} % at {100 * HEADLINE['target_rate']:g} % collisions). "
+        "Trust: --episode-fn and a "
         "learned pilot's .zip run code (an SB3 model is unpickled); give only ones you trust."
     )
     parser.add_argument(
@@ -308,7 +311,8 @@ def headline_shields() -> list[str]:
 
 def headline_episodes(cells_per_shield: int) -> int:
     """Seeds per cell so that each shield, pooled over its cells, meets the headline's bound."""
-    return math.ceil(episodes_for_bound(HEADLINE["ci_high_at_zero"]) / max(cells_per_shield, 1))
+    needed = episodes_for_bound(HEADLINE["ci_high"], HEADLINE["target_rate"])
+    return math.ceil(needed / max(cells_per_shield, 1))
 
 
 def _world_keys(split: str) -> Callable[[str, int], str]:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import binomtest
+from scipy.stats import binomtest, norm
 
 from safeteleop_gym.bench.atomic_file import replace_atomically
 from safeteleop_gym.shield_info import THREAT_LEVELS
@@ -69,21 +69,42 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     return float(ci.low), float(ci.high)
 
 
-def episodes_for_bound(high: float, confidence: float = 0.95) -> int:
-    """The fewest collision-free episodes whose Wilson upper bound is at most ``high``.
+def episodes_for_bound(high: float, rate: float = 0.0, confidence: float = 0.95) -> int:
+    """The fewest episodes ``n`` from which on a shield that collides in at most ``rate`` of them
+    has a Wilson upper bound of at most ``high``: ``wilson(floor(rate m), m) <= high`` for every
+    ``m >= n``.
 
-    ``z^2 / (n + z^2) <= high``: 125 episodes for 3 %, 381 for 1 % (at 95 %).
+    At ``rate = 0`` that is ``z^2 / (n + z^2) <= high``: 125 episodes for 3 %, 381 for 1 % (at 95 %).
+    At ``rate = 0.01`` and ``high = 0.03``, 239: fewer can show the bound only with fewer
+    collisions than the rate (150 episodes show 3 % only with none: one gives 3.7 %).
     """
     if not 0.0 < high < 1.0:
         raise ValueError(f"high: must lie in (0, 1), got {high!r}")
-    n = 1
-    while wilson_interval(0, n, confidence)[1] > high:
-        n *= 2
-    lo, hi = n // 2, n  # bisect: hi meets the bound, lo does not (or is 0)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        lo, hi = (lo, mid) if wilson_interval(0, mid, confidence)[1] <= high else (mid, hi)
-    return hi
+    if not 0.0 <= rate < high:
+        raise ValueError(f"rate: must lie in [0, high = {high!r}), got {rate!r}")
+
+    def meets(m: int) -> bool:
+        return wilson_interval(math.floor(rate * m), m, confidence)[1] <= high
+
+    if rate == 0.0:  # the bound falls with n: bisect
+        n = 1
+        while not meets(n):
+            n *= 2
+        lo, hi = n // 2, n  # hi meets the bound, lo does not (or is 0)
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if meets(mid) else (mid, hi)
+        return hi
+    # A sawtooth: within a run of equal floor(rate m) the bound falls, at each step of it it jumps.
+    # Past n_far (the normal approximation's margin of the rate, four times over) no step reaches
+    # the bound; scan the steps below it, the last failing one's run tells where it is met for good.
+    z = float(norm.ppf(0.5 + confidence / 2))
+    n_far = math.ceil(4 * z * z * rate * (1 - rate) / (high - rate) ** 2 + 4 * z * z / (high - rate))
+    last_bad = 0
+    for m in range(1, n_far + 1):
+        if not meets(m):
+            last_bad = m
+    return last_bad + 1
 
 
 def _mean(values: Iterable[Any]) -> float | None:

@@ -8,6 +8,7 @@ import hashlib
 import json
 import re
 
+import pytest
 import yaml
 
 from safeteleop_gym.bench import cli, identity
@@ -113,6 +114,12 @@ def test_headline_flies_every_family_on_test_seeds_with_the_registered_shields(m
 def test_episodes_for_bound() -> None:
     assert episodes_for_bound(0.03) == 125 and episodes_for_bound(0.01) == 381
     assert wilson_interval(0, 124)[1] > 0.03 >= wilson_interval(0, 125)[1]
+    # At a 1 % collision rate: 239 from which on every n holds (238 with 2 collisions does not).
+    n = episodes_for_bound(0.03, rate=0.01)
+    assert n == 239 and wilson_interval(2, 238)[1] > 0.03
+    assert all(wilson_interval(m // 100, m)[1] <= 0.03 for m in range(n, 3000))
+    with pytest.raises(ValueError, match="rate"):
+        episodes_for_bound(0.03, rate=0.05)
 
 
 def _row(shield: str, world: str, pilot: str, collision: bool) -> dict:
