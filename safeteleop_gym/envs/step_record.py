@@ -159,20 +159,28 @@ class StepRecord:
         """
         present = snapshot["present"]
         if present.all():  # the usual case: every sub-env reported every leaf
-            # Every mask is then all True: they share one read-only array (one allocation).
-            everywhere = np.ones(len(snapshot), dtype=np.bool_)
-            everywhere.flags.writeable = False
-            nodes = [{} for _ in range(self._nodes)]
-            for node, key, mask_key, field, child in self._stores:
-                nodes[node][key] = snapshot[field] if child is None else nodes[child]
-                nodes[node][mask_key] = everywhere
-            return nodes[0]
+            return self.views(snapshot)
         reported = present.any(axis=0).tolist()
         info: dict[str, Any] = {}
         for k, path in enumerate(self.paths):
             if reported[k]:
                 _put(info, path, snapshot[f"v{k}"], present[:, k])
         return info
+
+    def views(self, snapshot: np.ndarray) -> dict[str, Any]:
+        """:meth:`gather`'s info when every sub-env reported every leaf: views into ``snapshot``.
+
+        It reads no value of ``snapshot``, so a vector env builds it while the rows are still
+        being written, and copies them in after (then checks ``present``).
+        """
+        # Every mask is all True: they share one read-only array (one allocation).
+        everywhere = np.ones(len(snapshot), dtype=np.bool_)
+        everywhere.flags.writeable = False
+        nodes: list[dict[str, Any]] = [{} for _ in range(self._nodes)]
+        for node, key, mask_key, field, child in self._stores:
+            nodes[node][key] = snapshot[field] if child is None else nodes[child]
+            nodes[node][mask_key] = everywhere
+        return nodes[0]
 
 
 def _plan(paths: list[Path]) -> dict[str, Any]:

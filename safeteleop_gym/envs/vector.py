@@ -8,11 +8,16 @@ the calling process, which then does as much work per step as a worker; this one
 * every sub-env's step (observation, reward, flags and the numeric leaves of ``info``) is written
   by its worker into one shared-memory record (:class:`~safeteleop_gym.envs.step_record.StepRecord`);
   the caller copies the records once per step and reads every field as an array;
-* the pipe carries one short message per worker and step, actions go through shared memory;
+* a step crosses no pipe: the caller releases a worker's ``go`` semaphore, the worker its
+  ``done`` one (actions and rows are in shared memory); a semaphore that is free is taken without
+  a system call, so a round trip takes ~1 us where the pipe's took ~30 us (a pickled message each
+  way, each read by two system calls, and ~5 us per ``poll`` while waiting). The pipe carries only
+  what has a payload: ``reset``, ``call``, ``close``, errors, and ``info="full"``'s other leaves;
 * the calling process steps the first group of sub-envs itself while the workers step theirs,
   so ``workers`` processes use ``workers`` cores and none waits idle for the others' results;
-* a process that waits for the other side polls its pipe for up to ``spin`` seconds before it
-  blocks: a process that sleeps for every step gives its core away and wakes late and cold.
+  it builds the step's ``info`` (views into rows still to be copied) while it waits for them;
+* a process that waits for the other side polls its semaphore for up to ``spin`` seconds before
+  it blocks: a process that sleeps for every step gives its core away and wakes late and cold.
 
 Episodes are those of ``num_envs`` single envs: sub-env ``i`` of ``reset(seed=s)`` is seeded
 ``s + i`` (Gymnasium's convention), and it autoresets in Gymnasium's default ``next_step`` mode
@@ -40,8 +45,13 @@ from safeteleop_gym.validation import in_range, show
 
 INFO_MODES = ("numeric", "full")
 SPIN = 0.002  # s a waiting process polls before it blocks (a step is ~1-2 ms; see docs/performance.md)
-_STEP = pickle.dumps(("step",))  # the message of every step, pickled once
+LIVENESS = 0.2  # s between checks, while blocked on a semaphore, that the other side still lives
 _WORKER_DIED = "QuadrotorVectorEnv: a worker process died; close and rebuild the env"
+# A worker's two control words (shared memory, written before the semaphore is released, read
+# after it is taken: the semaphore orders them): [0] the command, [1] how the answer comes.
+_COMMAND, _ANSWER = 0, 1
+_STEP = 1  # command: step (the actions are in shared memory); answer: rows written, nothing else
+_PIPE = 2  # command or answer: read it from the pipe
 
 
 class _SubEnvs:
@@ -99,6 +109,9 @@ class _SubEnvs:
 
 def _worker(
     conn,
+    go,
+    done,
+    control,
     buffer,
     record: StepRecord,
     num_envs: int,
@@ -108,8 +121,26 @@ def _worker(
     full: bool,
     spin: float,
 ):
-    """A worker process: build its sub-envs, then answer the caller's commands until ``close``."""
+    """A worker process: build its sub-envs, then answer the caller's commands until ``close``.
+
+    Each command starts with ``go`` released and ends with ``done`` released; a step (the common
+    case) sends nothing through ``conn`` unless ``full`` asks for the non-numeric leaves.
+    """
     from safeteleop_gym.envs.factory import make_env
+
+    parent = os.getppid()
+
+    def caller_alive() -> None:
+        # A caller that died (killed, so it never sent "close") leaves this process to init.
+        if os.getppid() != parent:
+            raise EOFError
+
+    def answer(status: str, payload: Any) -> None:
+        # ``done`` first, then the message: one larger than the pipe's buffer (a rendered frame)
+        # is sent while the caller reads it.
+        control[_ANSWER] = _PIPE
+        done.release()
+        conn.send((status, payload))
 
     envs: list[gym.Env] = []
     try:
@@ -118,28 +149,32 @@ def _worker(
         records = record.view(buffer, num_envs)
         actions = _actions_view(buffer, record, num_envs)
         group = _SubEnvs(envs, start, record, records, actions, full)
-        conn.send(("ok", None))
+        answer("ok", None)
     except BaseException as e:
-        conn.send(("error", _portable(e)))
+        answer("error", _portable(e))
         for env in envs:
             env.close()
         return
     try:
         while True:
-            _await(conn, spin)
-            command, *args = conn.recv()
+            _acquire(go, spin, caller_alive)
+            command, *args = ("step",) if control[_COMMAND] == _STEP else conn.recv()
             if command == "close":
                 break
             try:
                 if command == "step":
                     result = group.step()
+                    if not full:  # the rows say it all
+                        control[_ANSWER] = _STEP
+                        done.release()
+                        continue
                 elif command == "reset":
                     result = group.reset(*args)
                 else:  # "call"
                     result = group.call(*args)
-                conn.send(("ok", result))
+                answer("ok", result)
             except Exception as e:
-                conn.send(("error", _portable(e)))
+                answer("error", _portable(e))
     except (EOFError, KeyboardInterrupt, BrokenPipeError):
         pass
     finally:
@@ -147,13 +182,23 @@ def _worker(
         conn.close()
 
 
-def _await(conn, spin: float) -> None:
-    """Return once ``conn`` has a message or ``spin`` seconds have passed, polling (not sleeping)."""
-    if spin <= 0.0 or conn.poll():
+def _acquire(semaphore, spin: float, alive) -> None:
+    """Take ``semaphore``: poll it for up to ``spin`` seconds, then block.
+
+    Polling a semaphore is a memory read (no system call), so the spin reacts within a
+    microsecond and costs no other process anything but the core it holds. While blocked,
+    ``alive()`` is called every ``LIVENESS`` seconds and raises if the other side is gone (a
+    process that died never releases).
+    """
+    if semaphore.acquire(False):
         return
-    deadline = time.perf_counter() + spin
-    while not conn.poll() and time.perf_counter() < deadline:
-        pass
+    if spin > 0.0:
+        deadline = time.perf_counter() + spin
+        while time.perf_counter() < deadline:
+            if semaphore.acquire(False):
+                return
+    while not semaphore.acquire(True, LIVENESS):
+        alive()
 
 
 def _portable(e: BaseException) -> BaseException:
@@ -184,6 +229,40 @@ def _split(num_envs: int, groups: int) -> list[tuple[int, int]]:
         out.append((start, count))
         start += count
     return out
+
+
+class _Link:
+    """The caller's end of one worker: its pipe, its two semaphores and control words, its process."""
+
+    def __init__(self, conn, go, done, control, count: int) -> None:
+        self.conn = conn
+        self.go = go
+        self.done = done
+        self.control = control
+        self.count = count
+        self.process = None
+        self._empty = [None] * count  # a step's answer when the rows say it all (info="numeric")
+
+    def send(self, payload: bytes | None) -> None:
+        """A step (``payload`` None: nothing crosses the pipe) or a pickled command, then ``go``."""
+        if payload is None:
+            self.control[_COMMAND] = _STEP
+            self.go.release()
+        else:  # ``go`` first: the worker reads while a long message is written
+            self.control[_COMMAND] = _PIPE
+            self.go.release()
+            self.conn.send_bytes(payload)
+
+    def receive(self, spin: float) -> tuple[str, Any]:
+        """The worker's ``(status, payload)`` once it releases ``done``; EOFError if it died."""
+        _acquire(self.done, spin, self._alive)
+        if self.control[_ANSWER] == _STEP:
+            return "ok", list(self._empty)
+        return self.conn.recv()
+
+    def _alive(self) -> None:
+        if self.process is None or not self.process.is_alive():
+            raise EOFError
 
 
 class QuadrotorVectorEnv(VectorEnv):
@@ -267,7 +346,7 @@ class QuadrotorVectorEnv(VectorEnv):
 
         local_envs = [make_env(**env_kwargs) for _ in range(groups[0][1])]
         self.processes: list = []
-        self._conns: list = []
+        self._links: list[_Link] = []
         try:
             first = local_envs[0]
             self.single_observation_space = first.observation_space
@@ -280,14 +359,19 @@ class QuadrotorVectorEnv(VectorEnv):
             ctx = multiprocessing.get_context(context)
             self._buffer = ctx.RawArray("b", size)
             self._records = self.record.view(self._buffer, num_envs)
+            self._raw = self._records.view(np.uint8)  # the same rows as bytes, for the copy of each step
             self._actions = _actions_view(self._buffer, self.record, num_envs)
             self._local = _SubEnvs(local_envs, 0, self.record, self._records, self._actions, info == "full")
             for start, count in groups[1:]:
                 parent, child = ctx.Pipe()
+                link = _Link(parent, ctx.Semaphore(0), ctx.Semaphore(0), ctx.RawArray("i", 2), count)
                 process = ctx.Process(
                     target=_worker,
                     args=(
                         child,
+                        link.go,
+                        link.done,
+                        link.control,
                         self._buffer,
                         self.record,
                         num_envs,
@@ -302,8 +386,9 @@ class QuadrotorVectorEnv(VectorEnv):
                 )
                 process.start()
                 child.close()
+                link.process = process
                 self.processes.append(process)
-                self._conns.append(parent)
+                self._links.append(link)
             self.closed = False
             self._receive_all()
         except BaseException:
@@ -363,10 +448,21 @@ class QuadrotorVectorEnv(VectorEnv):
         if not np.isfinite(self._actions).all():
             bad = sorted(set(np.argwhere(~np.isfinite(self._actions))[:, 0].tolist()))
             raise ActionError(f"actions: must be finite, got {a.tolist()} (sub-envs {bad})")
-        others = self._run(("step",), self._local.step)
-        snapshot = self._snapshot()
-        info = self.record.gather(snapshot)
+        self._send(None)
+        try:
+            others = self._local.step()
+            # While the workers finish: the step's private rows, and its info as views into them
+            # for the usual case (every sub-env reported every leaf; checked once the rows are in).
+            snapshot = np.empty(self.num_envs, dtype=self.record.dtype)
+            info = self.record.views(snapshot)
+        finally:
+            remote = self._receive_all()
+        snapshot.view(np.uint8)[:] = self._raw  # one memory copy; the workers overwrite theirs
+        if not snapshot["present"].all():
+            info = self.record.gather(snapshot)
         if self.info_mode == "full":
+            for part in remote:
+                others += part
             merge_others(info, others, self.num_envs)
         terminated = np.ascontiguousarray(snapshot["terminated"])
         truncated = np.ascontiguousarray(snapshot["truncated"])
@@ -390,9 +486,9 @@ class QuadrotorVectorEnv(VectorEnv):
         return tuple(results)
 
     def close_extras(self, **kwargs: Any) -> None:
-        for conn in self._conns:
+        for link in self._links:
             try:
-                conn.send(("close",))
+                link.send(pickle.dumps(("close",)))
             except (OSError, BrokenPipeError):
                 pass
         for process in self.processes:
@@ -400,9 +496,9 @@ class QuadrotorVectorEnv(VectorEnv):
             if process.is_alive():
                 process.terminate()
                 process.join(timeout=1)
-        for conn in self._conns:
-            conn.close()
-        self._conns = []
+        for link in self._links:
+            link.conn.close()
+        self._links = []
         self.processes = []
         local = getattr(self, "_local", None)
         if local is not None:
@@ -412,14 +508,7 @@ class QuadrotorVectorEnv(VectorEnv):
 
     def _run(self, message: tuple, local) -> list:
         """Send ``message`` to every worker, run ``local`` meanwhile, gather the results in sub-env order."""
-        if self.closed:
-            raise RuntimeError("QuadrotorVectorEnv: the env is closed")
-        payload = _STEP if message == ("step",) else pickle.dumps(message)
-        try:
-            for conn in self._conns:
-                conn.send_bytes(payload)
-        except (BrokenPipeError, ConnectionResetError):
-            raise RuntimeError(_WORKER_DIED) from None
+        self._send(pickle.dumps(message))
         try:
             results = list(local())
         finally:
@@ -428,13 +517,22 @@ class QuadrotorVectorEnv(VectorEnv):
             results += part
         return results
 
+    def _send(self, payload: bytes | None) -> None:
+        """Start every worker on a step (``payload`` None) or on the pickled command ``payload``."""
+        if self.closed:
+            raise RuntimeError("QuadrotorVectorEnv: the env is closed")
+        try:
+            for link in self._links:
+                link.send(payload)
+        except (BrokenPipeError, ConnectionResetError):
+            raise RuntimeError(_WORKER_DIED) from None
+
     def _receive_all(self) -> list:
         """Every worker's answer; the first error is raised once all have answered."""
         answers, error = [], None
-        for conn in self._conns:
+        for link in self._links:
             try:
-                _await(conn, self.spin)
-                status, payload = conn.recv()
+                status, payload = link.receive(self.spin)
             except EOFError:
                 status, payload = "error", RuntimeError(_WORKER_DIED)
             if status == "error" and error is None:
@@ -446,8 +544,7 @@ class QuadrotorVectorEnv(VectorEnv):
 
     def _snapshot(self) -> np.ndarray:
         """A private copy of every sub-env's record (one memory copy; the workers overwrite theirs)."""
-        raw = np.frombuffer(self._buffer, dtype=np.uint8, count=self.num_envs * self.record.itemsize)
-        return raw.copy().view(self.record.dtype)
+        return self._raw.copy().view(self.record.dtype)
 
     def _widen(self, info: dict, mask: np.ndarray) -> dict:
         """``info`` of the masked sub-envs spread back over all of them (zeros and mask False elsewhere)."""

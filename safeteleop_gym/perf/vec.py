@@ -4,7 +4,7 @@ The paths RL users and sweeps take: one ``SafeTeleop/Quadrotor-v0`` stepped in a
 ``N`` of them in ``N`` processes that never exchange a message (``apart``: what the cores give, the
 ceiling of any vector env, which steps its sub-envs in lockstep),
 ``gymnasium.make_vec`` with its default, the package's shared-memory ``QuadrotorVectorEnv``
-(``native``; ``native-nospin`` with ``spin=0``, processes that block on their pipes at once;
+(``native``; ``native-nospin`` with ``spin=0``, processes that block at once when they wait;
 ``native-sync`` with ``workers=1``, every sub-env in the calling process), and with
 ``vectorization_mode="sync"`` and ``"async"``, with ``N`` sub-envs;
 Stable-Baselines3's ``SubprocVecEnv`` (``subproc``) and ``SB3VecEnv`` over the native vector env

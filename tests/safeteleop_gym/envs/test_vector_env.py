@@ -7,13 +7,18 @@ vector-env contract: batched spaces, seeds ``s + i``, ``reset_mask``, errors, ``
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
+import time
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
 import safeteleop_gym
-from safeteleop_gym.envs.vector import QuadrotorVectorEnv
+from safeteleop_gym.envs.vector import _ANSWER, _STEP, QuadrotorVectorEnv
 from safeteleop_gym.errors import ActionError, ConfigError
 
 ENV_ID = safeteleop_gym.ENV_ID
@@ -252,3 +257,54 @@ def test_render_gives_every_sub_envs_frame():
         envs.close()
     with pytest.raises(ConfigError, match="render_mode"):
         QuadrotorVectorEnv(num_envs=2, render_mode="human")
+
+
+def test_a_step_crosses_no_pipe_and_long_messages_cross_both_ways():
+    """A step is signalled by semaphores only; what has a payload goes through the pipe, any size."""
+    envs = QuadrotorVectorEnv(num_envs=2, **FAST)
+    try:
+        envs.reset(seed=0)
+        (link,) = envs._links
+        for step_actions in _actions(2, 3):
+            envs.step(step_actions)
+            assert link.control[_ANSWER] == _STEP  # the rows said it all
+            assert not link.conn.poll()  # and nothing waits in the pipe
+        # Several MB each way: more than a pipe's buffer, so each side must read while the
+        # other writes (a sender that signalled only after writing would deadlock here).
+        big = np.arange(600_000, dtype=np.float64)
+        assert envs.call("set_wrapper_attr", "scratch", big) == (True, True)
+        back = envs.call("scratch")
+        np.testing.assert_array_equal(back[1], big)
+        envs.step(np.zeros((2, 4)))  # and the semaphores are still in step
+    finally:
+        envs.close()
+
+
+def test_workers_of_a_killed_caller_exit(tmp_path):
+    """A caller killed outright never sends ``close``: its workers notice and exit on their own."""
+    script, pid_file = tmp_path / "caller.py", tmp_path / "pids"
+    script.write_text(
+        "import os, signal, sys\n"
+        "from safeteleop_gym.envs.vector import QuadrotorVectorEnv\n"
+        "envs = QuadrotorVectorEnv(num_envs=3, workers=3, world='room', time_limit=0.5)\n"
+        "envs.reset(seed=0)\n"
+        f"open({str(pid_file)!r}, 'w').write(' '.join(str(p.pid) for p in envs.processes))\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    # No pipes to the caller: orphaned workers would hold them open.
+    done = subprocess.run([sys.executable, str(script)], stdout=subprocess.DEVNULL, timeout=120)
+    pids = [int(p) for p in pid_file.read_text().split()]
+    assert len(pids) == 2 and done.returncode == -signal.SIGKILL
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(_running(pid) for pid in pids):
+        time.sleep(0.1)
+    assert not any(_running(pid) for pid in pids)
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` is a live process (a zombie, already exited, is not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
