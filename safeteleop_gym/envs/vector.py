@@ -453,11 +453,12 @@ class QuadrotorVectorEnv(VectorEnv):
             others = self._local.step()
             # While the workers finish: the step's private rows, and its info as views into them
             # for the usual case (every sub-env reported every leaf; checked once the rows are in).
-            snapshot = np.empty(self.num_envs, dtype=self.record.dtype)
+            rows = np.empty(self._raw.shape, dtype=np.uint8)
+            snapshot = rows.view(self.record.dtype)
             info = self.record.views(snapshot)
         finally:
             remote = self._receive_all()
-        snapshot.view(np.uint8)[:] = self._raw  # one memory copy; the workers overwrite theirs
+        rows[:] = self._raw  # one memory copy; the workers overwrite theirs
         if not snapshot["present"].all():
             info = self.record.gather(snapshot)
         if self.info_mode == "full":
