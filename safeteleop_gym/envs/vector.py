@@ -18,6 +18,8 @@ the calling process, which then does as much work per step as a worker; this one
   it builds the step's ``info`` (views into rows still to be copied) while it waits for them;
 * a process that waits for the other side polls its semaphore for up to ``spin`` seconds before
   it blocks: a process that sleeps for every step gives its core away and wakes late and cold.
+  The poll shortens itself, to none, while waits outlast it (more busy processes than cores:
+  the poll would take a core the other side needs) and grows back once waits are short.
 
 Episodes are those of ``num_envs`` single envs: sub-env ``i`` of ``reset(seed=s)`` is seeded
 ``s + i`` (Gymnasium's convention), and it autoresets in Gymnasium's default ``next_step`` mode
@@ -149,6 +151,7 @@ def _worker(
         records = record.view(buffer, num_envs)
         actions = _actions_view(buffer, record, num_envs)
         group = _SubEnvs(envs, start, record, records, actions, full)
+        waiter = _Waiter(go, spin, caller_alive)
         answer("ok", None)
     except BaseException as e:
         answer("error", _portable(e))
@@ -157,7 +160,7 @@ def _worker(
         return
     try:
         while True:
-            _acquire(go, spin, caller_alive)
+            waiter.acquire()
             command, *args = ("step",) if control[_COMMAND] == _STEP else conn.recv()
             if command == "close":
                 break
@@ -182,23 +185,45 @@ def _worker(
         conn.close()
 
 
-def _acquire(semaphore, spin: float, alive) -> None:
-    """Take ``semaphore``: poll it for up to ``spin`` seconds, then block.
+class _Waiter:
+    """Takes one semaphore: polls it for up to ``budget`` seconds, then blocks; adapts the budget.
 
-    Polling a semaphore is a memory read (no system call), so the spin reacts within a
-    microsecond and costs no other process anything but the core it holds. While blocked,
-    ``alive()`` is called every ``LIVENESS`` seconds and raises if the other side is gone (a
-    process that died never releases).
+    Polling a semaphore is a memory read (no system call), so a poll reacts within a microsecond
+    where a process that sleeps gives its core away and wakes late and cold. It pays only when
+    the other side answers within the poll. When it does not, on a machine with more busy
+    processes than cores, the other side is waiting for a core, perhaps the one spent polling
+    (a fixed 2 ms poll then cut two processes to 0.16x one env). So a wait that outlasts
+    ``spin`` (polled, then blocked) halves the budget, to 0 below ``FLOOR``; a wait that ends
+    within ``spin`` doubles it (from ``FLOOR``), up to ``spin``. While blocked, ``alive()`` is
+    called every ``LIVENESS`` seconds and raises if the other side is gone (a process that died
+    never releases).
     """
-    if semaphore.acquire(False):
-        return
-    if spin > 0.0:
-        deadline = time.perf_counter() + spin
-        while time.perf_counter() < deadline:
-            if semaphore.acquire(False):
-                return
-    while not semaphore.acquire(True, LIVENESS):
-        alive()
+
+    FLOOR = 20e-6
+
+    def __init__(self, semaphore, spin: float, alive) -> None:
+        self.semaphore = semaphore
+        self.spin = spin
+        self.budget = spin
+        self.alive = alive
+
+    def acquire(self) -> None:
+        semaphore = self.semaphore
+        if semaphore.acquire(False):
+            return
+        start = time.perf_counter()
+        if self.budget > 0.0:
+            deadline = start + self.budget
+            while time.perf_counter() < deadline:
+                if semaphore.acquire(False):
+                    self.budget = min(self.spin, 2.0 * self.budget)
+                    return
+        while not semaphore.acquire(True, LIVENESS):
+            self.alive()
+        if time.perf_counter() - start < self.spin:  # a poll long enough would have caught it
+            self.budget = min(self.spin, max(self.FLOOR, 2.0 * self.budget))
+        else:
+            self.budget = self.budget / 2.0 if self.budget >= 2.0 * self.FLOOR else 0.0
 
 
 def _portable(e: BaseException) -> BaseException:
@@ -234,10 +259,11 @@ def _split(num_envs: int, groups: int) -> list[tuple[int, int]]:
 class _Link:
     """The caller's end of one worker: its pipe, its two semaphores and control words, its process."""
 
-    def __init__(self, conn, go, done, control, count: int) -> None:
+    def __init__(self, conn, go, done, control, count: int, spin: float) -> None:
         self.conn = conn
         self.go = go
         self.done = done
+        self.waiter = _Waiter(done, spin, self._alive)
         self.control = control
         self.count = count
         self.process = None
@@ -253,9 +279,9 @@ class _Link:
             self.go.release()
             self.conn.send_bytes(payload)
 
-    def receive(self, spin: float) -> tuple[str, Any]:
+    def receive(self) -> tuple[str, Any]:
         """The worker's ``(status, payload)`` once it releases ``done``; EOFError if it died."""
-        _acquire(self.done, spin, self._alive)
+        self.waiter.acquire()
         if self.control[_ANSWER] == _STEP:
             return "ok", list(self._empty)
         return self.conn.recv()
@@ -289,10 +315,11 @@ class QuadrotorVectorEnv(VectorEnv):
     context : str, optional
         The ``multiprocessing`` start method of the workers (default: the platform's).
     spin : float
-        Seconds a process waiting for the other side (the caller for a worker's step, a worker
-        for the next command) polls before it blocks (default ``SPIN``, 2 ms). Polling keeps
-        both cores busy and warm between steps; ``0`` never polls, for a machine whose cores
-        other jobs need more (polling then only takes their time).
+        The longest a process waiting for the other side (the caller for a worker's step, a
+        worker for the next command) polls before it blocks (default ``SPIN``, 2 ms). Polling
+        keeps both cores busy and warm between steps. Each waiting process halves its poll after
+        a wait that outlasted ``spin`` and doubles it after one that did not, so on a machine
+        whose cores other jobs hold the poll falls to none by itself; ``0`` never polls.
     **env_kwargs
         The arguments of ``gymnasium.make("SafeTeleop/Quadrotor-v0", ...)`` for every sub-env
         (``world``, ``sensors``, ``shield`` by name, ``shield_kwargs``, ...); not ``record``.
@@ -364,7 +391,7 @@ class QuadrotorVectorEnv(VectorEnv):
             self._local = _SubEnvs(local_envs, 0, self.record, self._records, self._actions, info == "full")
             for start, count in groups[1:]:
                 parent, child = ctx.Pipe()
-                link = _Link(parent, ctx.Semaphore(0), ctx.Semaphore(0), ctx.RawArray("i", 2), count)
+                link = _Link(parent, ctx.Semaphore(0), ctx.Semaphore(0), ctx.RawArray("i", 2), count, spin)
                 process = ctx.Process(
                     target=_worker,
                     args=(
@@ -533,7 +560,7 @@ class QuadrotorVectorEnv(VectorEnv):
         answers, error = [], None
         for link in self._links:
             try:
-                status, payload = link.receive(self.spin)
+                status, payload = link.receive()
             except EOFError:
                 status, payload = "error", RuntimeError(_WORKER_DIED)
             if status == "error" and error is None:

@@ -18,7 +18,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import safeteleop_gym
-from safeteleop_gym.envs.vector import _ANSWER, _STEP, QuadrotorVectorEnv
+from safeteleop_gym.envs import vector
+from safeteleop_gym.envs.vector import _ANSWER, _STEP, QuadrotorVectorEnv, _Waiter
 from safeteleop_gym.errors import ActionError, ConfigError
 
 ENV_ID = safeteleop_gym.ENV_ID
@@ -308,3 +309,48 @@ def _running(pid: int) -> bool:
             return f.read().rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
         return False
+
+
+class _Clock:
+    """A fake ``time`` for the vector module: each read advances it by 1 us."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def perf_counter(self) -> float:
+        self.now += 1e-6
+        return self.now
+
+
+class _SlowSemaphore:
+    """Never free at once; a blocking take returns ``delay`` seconds later on ``clock``."""
+
+    def __init__(self, clock: _Clock) -> None:
+        self.clock = clock
+        self.delay = 0.0
+
+    def acquire(self, block: bool = True, timeout: float | None = None) -> bool:
+        if block:
+            self.clock.now += self.delay
+        return block
+
+
+def test_a_waiting_process_stops_polling_while_waits_outlast_the_poll_and_resumes_after(monkeypatch):
+    """Polling pays only if the other side answers meanwhile (else it takes a core it may need)."""
+    clock = _Clock()
+    monkeypatch.setattr(vector, "time", clock)
+    semaphore = _SlowSemaphore(clock)
+    waiter = _Waiter(semaphore, 0.002, alive=lambda: None)
+    semaphore.delay = 0.01  # outlasts the 2 ms poll: the budget halves, then stops
+    budgets = []
+    for _ in range(8):
+        waiter.acquire()
+        budgets.append(waiter.budget)
+    assert budgets == [0.001, 0.0005, 0.00025, 0.000125, 6.25e-05, 3.125e-05, 0.0, 0.0]
+    semaphore.delay = 0.0  # answered at once: the poll grows back from FLOOR to the limit
+    budgets = []
+    for _ in range(4):
+        waiter.acquire()
+        budgets.append(waiter.budget)
+    assert budgets == [2e-05, 4e-05, 8e-05, 0.00016]
+    assert _Waiter(semaphore, 0.0, alive=lambda: None).budget == 0.0  # spin=0 never polls
