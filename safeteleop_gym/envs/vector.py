@@ -270,11 +270,15 @@ class _Link:
         self._empty = [None] * count  # a step's answer when the rows say it all (info="numeric")
 
     def send(self, payload: bytes | None) -> None:
-        """A step (``payload`` None: nothing crosses the pipe) or a pickled command, then ``go``."""
+        """Start a step (``payload`` None: nothing crosses the pipe) or a pickled command.
+
+        ``go`` is released before the command is written: the worker reads while it is written,
+        so a command longer than the pipe's buffer cannot block both sides.
+        """
         if payload is None:
             self.control[_COMMAND] = _STEP
             self.go.release()
-        else:  # ``go`` first: the worker reads while a long message is written
+        else:
             self.control[_COMMAND] = _PIPE
             self.go.release()
             self.conn.send_bytes(payload)
