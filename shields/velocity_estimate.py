@@ -67,6 +67,12 @@ def thrust_axis(attitude) -> tuple[float, float, float]:
     return (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
 
 
+_PINNED_VARIANCE = 1e-12
+"""(m/s)^2: variance along a surface normal at or under which the axis counts as pinned (a sonar
+touching before, along the same or the opposite direction, left it at rounding level: dividing by
+it would scale the state by 1e12 or more)."""
+
+
 class VelocityEstimator:
     """Kalman-filtered world velocity from attitude, commands and optical flow (module docstring).
 
@@ -210,11 +216,11 @@ class VelocityEstimator:
                 continue  # not moving into the surface: the inequality holds
             Pd = P @ d
             dPd = float(d @ Pd)
-            if dPd > 0.0:
+            if dPd > _PINNED_VARIANCE:
                 x = x - Pd * (into / dPd)
                 P = P - np.outer(Pd, Pd) / dPd
                 P = 0.5 * (P + P.T)
-            else:  # no variance along d: remove the component directly
+            else:  # no variance along d (or a projection before left it at rounding level)
                 x = x - d * into
             bound += 1
         self.kf.x, self.kf.P = x, P

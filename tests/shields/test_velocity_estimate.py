@@ -155,3 +155,36 @@ def test_contact_projection_keeps_the_covariance_consistent():
     side = np.array([-d[1], d[0], 0.0])
     assert side @ P @ side > 1e-6  # along the wall the filter knows only what it knew
     assert est.velocity @ d <= 1e-12
+
+
+def test_opposite_sonars_both_touching_keep_the_estimate_finite():
+    """Every sideways sonar at its minimum range (a fault, or a gap under twice the minimum range):
+    the front's projection leaves no variance along the axis, the back's finds ``d'Pd`` at rounding
+    level, and dividing by it blew the estimate up to 1e140 m/s (a fuzz case of the guard, its state
+    here to the digit). Nothing is left to project along an axis already pinned."""
+    from safeteleop_gym.sensor_frame import SensorFrame
+    from safeteleop_gym.sensors.presets import load_sensors
+
+    layout = load_sensors("multiranger")[0]
+    est = VelocityEstimator(QuadrotorParams(), 0.05)
+    est.kf.x = np.array([1.5405367850904417, -1.7995208456813707, 0.17637626234590514])
+    est.kf.P = np.array(
+        [
+            [0.0007481213800210422, -0.0001463669556537404, 0.0],
+            [-0.00014636695565374043, 0.000796468026489115, 0.0],
+            [0.0, 0.0, 0.0005349628100587787],
+        ]
+    )
+    n = layout.n
+    frame = SensorFrame(
+        0.25,
+        np.full(n, 0.04),
+        np.zeros(n, dtype=np.int8),
+        math.nan,
+        np.array([0.0, 0.0, 1.69078151492345e-157]),
+        np.array([0.82421875, 0.0, 0.0]),
+        layout,
+    )
+    assert est._contact(frame) >= 1
+    assert np.all(np.abs(est.kf.x) <= np.abs([1.6, 1.8, 0.18])), est.kf.x  # only components removed
+    assert np.all(np.isfinite(est.kf.P))
