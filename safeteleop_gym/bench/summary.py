@@ -86,25 +86,42 @@ def episodes_for_bound(high: float, rate: float = 0.0, confidence: float = 0.95)
     def meets(m: int) -> bool:
         return wilson_interval(math.floor(rate * m), m, confidence)[1] <= high
 
-    if rate == 0.0:  # the bound falls with n: bisect
-        n = 1
-        while not meets(n):
-            n *= 2
-        lo, hi = n // 2, n  # hi meets the bound, lo does not (or is 0)
+    def first_meeting(lo: int, hi: int) -> int:
+        # ``lo`` fails; in (lo, hi) the bound falls with m (one run of equal floor(rate m)): the
+        # first m that meets it, or ``hi`` (the next run's start) when none does.
         while hi - lo > 1:
             mid = (lo + hi) // 2
             lo, hi = (lo, mid) if meets(mid) else (mid, hi)
         return hi
-    # A sawtooth: within a run of equal floor(rate m) the bound falls, at each step of it it jumps.
-    # Past n_far (the normal approximation's margin of the rate, four times over) no step reaches
-    # the bound; scan the steps below it, the last failing one's run tells where it is met for good.
+
+    def run_start(k: int) -> int:
+        # The fewest m with floor(rate m) >= k (k / rate, corrected for rounding).
+        m = max(1, math.ceil(k / rate))
+        while m > 1 and math.floor(rate * (m - 1)) >= k:
+            m -= 1
+        while math.floor(rate * m) < k:
+            m += 1
+        return m
+
+    if rate == 0.0:  # one run, from 1 on: double until the bound is met, then bisect
+        if meets(1):
+            return 1
+        hi = 2
+        while not meets(hi):
+            hi *= 2
+        return first_meeting(hi // 2, hi)
+    # At each run's start the bound jumps up (one more collision allowed), so only a run's start
+    # can fail after an m that meets it. Past n_far (the normal approximation's margin of the
+    # rate, four times over) no run's start fails; the last run that fails at its start tells
+    # where the bound is met for good.
     z = float(norm.ppf(0.5 + confidence / 2))
     n_far = math.ceil(4 * z * z * rate * (1 - rate) / (high - rate) ** 2 + 4 * z * z / (high - rate))
-    last_bad = 0
-    for m in range(1, n_far + 1):
-        if not meets(m):
-            last_bad = m
-    return last_bad + 1
+    answer = 1
+    for k in range(math.floor(rate * n_far) + 1):
+        start = run_start(k)
+        if not meets(start):
+            answer = first_meeting(start, run_start(k + 1))
+    return answer
 
 
 def _mean(values: Iterable[Any]) -> float | None:
