@@ -542,25 +542,27 @@ class DecisionBlock:
             # others chatters, and the command model, without the vehicle's delay and acceleration
             # limit, integrates the short descents the vehicle does not fly (est. z 1.4 m while the
             # vehicle climbed from 1.6 to 3.2 m on a train corridor flight).
-            res = float(grid.resolution)
-            z0 = float(grid.origin[2])
-            below = z0 + math.floor((float(p[2]) - z0) / res) * res
-            vz = 0.0
-            for face in (
-                ()
-                if self.recentre_time is None
-                else sorted((below, below + res), key=lambda f: abs(f - float(p[2])))
-            ):
-                off = face - float(p[2])
-                if abs(off) <= self.recentre_deadband:
-                    break
-                vz = governed(off / self.recentre_time)
-                if vz != 0.0:
-                    break
+            vz = 0.0 if self.recentre_time is None else self._toward_face(grid, float(p[2]), governed)
             return self._with_vz(arb, vz, pilot_vz, vz)
         wanted = vz
         vz = governed(vz)
         return self._with_vz(arb, vz, pilot_vz, wanted)
+
+    def _toward_face(self, grid, z: float, governed) -> float:
+        """Vertical speed bringing the centre (height ``z``) to the nearer horizontal cell face of
+        ``grid`` that ``governed`` (the vertical bounds) lets it approach, over ``recentre_time``;
+        0 within ``recentre_deadband`` of it, or where neither face may be approached."""
+        res = float(grid.resolution)
+        z0 = float(grid.origin[2])
+        below = z0 + math.floor((z - z0) / res) * res
+        for face in sorted((below, below + res), key=lambda f: abs(f - z)):
+            off = face - z
+            if abs(off) <= self.recentre_deadband:
+                return 0.0
+            vz = governed(off / self.recentre_time)
+            if vz != 0.0:
+                return vz
+        return 0.0
 
     def _with_vz(self, arb: Arbitration, vz: float, pilot_vz: float, wanted: float) -> Arbitration:
         """``arb`` with the vertical speed ``vz`` (``wanted`` before the governor's bounds)."""
